@@ -1,0 +1,57 @@
+"""The `imlectl` command line: thin Typer apps over the library. No science here."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from imlectl.cli.console import print_error
+from imlectl.errors import ImlectlError
+
+app = typer.Typer(
+    name="imlectl",
+    help="Real-time generative MPC with Implicit Maximum Likelihood Estimation.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from imlectl import __version__
+
+        typer.echo(f"imlectl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """Real-time generative MPC with Implicit Maximum Likelihood Estimation."""
+
+
+def _register() -> None:
+    from imlectl.cli import data, evaluate, report, train
+
+    app.add_typer(data.app, name="data")
+    train.register(app)
+    evaluate.register(app)
+    report.register(app)
+
+
+_register()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the app, and turn an ImlectlError into one red line and exit code 2."""
+    try:
+        app(args=argv, prog_name="imlectl")
+    except ImlectlError as exc:
+        print_error(str(exc))
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print_error("interrupted; the previous artifact (if any) is intact")
+        sys.exit(130)

@@ -1,0 +1,13 @@
+"""`imlectl data ...`: get, make and prepare datasets."""
+
+from __future__ import annotations
+
+import typer
+
+from imlectl.cli import data_download, data_generate, data_prepare
+
+app = typer.Typer(help="Download, generate, import and prepare datasets.", no_args_is_help=True)
+app.add_typer(data_generate.app, name="generate")
+app.add_typer(data_download.download_app, name="download")
+app.add_typer(data_download.import_app, name="import")
+app.add_typer(data_prepare.app, name="prepare")

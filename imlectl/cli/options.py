@@ -1,0 +1,26 @@
+"""Options shared by several commands."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+Seed = Annotated[int, typer.Option("--seed", help="Random seed; the same seed and inputs give the same artifact.")]
+Threads = Annotated[int, typer.Option("--threads", help="torch CPU threads (0: torch's default).")]
+Overrides = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a preset value, e.g. --set train.lr=3e-4 (repeatable)."),
+]
+
+
+def set_threads(threads: int) -> None:
+    """Apply --threads (imports torch)."""
+    if threads < 0:
+        from imlectl.errors import ConfigError
+
+        raise ConfigError(f"--threads must be >= 0, got {threads}")
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)

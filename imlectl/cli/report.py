@@ -1,0 +1,25 @@
+"""`imlectl report`: evaluation artifacts -> Markdown and plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from imlectl.cli.console import console
+
+
+def report(
+    inputs: Annotated[list[Path], typer.Option("--in", help="Evaluation artifact(s); repeat --in for several.")],
+    out: Annotated[Path, typer.Option("--out", help="Report folder to write.")],
+) -> None:
+    """Write report.md with the score table and a PNG of the maze with planned and executed paths."""
+    from imlectl.reports.markdown import write_report
+
+    path = write_report(inputs, out)
+    console.print(f"[green]report[/green] -> {path}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("report")(report)

@@ -1,0 +1,40 @@
+"""`imlectl train`: train a cIMLE generator from a preset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from imlectl.cli.console import console, progress_bar
+from imlectl.cli.options import Overrides, Seed, Threads, set_threads
+
+
+def train(
+    preset: Annotated[str, typer.Option("--preset", help="Preset name, e.g. maze2d-umaze.")],
+    data: Annotated[Path, typer.Option("--data", help="Windows artifact from `imlectl data prepare`.")],
+    out: Annotated[Path, typer.Option("--out", help="Run folder (the checkpoint artifact).")],
+    steps: Annotated[int | None, typer.Option("--steps", help="Total gradient steps (default: the preset's).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")] = False,
+    weights: Annotated[Path | None, typer.Option("--weights", help="Parquet of per-window weights.")] = None,
+    overrides: Overrides = None,
+    seed: Seed = 0,
+    threads: Threads = 0,
+) -> None:
+    """Train a cIMLE generator (paper Algorithm 1); kill it at any time and continue with --resume."""
+    from imlectl.config import resolve_preset
+    from imlectl.training.run import train_imle
+
+    set_threads(threads)
+    extra = [f"train.steps={steps}"] if steps is not None else []
+    config = resolve_preset(preset, [*(overrides or []), *extra])
+    with progress_bar(f"training {preset}", config.train.steps) as advance:
+        info = train_imle(
+            data, out, config, seed=seed, resume=resume, weights=weights, progress=advance, on_start=advance
+        )
+    console.print(f"[green]trained[/green] {preset} to step {info.step} -> {out}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train")(train)

@@ -1,0 +1,1 @@
+"""Sources -> artifacts: D4RL files, Maze2D generation, windowing and normalisation."""

@@ -1,0 +1,1 @@
+"""D4RL-format datasets: the raw-artifact schema, download and import."""

@@ -1,0 +1,99 @@
+"""The raw trajectories artifact: one `data.hdf5` with D4RL's key names, plus the manifest.
+
+A real D4RL file (maze2d-*-v1, locomotion *-v2) and a locally generated Maze2D dataset share this
+layout, so every later stage reads either the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imlectl.artifacts import Manifest, atomic_directory, read_arrays, read_manifest, write_arrays, write_manifest
+from imlectl.artifacts.manifest import check_schema
+from imlectl.errors import DataError
+
+RAW_KIND = "trajectories"
+RAW_SCHEMA_VERSION = 1
+RAW_FILE = "data.hdf5"
+
+# Keys every D4RL file has; per-step arrays share their first dimension N.
+REQUIRED_KEYS: tuple[str, ...] = ("observations", "actions", "rewards", "terminals", "timeouts")
+# Optional per-step keys we keep when present (Maze2D has infos/*, locomotion also next_observations).
+OPTIONAL_KEYS: tuple[str, ...] = (
+    "next_observations",
+    "infos/goal",
+    "infos/qpos",
+    "infos/qvel",
+    "infos/action_log_probs",
+)
+_FLOAT_KEYS = ("observations", "actions", "rewards", "next_observations", "infos/goal", "infos/qpos", "infos/qvel")
+
+
+def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -> dict[str, np.ndarray]:
+    """Check keys, shapes, dtypes and finiteness; return the arrays in canonical dtypes.
+
+    Raises DataError naming `source` and the first problem found.
+    """
+    missing = [key for key in REQUIRED_KEYS if key not in arrays]
+    if missing:
+        raise DataError(f"{source}: missing D4RL key(s) {', '.join(missing)}")
+    count = len(arrays["observations"])
+    if count == 0:
+        raise DataError(f"{source}: 'observations' is empty")
+    out: dict[str, np.ndarray] = {}
+    for key in REQUIRED_KEYS + OPTIONAL_KEYS:
+        if key not in arrays:
+            continue
+        value = np.asarray(arrays[key])
+        if value.shape[:1] != (count,):
+            raise DataError(f"{source}: {key!r} has {value.shape[0]} rows, 'observations' has {count}")
+        if key in ("observations", "actions", "next_observations") and value.ndim != 2:
+            raise DataError(f"{source}: {key!r} must be 2-D (N, dim), found shape {value.shape}")
+        if key in _FLOAT_KEYS:
+            if not np.issubdtype(value.dtype, np.number):
+                raise DataError(f"{source}: {key!r} must be numeric, found dtype {value.dtype}")
+            value = value.astype(np.float32, copy=False)
+            bad = ~np.isfinite(value)
+            if bad.any():
+                row = int(np.argwhere(bad)[0][0])
+                raise DataError(f"{source}: {key!r} has {int(bad.sum())} NaN/inf value(s), first at row {row}")
+        else:
+            value = value.astype(bool, copy=False)
+        out[key] = value
+    return out
+
+
+def write_raw_artifact(
+    out: Path,
+    arrays: Mapping[str, np.ndarray],
+    *,
+    stage: str,
+    config: dict[str, Any],
+    inputs: list[dict[str, str]] | None = None,
+) -> Path:
+    """Validate and atomically write a raw trajectories artifact; `config` must name the `env`."""
+    clean = validate_d4rl_arrays(arrays, out)
+    with atomic_directory(Path(out)) as tmp:
+        write_arrays(tmp / RAW_FILE, clean)
+        manifest = Manifest(
+            kind=RAW_KIND,
+            schema_version=RAW_SCHEMA_VERSION,
+            stage=stage,
+            config=dict(config),
+            inputs=inputs or [],
+        )
+        write_manifest(tmp, manifest)
+    return Path(out)
+
+
+def read_raw_artifact(path: Path) -> tuple[Manifest, dict[str, np.ndarray]]:
+    """Read a raw trajectories artifact and re-validate its arrays."""
+    path = Path(path)
+    manifest = read_manifest(path, RAW_KIND)
+    check_schema(path, manifest, RAW_SCHEMA_VERSION)
+    arrays = read_arrays(path / RAW_FILE)
+    return manifest, validate_d4rl_arrays(arrays, path / RAW_FILE)

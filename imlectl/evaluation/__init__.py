@@ -1,0 +1,1 @@
+"""Rollouts, metrics and latency measurement; results are `evaluation` artifacts."""

@@ -1,0 +1,70 @@
+"""`imlectl eval`: build the planner, check it fits the task, run the task's protocol, write the artifact."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from imlectl.artifacts import input_record
+from imlectl.errors import ConfigError
+from imlectl.evaluation.maze2d import evaluate_maze2d
+from imlectl.evaluation.results import write_maze2d_evaluation
+from imlectl.models.checkpoint import read_checkpoint_info
+
+MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
+PLANNERS = ("imle",)
+
+
+def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
+    """Reject an unknown task or planner, or a non-positive episode count, before any work."""
+    if task not in MAZE2D_TASKS:
+        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(MAZE2D_TASKS)}")
+    if planner not in PLANNERS:
+        raise ConfigError(f"unknown --planner {planner!r}; known planners: {', '.join(PLANNERS)}")
+    if episodes <= 0:
+        raise ConfigError(f"--episodes must be > 0, got {episodes}")
+
+
+def evaluate(
+    *,
+    task: str,
+    planner: str,
+    checkpoint: Path,
+    episodes: int,
+    seed: int,
+    out: Path,
+    multi_task: bool = False,
+    num_candidates: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate a planner on a task; writes an evaluation artifact to `out` and returns its summary."""
+    from imlectl.planners.imle import IMLEPlanner
+
+    check_task_and_planner(task, planner, episodes)
+    info = read_checkpoint_info(checkpoint)
+    if info.env != f"{task}-v1" or info.observation_dim != 4 or info.transition_dim != 6:
+        raise ConfigError(
+            f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
+            f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
+        )
+    if num_candidates is not None and num_candidates <= 0:
+        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+    torch.manual_seed(seed)
+    model = IMLEPlanner.from_checkpoint(checkpoint, num_candidates)
+    maze = task.removeprefix("maze2d-")
+    results = evaluate_maze2d(model, maze, episodes, seed, multi_task, progress)
+    config = {
+        "task": task,
+        "planner": planner,
+        "checkpoint": str(checkpoint),
+        "checkpoint_step": info.step,
+        "episodes": episodes,
+        "seed": seed,
+        "multi_task": multi_task,
+        "num_candidates": model.num_candidates,
+        "threads": torch.get_num_threads(),
+    }
+    return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])

@@ -1,0 +1,1 @@
+"""Planners behind one protocol: `plan(ctx, generator=None) -> Plan`."""

@@ -1,0 +1,51 @@
+"""Reward-weighted cIMLE, paper Algorithm 1.
+
+Every `inner_steps` steps a selection set S of `select_size` windows is drawn and each gets the nearest of
+`num_candidates` latents (no gradient); the next `inner_steps` gradient steps use mini-batches of S with
+their selected latents, jittered by N(0, latent_noise^2) as in the paper's code, and the loss
+`w_i * ||f(z_i*, c_i) - tau_i||^2` averaged over the mini-batch.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from imlectl.config import IMLEConfig
+from imlectl.models.imle import IMLEGenerator, select_nearest_latents
+from imlectl.training.data import WindowTensors
+
+
+class CIMLEObjective:
+    """`loss(step, generator) -> (loss, metrics)` for the training loop. Selection state restarts on resume."""
+
+    def __init__(self, model: IMLEGenerator, data: WindowTensors, config: IMLEConfig, batch_size: int):
+        self.model = model
+        self.data = data
+        self.config = config
+        self.batch_size = batch_size
+        self._selection: tuple[torch.Tensor, ...] | None = None
+        self._select_distance = float("nan")
+
+    def _select(self, generator: torch.Generator, autocast: bool) -> None:
+        idx = torch.randint(len(self.data), (self.config.select_size,), generator=generator)
+        traj, cond, weights = self.data.batch(idx)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            latents, dist = select_nearest_latents(self.model, cond, traj, self.config.num_candidates, generator)
+        self._selection = (traj, cond, weights, latents.float())
+        self._select_distance = float(dist.mean()) / traj[0].numel()
+
+    def loss(
+        self, step: int, generator: torch.Generator, autocast: bool = False
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        if self._selection is None or step % self.config.inner_steps == 0:
+            self._select(generator, autocast)
+        traj, cond, weights, latents = self._selection
+        pick = torch.randperm(len(traj), generator=generator)[: self.batch_size]
+        z = latents[pick]
+        if self.config.latent_noise > 0:
+            z = z + self.config.latent_noise * torch.randn(z.shape, generator=generator)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            pred = self.model(z, cond[pick])
+        per_item = (pred.float() - traj[pick]).square().mean(dim=(1, 2))
+        loss = (weights[pick] * per_item).mean()
+        return loss, {"loss": float(loss.detach()), "select_mse": self._select_distance}

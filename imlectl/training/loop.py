@@ -1,0 +1,101 @@
+"""The training loop shared by every model family (nanoGPT's shape, CORL's state handling).
+
+A family supplies an objective with `loss(step, generator, autocast) -> (loss, metrics)`; the loop owns
+Adam, the learning rate (a pure function of the step), gradient clipping, the EMA, the log and
+checkpoints. A checkpoint falls on a selection boundary of the cIMLE objective, so a resumed run repeats
+exactly what the uninterrupted run would have done.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+from torch import nn
+
+from imlectl.config import TrainConfig
+from imlectl.models.checkpoint import TrainingState
+
+
+class Objective(Protocol):
+    def loss(
+        self, step: int, generator: torch.Generator, autocast: bool = False
+    ) -> tuple[torch.Tensor, dict[str, float]]: ...
+
+
+def learning_rate(step: int, config: TrainConfig) -> float:
+    """Linear warm-up to config.lr, then constant."""
+    if config.warmup_steps and step < config.warmup_steps:
+        return config.lr * (step + 1) / config.warmup_steps
+    return config.lr
+
+
+@dataclass
+class LoopCallbacks:
+    """Hooks the caller provides: save a checkpoint, and report progress (steps done since last call)."""
+
+    save: Callable[[TrainingState], None]
+    progress: Callable[[int], None] | None = None
+
+
+def run_loop(
+    model: nn.Module,
+    objective: Objective,
+    config: TrainConfig,
+    generator: torch.Generator,
+    callbacks: LoopCallbacks,
+    resume: TrainingState | None = None,
+) -> TrainingState:
+    """Train from step 0 (or `resume.step`) to `config.steps`; returns the final state (already saved)."""
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    ema = copy.deepcopy(model).requires_grad_(False)
+    step, log = 0, []
+    if resume is not None:
+        model.load_state_dict(resume.model)
+        ema.load_state_dict(resume.ema)
+        optimizer.load_state_dict(resume.optimizer)
+        generator.set_state(resume.rng)
+        step, log = resume.step, list(resume.log)
+    params, ema_params = list(model.parameters()), list(ema.parameters())
+    autocast = config.precision == "bf16"
+    window_start, window_loss, window_steps = time.perf_counter(), 0.0, 0
+
+    def snapshot() -> TrainingState:
+        return TrainingState(
+            step, model.state_dict(), ema.state_dict(), optimizer.state_dict(), generator.get_state(), log
+        )
+
+    model.train()
+    while step < config.steps:
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step, config)
+        loss, metrics = objective.loss(step, generator, autocast)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = nn.utils.clip_grad_norm_(params, config.grad_clip) if config.grad_clip else torch.nan
+        optimizer.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(ema_params, params, 1.0 - config.ema_decay)
+        step += 1
+        window_loss += metrics["loss"]
+        window_steps += 1
+        if callbacks.progress:
+            callbacks.progress(1)
+        if step % config.log_every == 0 or step == config.steps:
+            elapsed = time.perf_counter() - window_start
+            row = {k: float(v) for k, v in metrics.items()} | {
+                "step": float(step),
+                "loss": window_loss / window_steps,
+                "lr": learning_rate(step - 1, config),
+                "grad_norm": float(grad_norm),
+                "steps_per_s": window_steps / max(elapsed, 1e-9),
+            }
+            log.append(row)
+            window_start, window_loss, window_steps = time.perf_counter(), 0.0, 0
+        if step % config.checkpoint_every == 0 or step == config.steps:
+            callbacks.save(snapshot())
+    return snapshot()

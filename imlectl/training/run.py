@@ -1,0 +1,103 @@
+"""`imlectl train`: assemble data, model and objective, then run the loop with checkpoints."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+from imlectl.artifacts import input_record
+from imlectl.artifacts.manifest import MANIFEST_NAME
+from imlectl.config import RunConfig
+from imlectl.datasets.windows import load_windows
+from imlectl.errors import ArtifactError, ConfigError
+from imlectl.models.checkpoint import (
+    CheckpointInfo,
+    TrainingState,
+    load_training_state,
+    read_checkpoint_info,
+    save_checkpoint,
+)
+from imlectl.models.imle import IMLEGenerator
+from imlectl.training.data import WindowTensors
+from imlectl.training.imle_objective import CIMLEObjective
+from imlectl.training.loop import LoopCallbacks, run_loop
+
+
+def train_imle(
+    data: Path,
+    out: Path,
+    config: RunConfig,
+    *,
+    seed: int,
+    resume: bool = False,
+    weights: Path | None = None,
+    progress: Callable[[int], None] | None = None,
+    on_start: Callable[[int], None] | None = None,
+) -> CheckpointInfo:
+    """Train (or continue training) a cIMLE generator on a windows artifact; returns the final checkpoint info.
+
+    `on_start(first_step)` is called once the data is loaded, before the first step.
+    """
+    windows = load_windows(data, weights)
+    if windows.horizon != config.task.horizon:
+        raise ConfigError(
+            f"{data}: windows have horizon {windows.horizon}, preset {config.task.name} needs {config.task.horizon}; "
+            f"re-run `imlectl data prepare` with --horizon {config.task.horizon}"
+        )
+    task_env = f"{config.task.name}-v1"
+    if windows.env.startswith("maze2d") and windows.env != task_env:
+        raise ConfigError(f"{data}: data is {windows.env}, preset {config.task.name} is for {task_env}")
+    data_record = input_record(data)
+    info = CheckpointInfo(
+        run=config,
+        family="imle",
+        env=windows.env,
+        observation_dim=windows.observation_dim,
+        transition_dim=windows.transition_dim,
+        condition_dim=windows.condition_dim,
+        normalizer=windows.normalizer,
+        step=0,
+        seed=seed,
+        data_sha256=data_record["sha256"],
+    )
+    state = _resume_state(out, info) if resume else _refuse_existing(out)
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
+    model = IMLEGenerator.from_info(info)
+    objective = CIMLEObjective(model, WindowTensors.from_windows(windows), info.run.imle, config.train.batch_size)
+    inputs = [data_record] + ([input_record(weights)] if weights else [])
+
+    def save(snapshot: TrainingState) -> None:
+        save_checkpoint(out, replace(info, step=snapshot.step), snapshot, inputs)
+
+    if on_start:
+        on_start(state.step if state else 0)
+    final = run_loop(model, objective, config.train, generator, LoopCallbacks(save, progress), state)
+    return replace(info, step=final.step)
+
+
+def _refuse_existing(out: Path) -> None:
+    if (Path(out) / MANIFEST_NAME).exists():
+        raise ArtifactError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+    return None
+
+
+def _resume_state(out: Path, info: CheckpointInfo) -> TrainingState | None:
+    """The saved state, after checking that the run matches the data and architecture asked for."""
+    if not (Path(out) / MANIFEST_NAME).exists():
+        return None  # nothing saved yet: --resume starts from scratch
+    saved = read_checkpoint_info(out)
+    if saved.data_sha256 != info.data_sha256:
+        raise ConfigError(f"{out}: was trained on other data (sha256 {saved.data_sha256[:12]}...); cannot resume")
+    for part in ("task", "model", "imle"):
+        if getattr(saved.run, part) != getattr(info.run, part):
+            raise ConfigError(f"{out}: saved {part} config differs from the one asked for; cannot resume")
+    if saved.seed != info.seed:
+        raise ConfigError(f"{out}: was started with --seed {saved.seed}, not {info.seed}")
+    state = load_training_state(out)
+    if state.step >= info.run.train.steps:
+        raise ConfigError(f"{out}: already at step {state.step}; pass a larger --steps to train further")
+    return state
