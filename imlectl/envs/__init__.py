@@ -1,0 +1,1 @@
+"""Simulated environments (D4RL Maze2D on raw mujoco)."""
