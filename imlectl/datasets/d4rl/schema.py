@@ -30,7 +30,16 @@ OPTIONAL_KEYS: tuple[str, ...] = (
     "infos/qvel",
     "infos/action_log_probs",
 )
-_FLOAT_KEYS = ("observations", "actions", "rewards", "next_observations", "infos/goal", "infos/qpos", "infos/qvel")
+_FLOAT_KEYS = (
+    "observations",
+    "actions",
+    "rewards",
+    "next_observations",
+    "infos/goal",
+    "infos/qpos",
+    "infos/qvel",
+    "infos/action_log_probs",
+)
 
 
 def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -> dict[str, np.ndarray]:
