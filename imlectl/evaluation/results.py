@@ -14,8 +14,16 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from imlectl.artifacts import Manifest, atomic_directory, read_arrays, read_manifest, read_table, write_arrays
-from imlectl.artifacts import write_manifest, write_table
+from imlectl.artifacts import (
+    Manifest,
+    atomic_directory,
+    read_arrays,
+    read_manifest,
+    read_table,
+    write_arrays,
+    write_manifest,
+    write_table,
+)
 from imlectl.artifacts.manifest import check_schema
 from imlectl.evaluation.maze2d import EpisodeResult
 from imlectl.evaluation.stats import latency_summary, mean_and_stderr

@@ -11,7 +11,10 @@ from imlectl.datasets.windows import WindowSet
 
 @dataclass
 class WindowTensors:
-    """A WindowSet as tensors. `batch(idx)` returns (trajectories (B, H, D), conditions (B, 2*obs_dim), weights (B,))."""
+    """A WindowSet as tensors.
+
+    `batch(idx)` returns (trajectories (B, H, D), conditions (B, 2 * obs_dim), weights (B,)).
+    """
 
     rows: torch.Tensor  # (T, D)
     starts: torch.Tensor  # (N,)

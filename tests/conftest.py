@@ -1,0 +1,52 @@
+"""Shared fixtures: a small generated Maze2D dataset and a briefly trained tiny run, built once per session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from imlectl.config import RunConfig, resolve_preset
+
+# A small network so that tests train in seconds; the architecture code path is the preset's.
+TINY = [
+    "model.base_dim=8",
+    "model.cond_dim=16",
+    "model.dim_mults=[1, 2]",
+    "model.groups=4",
+    "task.horizon=32",
+    "imle.select_size=16",
+    "imle.inner_steps=5",
+    "train.batch_size=8",
+    "train.steps=20",
+    "train.log_every=5",
+    "train.checkpoint_every=10",
+    "train.warmup_steps=5",
+]
+
+
+def tiny_config(*extra: str) -> RunConfig:
+    return resolve_preset("maze2d-umaze", [*TINY, *extra])
+
+
+@pytest.fixture(scope="session")
+def umaze_raw(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from imlectl.datasets.maze2d.generate import write_maze2d_dataset
+
+    return write_maze2d_dataset(tmp_path_factory.mktemp("data") / "raw", "umaze", 5000, seed=0)
+
+
+@pytest.fixture(scope="session")
+def umaze_windows(umaze_raw: Path) -> Path:
+    from imlectl.datasets.windows import prepare_d4rl_windows
+
+    return prepare_d4rl_windows(umaze_raw, umaze_raw.parent / "windows", horizon=32, stride=4)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(umaze_windows: Path) -> Path:
+    from imlectl.training.run import train_imle
+
+    out = umaze_windows.parent / "run"
+    train_imle(umaze_windows, out, tiny_config(), seed=0)
+    return out
