@@ -2,9 +2,10 @@
 
 A window is H consecutive steps `[observation, action]` of one segment, normalised per dimension. Its
 condition is (first observation, last observation): the start and the goal, as in Diffuser's GoalDataset
-(janner2022diffuser, `diffuser/datasets/sequence.py`). The artifact stores the normalised segments once
-(`windows.hdf5`) and each window as a start offset (`index.parquet`): a million overlapping windows cost
-24 MB instead of 3 GB, and training gathers them from tensors in memory.
+(janner2022diffuser, `diffuser/datasets/sequence.py`). The artifact stores the normalised segments
+once (`windows.hdf5`) and each window as a start offset with its discounted return-to-go
+(`index.parquet`): a million overlapping windows cost 24 MB instead of 3 GB, and training gathers them
+from tensors in memory.
 
 Segments: Maze2D data is one run of a ball that is never reset (D4RL's generator only changes the
 target), so its `timeouts` mark target changes and do not split it; windows may span a target change, as
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.signal import lfilter
 
 from imlectl.artifacts import (
     Manifest,
@@ -39,6 +41,7 @@ WINDOWS_KIND = "windows"
 WINDOWS_SCHEMA_VERSION = 1
 WINDOWS_FILE = "windows.hdf5"
 INDEX_FILE = "index.parquet"
+RETURN_DISCOUNT = 0.99  # discount of the per-window return-to-go (paper's code, Diffuser's value target)
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,14 @@ def segment_bounds(count: int, breaks: np.ndarray) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
+def discounted_return_to_go(rewards: np.ndarray, bounds: list[tuple[int, int]], discount: float) -> np.ndarray:
+    """sum_k discount^k r[t + k] within each segment, for every step t."""
+    out = np.empty(len(rewards), dtype=np.float64)
+    for a, b in bounds:
+        out[a:b] = lfilter([1.0], [1.0, -discount], rewards[a:b][::-1])[::-1]
+    return out
+
+
 def build_windows(arrays: dict[str, np.ndarray], env: str, horizon: int, stride: int) -> dict[str, Any]:
     """Normalise the rows and enumerate window starts; raises DataError when no segment is long enough."""
     if horizon <= 0 or stride <= 0:
@@ -86,9 +97,12 @@ def build_windows(arrays: dict[str, np.ndarray], env: str, horizon: int, stride:
     starts = [np.arange(a, b - horizon + 1, stride) for a, b in bounds if b - a >= horizon]
     segment_ids = [np.full(len(s), i) for i, s in enumerate(starts)]
     normalizer = LimitsNormalizer.fit(rows)
+    window_starts = np.concatenate(starts).astype(np.int64)
+    returns = discounted_return_to_go(arrays["rewards"].astype(np.float64), bounds, RETURN_DISCOUNT)
     return {
+        "return_to_go": returns[window_starts],
         "rows": normalizer.normalize(rows),
-        "starts": np.concatenate(starts).astype(np.int64),
+        "starts": window_starts,
         "segments": np.concatenate(segment_ids).astype(np.int64),
         "normalizer": normalizer,
         "observation_dim": int(observations.shape[1]),
@@ -113,7 +127,12 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
         )
         write_table(
             tmp / INDEX_FILE,
-            {"window_id": np.arange(len(built["starts"])), "segment": built["segments"], "start": built["starts"]},
+            {
+                "window_id": np.arange(len(built["starts"])),
+                "segment": built["segments"],
+                "start": built["starts"],
+                "return_to_go": built["return_to_go"],
+            },
         )
         config = {
             "env": env,
@@ -124,6 +143,7 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
             "row_layout": "observation, action",
             "condition": "first and last observation of the window",
             "normalizer": "limits",
+            "return_discount": RETURN_DISCOUNT,
             "num_windows": len(built["starts"]),
             "num_segments": built["num_segments"],
         }
