@@ -50,3 +50,15 @@ def tiny_run(umaze_windows: Path) -> Path:
     out = umaze_windows.parent / "run"
     train_imle(umaze_windows, out, tiny_config(), seed=0)
     return out
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The public data kept beside the project (../shared/data); IMLECTL_SHARED_DATA overrides the path."""
+    import os
+
+    default = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    path = Path(os.environ.get("IMLECTL_SHARED_DATA", default))
+    if not path.is_dir():
+        pytest.fail(f"shared data not found at {path}; set IMLECTL_SHARED_DATA")
+    return path
