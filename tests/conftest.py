@@ -5,8 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 
 from imlectl.config import RunConfig, resolve_preset
+
+# The test models are small, and two OpenMP threads on two cores slow to a crawl when anything else runs.
+torch.set_num_threads(1)
 
 # A small network so that tests train in seconds; the architecture code path is the preset's.
 TINY = [
@@ -22,6 +26,7 @@ TINY = [
     "train.log_every=5",
     "train.checkpoint_every=10",
     "train.warmup_steps=5",
+    "train.lr=3e-3",
 ]
 
 

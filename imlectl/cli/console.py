@@ -27,7 +27,10 @@ def print_error(message: str) -> None:
 
 @contextlib.contextmanager
 def progress_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
-    """A rich progress bar; yields `advance(n)` to pass to library calls as their progress callback."""
+    """A rich progress bar; yields `advance(n)` to pass to library calls as their progress callback.
+
+    The bar appears at the first `advance` call, so input errors raised before any work print alone.
+    """
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -35,6 +38,16 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int], None]
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=error_console, transient=False) as progress:
-        task = progress.add_task(description, total=total)
-        yield lambda n=1: progress.advance(task, n)
+    progress = Progress(*columns, console=error_console, transient=False)
+    task = progress.add_task(description, total=total)
+
+    def advance(n: int = 1) -> None:
+        if not progress.live.is_started:
+            progress.start()
+        progress.advance(task, n)
+
+    try:
+        yield advance
+    finally:
+        if progress.live.is_started:
+            progress.stop()

@@ -1,0 +1,32 @@
+"""The tiny end-to-end chain through the real CLI, the real simulator and real training."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from imlectl.artifacts import read_manifest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_smoke_pipeline(tmp_path: Path) -> None:
+    env = os.environ | {"THREADS": "1", "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    result = subprocess.run(
+        ["bash", str(ROOT / "pipelines" / "smoke.sh"), str(tmp_path)], env=env, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    kinds = {name: read_manifest(tmp_path / name).kind for name in ("raw", "windows", "run", "eval", "report")}
+    assert kinds == {
+        "raw": "trajectories",
+        "windows": "windows",
+        "run": "checkpoint",
+        "eval": "evaluation",
+        "report": "report",
+    }
+    assert read_manifest(tmp_path / "run").config["step"] == 200
+    assert "| maze2d-umaze | single-task | imle | 200 | 5 |" in (tmp_path / "report" / "report.md").read_text()
+    assert list((tmp_path / "report").glob("*.png"))
