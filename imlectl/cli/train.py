@@ -15,6 +15,7 @@ def train(
     preset: Annotated[str, typer.Option("--preset", help="Preset name, e.g. maze2d-umaze.")],
     data: Annotated[Path, typer.Option("--data", help="Windows artifact from `imlectl data prepare`.")],
     out: Annotated[Path, typer.Option("--out", help="Run folder (the checkpoint artifact).")],
+    model: Annotated[str, typer.Option("--model", help="Model family: imle.")] = "imle",
     steps: Annotated[int | None, typer.Option("--steps", help="Total gradient steps (default: the preset's).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")] = False,
     weights: Annotated[Path | None, typer.Option("--weights", help="Parquet of per-window weights.")] = None,
@@ -22,16 +23,24 @@ def train(
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Train a cIMLE generator (paper Algorithm 1); kill it at any time and continue with --resume."""
+    """Train a generator (cIMLE: paper Algorithm 1) from a preset; kill it at any time and continue with --resume."""
     from imlectl.config import resolve_preset
-    from imlectl.training.run import train_imle
+    from imlectl.training.run import train_model
 
     set_threads(threads)
     extra = [f"train.steps={steps}"] if steps is not None else []
     config = resolve_preset(preset, [*(overrides or []), *extra])
     with progress_bar(f"training {preset}", config.train.steps) as advance:
-        info = train_imle(
-            data, out, config, seed=seed, resume=resume, weights=weights, progress=advance, on_start=advance
+        info = train_model(
+            data,
+            out,
+            config,
+            seed=seed,
+            family=model,
+            resume=resume,
+            weights=weights,
+            progress=advance,
+            on_start=advance,
         )
     console.print(f"[green]trained[/green] {preset} to step {info.step} -> {out}")
 

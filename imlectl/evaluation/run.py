@@ -13,17 +13,16 @@ from imlectl.errors import ConfigError
 from imlectl.evaluation.maze2d import evaluate_maze2d
 from imlectl.evaluation.results import write_maze2d_evaluation
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.planners.registry import build_planner, check_planner
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
-PLANNERS = ("imle",)
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     """Reject an unknown task or planner, or a non-positive episode count, before any work."""
     if task not in MAZE2D_TASKS:
         raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(MAZE2D_TASKS)}")
-    if planner not in PLANNERS:
-        raise ConfigError(f"unknown --planner {planner!r}; known planners: {', '.join(PLANNERS)}")
+    check_planner(planner)
     if episodes <= 0:
         raise ConfigError(f"--episodes must be > 0, got {episodes}")
 
@@ -41,8 +40,6 @@ def evaluate(
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a planner on a task; writes an evaluation artifact to `out` and returns its summary."""
-    from imlectl.planners.imle import IMLEPlanner
-
     check_task_and_planner(task, planner, episodes)
     info = read_checkpoint_info(checkpoint)
     if info.env != f"{task}-v1" or info.observation_dim != 4 or info.transition_dim != 6:
@@ -50,12 +47,10 @@ def evaluate(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
-    if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
     torch.manual_seed(seed)
-    model = IMLEPlanner.from_checkpoint(checkpoint, num_candidates)
+    built = build_planner(planner, checkpoint, num_candidates)
     maze = task.removeprefix("maze2d-")
-    results = evaluate_maze2d(model, maze, episodes, seed, multi_task, progress)
+    results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
         "task": task,
         "planner": planner,
@@ -64,7 +59,7 @@ def evaluate(
         "episodes": episodes,
         "seed": seed,
         "multi_task": multi_task,
-        "num_candidates": model.num_candidates,
+        "num_candidates": built.num_candidates,
         "threads": torch.get_num_threads(),
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])

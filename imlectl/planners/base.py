@@ -49,6 +49,7 @@ class Planner(Protocol):
     """Anything that answers `plan`."""
 
     name: str
+    num_candidates: int  # K, candidates per planning problem
 
     def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan: ...
 

@@ -8,12 +8,11 @@ candidate (the paper's Maze2D setting) selection is trivial.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from imlectl.models.checkpoint import CheckpointInfo, load_ema_weights, read_checkpoint_info
+from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 
@@ -30,14 +29,6 @@ class IMLEPlanner:
         obs = info.observation_dim
         self._obs_norm = info.normalizer.sliced(0, obs)
         self._normalizer = info.normalizer
-
-    @classmethod
-    def from_checkpoint(cls, run_dir: Path, num_candidates: int | None = None) -> IMLEPlanner:
-        """Load the EMA weights of a run; `num_candidates` defaults to the run's plan.num_candidates."""
-        info = read_checkpoint_info(run_dir)
-        model = IMLEGenerator.from_info(info)
-        model.load_state_dict(load_ema_weights(run_dir))
-        return cls(model, info, num_candidates or info.run.plan.num_candidates)
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

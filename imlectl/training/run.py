@@ -20,24 +20,25 @@ from imlectl.models.checkpoint import (
     read_checkpoint_info,
     save_checkpoint,
 )
-from imlectl.models.imle import IMLEGenerator
+from imlectl.models.registry import build_model
 from imlectl.training.data import WindowTensors
-from imlectl.training.imle_objective import CIMLEObjective
+from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
 
 
-def train_imle(
+def train_model(
     data: Path,
     out: Path,
     config: RunConfig,
     *,
     seed: int,
+    family: str = "imle",
     resume: bool = False,
     weights: Path | None = None,
     progress: Callable[[int], None] | None = None,
     on_start: Callable[[int], None] | None = None,
 ) -> CheckpointInfo:
-    """Train (or continue training) a cIMLE generator on a windows artifact; returns the final checkpoint info.
+    """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
     `on_start(first_step)` is called once the data is loaded, before the first step.
     """
@@ -53,7 +54,7 @@ def train_imle(
     data_record = input_record(data)
     info = CheckpointInfo(
         run=config,
-        family="imle",
+        family=family,
         env=windows.env,
         observation_dim=windows.observation_dim,
         transition_dim=windows.transition_dim,
@@ -66,8 +67,8 @@ def train_imle(
     state = _resume_state(out, info) if resume else _refuse_existing(out)
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    model = IMLEGenerator.from_info(info)
-    objective = CIMLEObjective(model, WindowTensors.from_windows(windows), info.run.imle, config.train.batch_size)
+    model = build_model(info)
+    objective = build_objective(family, model, WindowTensors.from_windows(windows), config)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
 
     def save(snapshot: TrainingState) -> None:
@@ -92,6 +93,8 @@ def _resume_state(out: Path, info: CheckpointInfo) -> TrainingState | None:
     saved = read_checkpoint_info(out)
     if saved.data_sha256 != info.data_sha256:
         raise ConfigError(f"{out}: was trained on other data (sha256 {saved.data_sha256[:12]}...); cannot resume")
+    if saved.family != info.family:
+        raise ConfigError(f"{out}: holds a {saved.family} run, not {info.family}; cannot resume")
     for part in ("task", "model", "imle"):
         if getattr(saved.run, part) != getattr(info.run, part):
             raise ConfigError(f"{out}: saved {part} config differs from the one asked for; cannot resume")

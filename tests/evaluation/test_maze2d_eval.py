@@ -9,7 +9,7 @@ from imlectl.evaluation.results import read_evaluation
 from imlectl.evaluation.run import evaluate
 from imlectl.evaluation.stats import mean_and_stderr
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
-from imlectl.planners.imle import IMLEPlanner
+from imlectl.planners.registry import build_planner
 
 
 class StayPlanner:
@@ -43,7 +43,7 @@ def test_holding_still_away_from_the_goal_scores_zero_return() -> None:
 
 
 def test_episodes_are_seeded(tiny_run: Path) -> None:
-    planner = IMLEPlanner.from_checkpoint(tiny_run)
+    planner = build_planner("imle", tiny_run)
     a = evaluate_maze2d(planner, "umaze", episodes=2, seed=3, multi_task=True)
     b = evaluate_maze2d(planner, "umaze", episodes=2, seed=3, multi_task=True)
     assert [r.total_return for r in a] == [r.total_return for r in b]

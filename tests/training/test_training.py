@@ -9,7 +9,7 @@ from imlectl.artifacts import file_sha256, read_manifest
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.training.loop import learning_rate
-from imlectl.training.run import train_imle
+from imlectl.training.run import train_model
 
 
 def _weights(run: Path) -> dict:
@@ -26,15 +26,15 @@ def test_training_writes_a_checkpoint_and_lowers_the_loss(tiny_run: Path) -> Non
 
 
 def test_same_seed_same_checkpoint(tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> None:
-    train_imle(umaze_windows, tmp_path / "again", tiny_config(), seed=0)
+    train_model(umaze_windows, tmp_path / "again", tiny_config(), seed=0)
     for name in ("model.safetensors", "ema.safetensors", "optimizer.safetensors"):
         assert file_sha256(tmp_path / "again" / name) == file_sha256(tiny_run / name)
 
 
 def test_resume_continues_exactly(tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> None:
     run = tmp_path / "interrupted"
-    train_imle(umaze_windows, run, tiny_config("train.steps=10"), seed=0)  # as if killed after step 10
-    train_imle(umaze_windows, run, tiny_config(), seed=0, resume=True)
+    train_model(umaze_windows, run, tiny_config("train.steps=10"), seed=0)  # as if killed after step 10
+    train_model(umaze_windows, run, tiny_config(), seed=0, resume=True)
     resumed, straight = _weights(run), _weights(tiny_run)
     assert all((resumed[k] == straight[k]).all() for k in straight)
     log = pq.read_table(run / "train_log.parquet").to_pydict()
@@ -43,23 +43,23 @@ def test_resume_continues_exactly(tiny_run: Path, umaze_windows: Path, tmp_path:
 
 def test_resume_refuses_a_changed_architecture_or_seed(tiny_run: Path, umaze_windows: Path) -> None:
     with pytest.raises(ConfigError, match="saved model config differs"):
-        train_imle(umaze_windows, tiny_run, tiny_config("train.steps=30", "model.base_dim=16"), seed=0, resume=True)
+        train_model(umaze_windows, tiny_run, tiny_config("train.steps=30", "model.base_dim=16"), seed=0, resume=True)
     with pytest.raises(ConfigError, match="--seed 0, not 1"):
-        train_imle(umaze_windows, tiny_run, tiny_config("train.steps=30"), seed=1, resume=True)
+        train_model(umaze_windows, tiny_run, tiny_config("train.steps=30"), seed=1, resume=True)
     with pytest.raises(ConfigError, match="already at step 20"):
-        train_imle(umaze_windows, tiny_run, tiny_config(), seed=0, resume=True)
+        train_model(umaze_windows, tiny_run, tiny_config(), seed=0, resume=True)
 
 
 def test_existing_run_is_not_overwritten_without_resume(tiny_run: Path, umaze_windows: Path) -> None:
     before = file_sha256(tiny_run)
     with pytest.raises(ArtifactError, match="already holds a run; pass --resume"):
-        train_imle(umaze_windows, tiny_run, tiny_config(), seed=0)
+        train_model(umaze_windows, tiny_run, tiny_config(), seed=0)
     assert file_sha256(tiny_run) == before
 
 
 def test_horizon_mismatch_with_the_data_is_refused(umaze_windows: Path, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="windows have horizon 32, preset maze2d-umaze needs 64"):
-        train_imle(umaze_windows, tmp_path / "r", tiny_config("task.horizon=64"), seed=0)
+        train_model(umaze_windows, tmp_path / "r", tiny_config("task.horizon=64"), seed=0)
 
 
 def test_learning_rate_warms_up_linearly() -> None:
