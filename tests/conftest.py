@@ -50,10 +50,10 @@ def umaze_windows(umaze_raw: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_run(umaze_windows: Path) -> Path:
-    from imlectl.training.run import train_imle
+    from imlectl.training.run import train_model
 
     out = umaze_windows.parent / "run"
-    train_imle(umaze_windows, out, tiny_config(), seed=0)
+    train_model(umaze_windows, out, tiny_config(), seed=0)
     return out
 
 

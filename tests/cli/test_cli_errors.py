@@ -44,7 +44,9 @@ def test_missing_path(capsys, tmp_path: Path) -> None:
 
 
 def test_wrong_artifact_kind(capsys, umaze_raw: Path, tmp_path: Path) -> None:
-    code, err = _run(capsys, "train", "--preset", "maze2d-umaze", "--data", str(umaze_raw), "--out", str(tmp_path / "r"))
+    code, err = _run(
+        capsys, "train", "--preset", "maze2d-umaze", "--data", str(umaze_raw), "--out", str(tmp_path / "r")
+    )
     _one_error_line(code, err, "expected an artifact of kind windows, found kind 'trajectories'")
 
 
