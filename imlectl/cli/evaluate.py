@@ -19,15 +19,14 @@ def evaluate(
     episodes: Annotated[int, typer.Option("--episodes", help="Number of episodes.")] = 50,
     multi_task: Annotated[bool, typer.Option("--multi-task", help="A random target per episode.")] = False,
     candidates: Annotated[int | None, typer.Option("--candidates", help="Candidates per plan.")] = None,
+    dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
     """Run the task's evaluation protocol: returns, normalised scores (mean and standard error), latency."""
-    from imlectl.evaluation.run import check_task_and_planner
     from imlectl.evaluation.run import evaluate as run_evaluation
 
     set_threads(threads)
-    check_task_and_planner(task, planner, episodes)
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
         summary = run_evaluation(
             task=task,
@@ -38,6 +37,7 @@ def evaluate(
             out=out,
             multi_task=multi_task,
             num_candidates=candidates,
+            dtype=dtype,
             progress=advance,
         )
     console.print(

@@ -37,6 +37,7 @@ def evaluate(
     out: Path,
     multi_task: bool = False,
     num_candidates: int | None = None,
+    dtype: str = "fp32",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a planner on a task; writes an evaluation artifact to `out` and returns its summary."""
@@ -48,7 +49,7 @@ def evaluate(
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, num_candidates)
+    built = build_planner(planner, checkpoint, num_candidates, dtype)
     maze = task.removeprefix("maze2d-")
     results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
@@ -60,6 +61,7 @@ def evaluate(
         "seed": seed,
         "multi_task": multi_task,
         "num_candidates": built.num_candidates,
+        "dtype": dtype,
         "threads": torch.get_num_threads(),
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])

@@ -35,16 +35,16 @@ class IMLEGenerator(nn.Module):
         return self.unet(z, cond)
 
     def sample_latents(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Standard-normal latents (count, latent_dim, H)."""
-        device = next(self.parameters()).device
+        """Standard-normal latents (count, latent_dim, H), drawn in float32 and cast to the weights' dtype."""
+        weight = next(self.parameters())
         shape = (count, self.latent_dim, self.horizon)
-        return torch.randn(shape, generator=generator, device=device)
+        return torch.randn(shape, generator=generator, device=weight.device).to(weight.dtype)
 
     def generate(self, cond: torch.Tensor, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """Candidates (B, K, H, D) for conditions (B, C), K = num_samples, in one forward pass."""
         batch = cond.shape[0]
         z = self.sample_latents(batch * num_samples, generator)
-        out = self(z, cond.repeat_interleave(num_samples, dim=0))
+        out = self(z, cond.to(z.dtype).repeat_interleave(num_samples, dim=0))
         return out.view(batch, num_samples, self.horizon, self.transition_dim)
 
 

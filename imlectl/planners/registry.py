@@ -5,7 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import torch
+from torch import nn
+
 from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import load_model
 from imlectl.planners.base import Planner
 from imlectl.planners.imle import IMLEPlanner
@@ -22,15 +26,35 @@ def check_planner(name: str) -> None:
         raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
 
 
-def build_planner(name: str, checkpoint: Path, num_candidates: int | None = None) -> Planner:
-    """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner."""
+DTYPES: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
+
+
+def build_planner(name: str, checkpoint: Path, num_candidates: int | None = None, dtype: str = "fp32") -> Planner:
+    """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
+
+    `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
+    inputs to the weights' dtype and their outputs back to float32.
+    """
+    model, info = load_model(checkpoint)
+    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint))
+
+
+def wrap_model(
+    name: str,
+    model: nn.Module,
+    info: CheckpointInfo,
+    num_candidates: int | None = None,
+    dtype: str = "fp32",
+    source: str = "model",
+) -> Planner:
+    """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     check_planner(name)
     families, factory = PLANNERS[name]
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
-    model, info = load_model(checkpoint)
+    if dtype not in DTYPES:
+        raise ConfigError(f"unknown dtype {dtype!r}; known: {', '.join(DTYPES)}")
+    model = model.to(DTYPES[dtype])
     if info.family not in families:
-        raise ConfigError(
-            f"{checkpoint}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}"
-        )
+        raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
     return factory(model, info, num_candidates or info.run.plan.num_candidates)

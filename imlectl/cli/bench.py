@@ -1,0 +1,78 @@
+"""`imlectl bench`: planning latency per planner / batch / dtype, or training steps/s of a preset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from imlectl.cli.console import console, progress_bar
+from imlectl.cli.options import Seed, Threads, set_threads
+from imlectl.errors import ConfigError
+
+
+def _split(value: str, cast: type = str) -> list:
+    try:
+        return [cast(item.strip()) for item in value.split(",") if item.strip()]
+    except ValueError:
+        raise ConfigError(f"could not parse {value!r} as a comma-separated list of {cast.__name__}") from None
+
+
+def bench(
+    out: Annotated[Path, typer.Option("--out", help="Benchmark artifact folder to write.")],
+    task: Annotated[str, typer.Option("--task", help="Task whose planning problem is timed: maze2d.")] = "maze2d",
+    planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
+    batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
+    dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
+    reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
+    checkpoint: Annotated[
+        Path | None, typer.Option("--checkpoint", help="Trained run (default: random weights).")
+    ] = None,
+    repeats: Annotated[int, typer.Option("--repeats", help="Timed plans per case.")] = 100,
+    warmup: Annotated[int, typer.Option("--warmup", help="Untimed plans (or steps) per case first.")] = 10,
+    train: Annotated[bool, typer.Option("--train", help="Time training steps of --preset instead.")] = False,
+    preset: Annotated[str, typer.Option("--preset", help="Preset for --train.")] = "maze2d-umaze",
+    model: Annotated[str, typer.Option("--model", help="Model family for --train.")] = "imle",
+    steps: Annotated[int, typer.Option("--steps", help="Timed training steps for --train.")] = 50,
+    seed: Seed = 0,
+    threads: Threads = 0,
+) -> None:
+    """Time planners in-process (warm-up, interleaved repetitions, median and p95), or training steps/s."""
+    from imlectl.evaluation import bench as lib
+    from imlectl.evaluation.bench_results import write_bench
+
+    set_threads(threads)
+    dtypes = _split(dtype)
+    if train:
+        with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes)) as advance:
+            summary = lib.bench_training(preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, progress=advance)
+        write_bench(out, {"mode": "train", "preset": preset, "family": model, "warmup": warmup}, summary)
+    else:
+        names, sizes = _split(planners), _split(batch, int)
+        cases = [lib.BenchCase(p, b, d) for p in names for b in sizes for d in dtypes]
+        with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats) as advance:
+            rows = lib.bench_planning(
+                task, cases, checkpoint=checkpoint, repeats=repeats, warmup=warmup, seed=seed, progress=advance
+            )
+        summary = lib.summarize_planning(rows, reference or names[0])
+        lib.add_precision_errors(summary, task, checkpoint, seed)
+        weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
+        config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
+        write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
+    _print(summary, out)
+
+
+def _print(summary: list[dict], out: Path) -> None:
+    table = Table(title=f"imlectl bench -> {out}")
+    keys = [k for k in summary[0] if k not in ("generate_ms", "refine_ms", "select_ms", "preset", "family")]
+    for key in keys:
+        table.add_column(key.replace("_", " "), justify="right")
+    for row in summary:
+        table.add_row(*(f"{row[k]:.4g}" if isinstance(row[k], float) else str(row[k]) for k in keys))
+    console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("bench")(bench)

@@ -1,0 +1,232 @@
+"""`imlectl bench`: planning latency and training speed, measured in-process.
+
+Method (docs/benchmarks.md): every case is warmed up, then the cases are timed in interleaved rounds
+(case 1, case 2, ..., case 1, case 2, ...) so that drift of the machine hits all of them alike; per-plan
+wall time is split into generation / refinement / selection by the planners themselves. Comparisons are
+ratios to a reference planner from the same run. Without a checkpoint the networks have random weights
+(latency does not depend on training) and the result says so.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from imlectl.config import resolve_preset
+from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.envs.maze2d import Maze2DEnv
+from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.registry import build_model, load_model
+from imlectl.planners.base import PlanContext, Planner
+from imlectl.planners.registry import PLANNERS, check_planner, wrap_model
+
+# (task, planner) -> preset whose architecture a random-weight benchmark uses.
+RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
+    ("maze2d", "imle"): "maze2d-umaze",
+}
+_MAZE2D_DIMS = (4, 2)  # observation, action
+
+
+@dataclass(frozen=True)
+class BenchCase:
+    planner: str
+    batch: int  # candidates per plan (K)
+    dtype: str  # "fp32" | "bf16"
+
+
+def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.Module, CheckpointInfo]:
+    preset = RANDOM_WEIGHT_PRESETS.get((task, planner))
+    if preset is None:
+        known = ", ".join(p for t, p in RANDOM_WEIGHT_PRESETS if t == task)
+        raise ConfigError(f"no benchmark network for planner {planner!r} on task {task!r}; known: {known}")
+    config = resolve_preset(preset)
+    obs, act = _MAZE2D_DIMS
+    info = CheckpointInfo(
+        run=config,
+        family=PLANNERS[planner][0][0],
+        env="random-weights",
+        observation_dim=obs,
+        transition_dim=obs + act,
+        condition_dim=2 * obs,
+        normalizer=LimitsNormalizer(-np.ones(obs + act, np.float32), np.ones(obs + act, np.float32)),
+        step=0,
+        seed=seed,
+        data_sha256="",
+    )
+    torch.manual_seed(seed)
+    return build_model(info).eval(), info
+
+
+def maze2d_contexts(count: int, seed: int) -> list[PlanContext]:
+    """Planning problems from real Maze2D resets (umaze), start and goal."""
+    env = Maze2DEnv("umaze")
+    rng = np.random.default_rng(seed)
+    goal = np.concatenate([env.target, np.zeros(2)]).astype(np.float32)[None]
+    return [PlanContext(env.reset(rng)[None].astype(np.float32), goal) for _ in range(count)]
+
+
+def bench_planning(
+    task: str,
+    cases: list[BenchCase],
+    *,
+    checkpoint: Path | None,
+    repeats: int,
+    warmup: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, list]:
+    """Time every case `repeats` times, interleaved; returns the per-plan table as columns."""
+    if task != "maze2d":
+        raise ConfigError(f"unknown bench --task {task!r}; known: maze2d")
+    if repeats <= 0 or warmup < 0:
+        raise ConfigError(f"--repeats must be > 0 and --warmup >= 0, got {repeats} and {warmup}")
+    for case in cases:
+        check_planner(case.planner)
+    planners: dict[BenchCase, Planner] = {}
+    for case in cases:
+        model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
+        planners[case] = wrap_model(case.planner, model, info, case.batch, case.dtype)
+    contexts = maze2d_contexts(repeats, seed)
+    rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "repeat", "generate_ms", "refine_ms")}
+    rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
+    with torch.inference_mode():
+        for planner in planners.values():
+            for index in range(warmup):
+                planner.plan(contexts[index % len(contexts)])
+        for repeat, ctx in enumerate(contexts):
+            for case, planner in planners.items():
+                start = time.perf_counter()
+                plan = planner.plan(ctx, generator=torch.Generator().manual_seed(seed + repeat))
+                wall = (time.perf_counter() - start) * 1e3
+                for key, value in (("planner", case.planner), ("batch", case.batch), ("dtype", case.dtype)):
+                    rows[key].append(value)
+                rows["repeat"].append(repeat)
+                rows["generate_ms"].append(plan.timings.generate_ms)
+                rows["refine_ms"].append(plan.timings.refine_ms)
+                rows["select_ms"].append(plan.timings.select_ms)
+                rows["total_ms"].append(plan.timings.total_ms)
+                rows["wall_ms"].append(wall)
+            if progress:
+                progress(1)
+    return rows
+
+
+def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, Any]]:
+    """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype."""
+    keys = sorted({(p, b, d) for p, b, d in zip(rows["planner"], rows["batch"], rows["dtype"], strict=True)})
+    planner = np.array(rows["planner"])
+    batch, dtype = np.array(rows["batch"]), np.array(rows["dtype"])
+    summary = []
+    for name, size, kind in keys:
+        mask = (planner == name) & (batch == size) & (dtype == kind)
+        wall = np.array(rows["wall_ms"])[mask]
+        summary.append(
+            {
+                "planner": name,
+                "batch": int(size),
+                "dtype": kind,
+                "median_ms": float(np.median(wall)),
+                "p95_ms": float(np.percentile(wall, 95)),
+                "generate_ms": float(np.median(np.array(rows["generate_ms"])[mask])),
+                "refine_ms": float(np.median(np.array(rows["refine_ms"])[mask])),
+                "select_ms": float(np.median(np.array(rows["select_ms"])[mask])),
+                "plans_per_s": float(1e3 / np.median(wall)),
+            }
+        )
+    by_key = {(s["planner"], s["batch"], s["dtype"]): s["median_ms"] for s in summary}
+    for s in summary:
+        ref = by_key.get((reference, s["batch"], s["dtype"]))
+        s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
+    return summary
+
+
+def add_precision_errors(summary: list[dict[str, Any]], task: str, checkpoint: Path | None, seed: int) -> None:
+    """Add `rel_error_vs_fp32` to each summary row (0 for fp32 rows)."""
+    for row in summary:
+        low = row["dtype"] == "bf16"
+        row["rel_error_vs_fp32"] = (
+            bf16_relative_error(task, row["planner"], row["batch"], checkpoint, seed) if low else 0.0
+        )
+
+
+def bf16_relative_error(task: str, planner: str, batch: int, checkpoint: Path | None, seed: int) -> float:
+    """||x_bf16 - x_fp32|| / ||x_fp32|| of the candidates for the same latents and problems."""
+    model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, planner, seed)
+    fp32 = wrap_model(planner, model, info, batch, "fp32")
+    ctx = maze2d_contexts(1, seed)[0]
+    reference = fp32.plan(ctx, generator=torch.Generator().manual_seed(seed)).candidates
+    copy, _ = load_model(checkpoint) if checkpoint else _random_weight_model(task, planner, seed)
+    bf16 = wrap_model(planner, copy, info, batch, "bf16")
+    low = bf16.plan(ctx, generator=torch.Generator().manual_seed(seed)).candidates
+    return float(np.linalg.norm(low - reference) / np.linalg.norm(reference))
+
+
+def bench_training(
+    preset: str,
+    family: str,
+    precisions: list[str],
+    *,
+    steps: int,
+    warmup: int,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Training steps/s of a preset on freshly generated Maze2D data, per precision (timed through the real loop)."""
+    from imlectl.datasets.maze2d.generate import generate_maze2d
+    from imlectl.datasets.windows import WindowSet, build_windows
+    from imlectl.training.data import WindowTensors
+    from imlectl.training.families import build_objective
+    from imlectl.training.loop import LoopCallbacks, run_loop
+
+    if steps <= 0 or warmup < 0:
+        raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
+    base = resolve_preset(preset)
+    maze = base.task.name.removeprefix("maze2d-")
+    built = build_windows(generate_maze2d(maze, 20_000, seed), f"maze2d-{maze}-v1", base.task.horizon, stride=1)
+    windows = WindowSet(
+        built["rows"], built["starts"], base.task.horizon, built["observation_dim"], built["normalizer"], "bench"
+    )
+    data = WindowTensors.from_windows(windows)
+    results = []
+    for precision in precisions:
+        total = warmup + steps
+        config = resolve_preset(
+            preset, [f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"]
+        )
+        info = CheckpointInfo(
+            config, family, "bench", windows.observation_dim, windows.transition_dim, windows.condition_dim,
+            windows.normalizer, 0, seed, "",
+        )  # fmt: skip
+        torch.manual_seed(seed)
+        model = build_model(info)
+        objective = build_objective(family, model, data, config)
+        stamps: list[float] = []
+
+        def tick(_: int, stamps: list[float] = stamps) -> None:
+            stamps.append(time.perf_counter())
+            if progress:
+                progress(1)
+
+        start = time.perf_counter()
+        run_loop(
+            model, objective, config.train, torch.Generator().manual_seed(seed), LoopCallbacks(lambda s: None, tick)
+        )
+        durations = np.diff([start, *stamps])[warmup:]
+        results.append(
+            {
+                "preset": preset,
+                "family": family,
+                "precision": precision,
+                "steps": len(durations),
+                "median_step_ms": float(np.median(durations) * 1e3),
+                "steps_per_s": float(len(durations) / durations.sum()),
+            }
+        )
+    return results

@@ -1,0 +1,45 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imlectl.artifacts import read_manifest, read_table
+from imlectl.cli import main
+from imlectl.errors import ConfigError
+from imlectl.evaluation.bench import BenchCase, bench_planning, bench_training, summarize_planning
+
+
+def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny_run: Path) -> None:
+    cases = [BenchCase("imle", 1, "fp32"), BenchCase("imle", 4, "fp32")]
+    rows = bench_planning("maze2d", cases, checkpoint=tiny_run, repeats=3, warmup=1, seed=0)
+    assert rows["batch"] == [1, 4, 1, 4, 1, 4]  # round-robin, so drift hits every case alike
+    assert rows["repeat"] == [0, 0, 1, 1, 2, 2]
+    assert all(t >= g for t, g in zip(rows["wall_ms"], rows["generate_ms"], strict=True))
+    summary = summarize_planning(rows, "imle")
+    assert [s["ratio_to_imle"] for s in summary] == [1.0, 1.0]
+    assert summary[0]["median_ms"] == pytest.approx(np.median(rows["wall_ms"][0::2]))
+
+
+def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
+    args = ["bench", "--checkpoint", str(tiny_run), "--batch", "2", "--dtype", "fp32,bf16", "--repeats", "3"]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*args, "--warmup", "1", "--threads", "1", "--out", str(tmp_path / "b")])
+    assert exit_info.value.code in (0, None)
+    manifest = read_manifest(tmp_path / "b", "benchmark")
+    assert manifest.config["machine"]["threads"] == 1 and manifest.config["weights"].startswith("checkpoint")
+    summary = read_table(tmp_path / "b" / "summary.parquet").to_pydict()
+    assert summary["dtype"] == ["bf16", "fp32"]
+    assert 0 < summary["rel_error_vs_fp32"][0] < 5e-2 and summary["rel_error_vs_fp32"][1] == 0.0
+    assert (tmp_path / "b" / "latency.png").stat().st_size > 0
+
+
+def test_training_bench_times_the_real_loop() -> None:
+    [result] = bench_training("maze2d-umaze", "imle", ["fp32"], steps=2, warmup=1, seed=0)
+    assert result["steps"] == 2 and result["steps_per_s"] > 0
+
+
+def test_bench_rejects_unknown_planner_and_task() -> None:
+    with pytest.raises(ConfigError, match="known planners"):
+        bench_planning("maze2d", [BenchCase("nope", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
+    with pytest.raises(ConfigError, match="unknown bench --task"):
+        bench_planning("loco", [BenchCase("imle", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
