@@ -51,7 +51,7 @@ def run_loop(
     resume: TrainingState | None = None,
 ) -> TrainingState:
     """Train from step 0 (or `resume.step`) to `config.steps`; returns the final state (already saved)."""
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)  # one kernel per step
     ema = copy.deepcopy(model).requires_grad_(False)
     step, log = 0, []
     if resume is not None:
