@@ -34,12 +34,14 @@ def _root(
 
 
 def _register() -> None:
-    from imlectl.cli import data, evaluate, report, train
+    from imlectl.cli import bench, data, evaluate, report, train, weights
 
     app.add_typer(data.app, name="data")
     train.register(app)
     evaluate.register(app)
     report.register(app)
+    weights.register(app)
+    bench.register(app)
 
 
 _register()
