@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from importlib import resources
+from itertools import pairwise
 from typing import Any, get_type_hints
 
 from imlectl.errors import ConfigError
@@ -92,6 +94,70 @@ class PlanConfig:
         _positive(self, "num_candidates")
 
 
+# The paper's CFM Euler schedule (appendix planning table): 10 tau values, 9 Euler steps, dense near the data.
+PAPER_TAU_SCHEDULE: tuple[float, ...] = (0.0, 0.5, 0.8, 0.85, 0.9, 0.92, 0.94, 0.96, 0.98, 1.0)
+
+
+def is_tau_schedule(values: Sequence[float]) -> bool:
+    """Whether `values` rise strictly from 0.0 to 1.0, two values or more (a flow-matching Euler schedule)."""
+    values = list(values)
+    return len(values) >= 2 and values[0] == 0.0 and values[-1] == 1.0 and all(b > a for a, b in pairwise(values))
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    """The diffusion family (Diffuser, janner2022diffuser); defaults are Diffuser's maze2d-umaze config."""
+
+    num_train_steps: int = 64  # diffusion steps T (Diffuser maze2d: umaze 64, medium and large 256)
+    schedule: str = "cosine"  # beta schedule: "cosine" (Diffuser) or "linear" (DDPM)
+    predict_epsilon: bool = False  # the network predicts the noise (True) or the clean trajectory (Diffuser Maze2D)
+    clip_denoised: bool = True  # clamp the predicted clean trajectory to the normalised range [-1, 1]
+    loss: str = "l2"  # "l1" or "l2" on the prediction
+    sampler: str = "ddpm"  # "ddpm" (ancestral, Diffuser) or "ddim"
+    sample_steps: int = 0  # denoising steps at planning time; 0 means all num_train_steps
+    eta: float = 0.0  # DDIM noise scale (0: deterministic)
+    inpaint: bool = True  # hold the first and last observation at the start and goal (Diffuser Maze2D)
+    film_condition: bool = False  # also feed (start, goal) to the FiLM encoder (Diffuser: inpainting only)
+
+    def __post_init__(self) -> None:
+        _positive(self, "num_train_steps")
+        _one_of(self, "schedule", ("cosine", "linear"))
+        _one_of(self, "loss", ("l1", "l2"))
+        _one_of(self, "sampler", ("ddpm", "ddim"))
+        if not 0 <= self.sample_steps <= self.num_train_steps:
+            raise ConfigError(
+                f"diffusion.sample_steps must be in [0, diffusion.num_train_steps = {self.num_train_steps}], "
+                f"got {self.sample_steps}"
+            )
+        if self.eta < 0:
+            raise ConfigError(f"diffusion.eta must be >= 0, got {self.eta}")
+
+
+@dataclass(frozen=True)
+class FlowConfig:
+    """The conditional flow matching family (Lipman et al. 2023; the paper's CFM baseline)."""
+
+    schedule: tuple[float, ...] = PAPER_TAU_SCHEDULE  # Euler tau values from 0 (noise) to 1 (data), paper appendix
+    sigma_min: float = 0.0  # std of the conditional path at the data end (0: straight paths)
+    loss: str = "l2"  # "l1" (paper's navigation CFM) or "l2" on the velocity
+    inpaint: bool = True  # hold the first and last observation at the start and goal, as the diffusion family
+    film_condition: bool = False  # also feed (start, goal) to the FiLM encoder
+
+    @property
+    def sample_steps(self) -> int:
+        """Euler steps: one fewer than the schedule's values."""
+        return len(self.schedule) - 1
+
+    def __post_init__(self) -> None:
+        if not is_tau_schedule(self.schedule):
+            raise ConfigError(
+                f"flow.schedule must rise strictly from 0.0 to 1.0 (two values or more), got {list(self.schedule)}"
+            )
+        if not 0 <= self.sigma_min < 1:
+            raise ConfigError(f"flow.sigma_min must be in [0, 1), got {self.sigma_min}")
+        _one_of(self, "loss", ("l1", "l2"))
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything a training run needs; the architecture part is fixed once training starts."""
@@ -101,6 +167,9 @@ class RunConfig:
     imle: IMLEConfig
     train: TrainConfig
     plan: PlanConfig
+    # Optional family sections: presets and checkpoints without them get the defaults.
+    diffusion: DiffusionConfig = dataclasses.field(default_factory=DiffusionConfig)
+    flow: FlowConfig = dataclasses.field(default_factory=FlowConfig)
 
     def __post_init__(self) -> None:
         levels = len(self.model.dim_mults) - 1
@@ -130,6 +199,8 @@ _SECTIONS: dict[str, type] = {
     "imle": IMLEConfig,
     "train": TrainConfig,
     "plan": PlanConfig,
+    "diffusion": DiffusionConfig,
+    "flow": FlowConfig,
 }
 
 
@@ -203,11 +274,26 @@ def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
         if not isinstance(value, list | tuple) or not all(isinstance(v, int) for v in value):
             raise ConfigError(f"{source}: {key} must be a list of integers, got {value!r}")
         return tuple(value)
+    if hint == tuple[float, ...]:
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value
+        ):
+            raise ConfigError(f"{source}: {key} must be a list of numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    if hint is bool and not isinstance(value, bool):
+        raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if hint in (int, float, str) and not isinstance(value, hint) or isinstance(value, bool) and hint is not bool:
         raise ConfigError(f"{source}: {key} must be {hint.__name__}, got {value!r}")
     return value
+
+
+def _one_of(obj: object, name: str, choices: tuple[str, ...]) -> None:
+    value = getattr(obj, name)
+    section = {v: k for k, v in _SECTIONS.items()}.get(type(obj), type(obj).__name__)
+    if value not in choices:
+        raise ConfigError(f"{section}.{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
 
 
 def _positive(obj: object, name: str) -> None:

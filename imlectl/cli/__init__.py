@@ -34,9 +34,10 @@ def _root(
 
 
 def _register() -> None:
-    from imlectl.cli import bench, data, evaluate, report, train, weights
+    from imlectl.cli import bench, data, evaluate, export, report, train, weights
 
     app.add_typer(data.app, name="data")
+    app.add_typer(export.app, name="export")
     train.register(app)
     evaluate.register(app)
     report.register(app)

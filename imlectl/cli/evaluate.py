@@ -12,7 +12,7 @@ from imlectl.cli.options import Seed, Threads, set_threads
 
 
 def evaluate(
-    planner: Annotated[str, typer.Option("--planner", help="Planner: imle.")],
+    planner: Annotated[str, typer.Option("--planner", help="Planner: imle, imle-onnx, diffuser or cfm.")],
     task: Annotated[str, typer.Option("--task", help="Task: maze2d-umaze, maze2d-medium or maze2d-large.")],
     checkpoint: Annotated[Path, typer.Option("--checkpoint", help="Run folder from `imlectl train`.")],
     out: Annotated[Path, typer.Option("--out", help="Evaluation artifact folder to write.")],

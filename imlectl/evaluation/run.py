@@ -42,7 +42,12 @@ def evaluate(
 ) -> dict[str, Any]:
     """Evaluate a planner on a task; writes an evaluation artifact to `out` and returns its summary."""
     check_task_and_planner(task, planner, episodes)
-    info = read_checkpoint_info(checkpoint)
+    if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
+        from imlectl.planners.onnx_runtime import read_onnx_info
+
+        info = read_onnx_info(checkpoint)
+    else:
+        info = read_checkpoint_info(checkpoint)
     if info.env != f"{task}-v1" or info.observation_dim != 4 or info.transition_dim != 6:
         raise ConfigError(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
@@ -62,6 +67,6 @@ def evaluate(
         "multi_task": multi_task,
         "num_candidates": built.num_candidates,
         "dtype": dtype,
-        "threads": torch.get_num_threads(),
+        "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])

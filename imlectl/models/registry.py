@@ -9,10 +9,14 @@ from torch import nn
 
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo, load_ema_weights, read_checkpoint_info
+from imlectl.models.diffusion import TemporalDenoiser
+from imlectl.models.flow import TemporalVelocityField
 from imlectl.models.imle import IMLEGenerator
 
 MODEL_BUILDERS: dict[str, Callable[[CheckpointInfo], nn.Module]] = {
     "imle": IMLEGenerator.from_info,
+    "diffusion": TemporalDenoiser.from_info,
+    "cfm": TemporalVelocityField.from_info,
 }
 
 

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from imlectl.config import PAPER_TAU_SCHEDULE, DiffusionConfig, FlowConfig, is_tau_schedule
+
 BETA_SCHEDULES = ("cosine", "linear")
 PREDICTION_TYPES = ("sample", "epsilon")
-PAPER_TAU_SCHEDULE: tuple[float, ...] = (0.0, 0.5, 0.8, 0.85, 0.9, 0.92, 0.94, 0.96, 0.98, 1.0)
 
 
 @dataclass(frozen=True)
@@ -218,8 +219,8 @@ class FlowEulerSampler:
     """
 
     def __init__(self, schedule: Sequence[float] | None = PAPER_TAU_SCHEDULE, sigma_min: float = 0.0):
-        if schedule is not None:
-            check_tau_schedule(schedule)
+        if schedule is not None and not is_tau_schedule(schedule):
+            raise ValueError(f"a tau schedule must rise strictly from 0.0 to 1.0 (two values or more), got {schedule}")
         if not 0 <= sigma_min < 1:
             raise ValueError(f"sigma_min must be in [0, 1), got {sigma_min}")
         self.schedule = None if schedule is None else tuple(float(v) for v in schedule)
@@ -245,7 +246,7 @@ class FlowEulerSampler:
 
     def add_noise(self, data: torch.Tensor, noise: torch.Tensor, tau: torch.Tensor | float) -> torch.Tensor:
         """The point x_tau of the conditional path from `noise` to `data`: (B, ...), tau (B,) or float."""
-        tau = _per_item(torch.as_tensor(tau), data)
+        tau = _per_item(tau if isinstance(tau, torch.Tensor) else torch.tensor(tau, dtype=torch.float64), data)
         return (1.0 - (1.0 - self.sigma_min) * tau) * noise + tau * data
 
     def target_velocity(self, data: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
@@ -268,13 +269,27 @@ class FlowEulerSampler:
         if not 0 <= i < len(self.timesteps):
             raise ValueError(f"step index must be in [0, {len(self.timesteps)}), got {i}")
         tau, tau_next = float(self.taus[i]), float(self.taus[i + 1])
-        # x_tau = (1 - (1 - s) tau) noise + tau data and v = data - (1 - s) noise give data = (1 - (1-s) tau) v + (1-s) x_tau
+        # x_tau = (1 - (1 - s) tau) noise + tau data and v = data - (1 - s) noise
+        # give data = (1 - (1 - s) tau) v + (1 - s) x_tau.
         pred_x0 = (1.0 - (1.0 - self.sigma_min) * tau) * velocity + (1.0 - self.sigma_min) * x
         return StepOutput(x + (tau_next - tau) * velocity, pred_x0)
 
 
-def check_tau_schedule(schedule: Sequence[float]) -> None:
-    """Raise ValueError unless `schedule` rises strictly from 0 to 1 with at least two values."""
-    values = list(schedule)
-    if len(values) < 2 or values[0] != 0.0 or values[-1] != 1.0 or any(b <= a for a, b in zip(values, values[1:])):
-        raise ValueError(f"a tau schedule must rise strictly from 0.0 to 1.0 (at least two values), got {values}")
+def build_diffusion_sampler(config: DiffusionConfig) -> DDPMSampler | DDIMSampler:
+    """The planning sampler a diffusion config names, with its timesteps set (`config.sample_steps`, 0: all)."""
+    prediction = "epsilon" if config.predict_epsilon else "sample"
+    if config.sampler == "ddim":
+        sampler: DDPMSampler | DDIMSampler = DDIMSampler(
+            config.num_train_steps, config.schedule, prediction, config.clip_denoised, config.eta
+        )
+    else:
+        sampler = DDPMSampler(config.num_train_steps, config.schedule, prediction, config.clip_denoised)
+    sampler.set_timesteps(config.sample_steps or None)
+    return sampler
+
+
+def build_flow_sampler(config: FlowConfig) -> FlowEulerSampler:
+    """The Euler sampler over a flow config's tau schedule, with its timesteps set."""
+    sampler = FlowEulerSampler(config.schedule, config.sigma_min)
+    sampler.set_timesteps()
+    return sampler

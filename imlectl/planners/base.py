@@ -7,10 +7,12 @@ Shapes: B = batch of planning problems, K = candidates per problem, H = horizon,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:  # torch only for the hint: the ONNX Runtime planner imports this module without torch
+    import torch
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,9 @@
-"""Planners by name, for `imlectl eval --planner` and `imlectl bench --planners`."""
+"""Planners by name, for `imlectl eval --planner` and `imlectl bench --planners`.
+
+`imle-onnx` is the IMLE planner on ONNX Runtime (imlectl/planners/onnx_runtime.py, docs/deploy.md): from an
+exported `.onnx` file it runs without torch; from a run folder or a torch network the generator is exported
+in memory first (needs the deploy extra either way).
+"""
 
 from __future__ import annotations
 
@@ -12,12 +17,25 @@ from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import load_model
 from imlectl.planners.base import Planner
+from imlectl.planners.cfm import CFMPlanner
+from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
+
+
+def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
+    from imlectl.export.onnx import onnx_planner_from_model
+
+    return onnx_planner_from_model(model, info, num_candidates)
+
 
 # name -> (model families it plans with, factory(model, info, num_candidates))
 PLANNERS: dict[str, tuple[tuple[str, ...], Callable[..., Planner]]] = {
     "imle": (("imle",), IMLEPlanner),
+    "imle-onnx": (("imle",), _onnx_planner_from_model),
+    "diffuser": (("diffusion",), DiffuserPlanner),
+    "cfm": (("cfm",), CFMPlanner),
 }
+ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
 
 
 def check_planner(name: str) -> None:
@@ -33,8 +51,17 @@ def build_planner(name: str, checkpoint: Path, num_candidates: int | None = None
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
     `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
-    inputs to the weights' dtype and their outputs back to float32.
+    inputs to the weights' dtype and their outputs back to float32. A `.onnx` checkpoint (from
+    `imlectl export onnx`) goes to an ONNX planner as it is, without torch.
     """
+    if Path(checkpoint).suffix == ".onnx":
+        check_planner(name)
+        if name not in ONNX_PLANNERS:
+            raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {' or '.join(ONNX_PLANNERS)}")
+        _check_options(name, num_candidates, dtype)
+        from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
+
+        return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates)
     model, info = load_model(checkpoint)
     return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint))
 
@@ -50,11 +77,17 @@ def wrap_model(
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     check_planner(name)
     families, factory = PLANNERS[name]
-    if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
-    if dtype not in DTYPES:
-        raise ConfigError(f"unknown dtype {dtype!r}; known: {', '.join(DTYPES)}")
+    _check_options(name, num_candidates, dtype)
     model = model.to(DTYPES[dtype])
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
     return factory(model, info, num_candidates or info.run.plan.num_candidates)
+
+
+def _check_options(name: str, num_candidates: int | None, dtype: str) -> None:
+    if num_candidates is not None and num_candidates <= 0:
+        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+    if dtype not in DTYPES:
+        raise ConfigError(f"unknown dtype {dtype!r}; known: {', '.join(DTYPES)}")
+    if name in ONNX_PLANNERS and dtype != "fp32":
+        raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {dtype} is not supported")

@@ -9,11 +9,15 @@ from torch import nn
 from imlectl.config import RunConfig
 from imlectl.errors import ConfigError
 from imlectl.training.data import WindowTensors
+from imlectl.training.diffusion_objective import DiffusionObjective
+from imlectl.training.flow_objective import FlowMatchingObjective
 from imlectl.training.imle_objective import CIMLEObjective
 from imlectl.training.loop import Objective
 
 OBJECTIVES: dict[str, Callable[[nn.Module, WindowTensors, RunConfig], Objective]] = {
     "imle": lambda model, data, config: CIMLEObjective(model, data, config.imle, config.train.batch_size),
+    "diffusion": lambda model, data, config: DiffusionObjective(model, data, config.diffusion, config.train.batch_size),
+    "cfm": lambda model, data, config: FlowMatchingObjective(model, data, config.flow, config.train.batch_size),
 }
 
 

@@ -1,0 +1,28 @@
+"""`imlectl export ...`: trained models in deployable formats."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from imlectl.cli.console import console
+
+app = typer.Typer(help="Export trained models.", no_args_is_help=True)
+
+
+@app.command("onnx")
+def onnx(
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="Run folder from `imlectl train` (imle).")],
+    out: Annotated[Path, typer.Option("--out", help="ONNX file to write (.onnx).")],
+    candidates: Annotated[
+        int | None, typer.Option("--candidates", help="Default candidates per plan stored in the file.")
+    ] = None,
+    opset: Annotated[int | None, typer.Option("--opset", help="ONNX opset (default 17).")] = None,
+) -> None:
+    """Export the EMA generator to ONNX for the torch-free ONNX Runtime planner (needs the deploy extra)."""
+    from imlectl.export import export_onnx
+
+    path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset)
+    console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")

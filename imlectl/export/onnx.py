@@ -1,0 +1,169 @@
+"""Export a trained IMLE generator to ONNX, for the torch-free ONNX Runtime planner.
+
+The graph is `IMLEGenerator.forward(z (N, latent_dim, H), cond (N, C)) -> (N, H, D)` normalised, with a
+dynamic batch axis N (= B K candidates), float32, EMA weights (the ones planning uses). The model's
+`metadata_props["imlectl"]` holds the JSON of `ExportedModelInfo` (imlectl/planners/onnx_runtime.py):
+dimensions, normaliser, env, checkpoint step, default K and the exporter's version.
+
+Exporter: torch.onnx's TorchScript exporter (`dynamo=False`), which handles this graph with onnx alone;
+torch 2.13's default, torch.export-based one would add onnxscript to the deploy extra. The TorchScript
+exporter is deprecated upstream, so a later torch may need `dynamo=True` and onnxscript. Its tracer warns
+about tensor-to-bool conversions inside `F.group_norm`'s batch check; these bake nothing batch-dependent
+into the graph (the parity tests run batches other than the traced one), so they are silenced here.
+
+Deviation: Mish is exported in closed form, `x n / (n + 2)` with `n = e^x (e^x + 2)` (= x tanh(softplus(x));
+x itself above 20, where float32 tanh(softplus(x)) is 1), instead of the exporter's Softplus -> Tanh -> Mul:
+ONNX Runtime's Softplus kernel took 38% of a batch-64 Maze2D plan, and the closed form makes the whole
+plan about a quarter faster (docs/deploy.md). It differs from `F.mish` by at most 2e-6 on [-100, 100].
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import warnings
+from pathlib import Path
+from typing import Any, Final
+
+import torch
+from torch import nn
+
+from imlectl import __version__
+from imlectl.artifacts import atomic_file, input_record
+from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
+from imlectl.models.imle import IMLEGenerator
+from imlectl.models.registry import load_model
+from imlectl.planners.onnx_runtime import (
+    INPUT_CONDITION,
+    INPUT_LATENTS,
+    METADATA_KEY,
+    OUTPUT_TRAJECTORY,
+    ExportedModelInfo,
+    OnnxIMLEPlanner,
+)
+
+DEFAULT_OPSET: Final = 17  # ONNX Runtime >= 1.13 runs it; 18+ adds nothing this graph uses
+MIN_OPSET: Final = 13
+MAX_OPSET: Final = 20  # the TorchScript exporter's newest in torch 2.13
+_TRACE_BATCH: Final = 2  # example batch for tracing; any size works at run time
+_MISH_LINEAR_FROM: Final = 20.0  # above this, float32 Mish(x) == x
+
+
+def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, opset: int | None = None) -> Path:
+    """Write the EMA generator of imle run `run_dir` to `out` (.onnx), atomically; returns `out`.
+
+    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`).
+    """
+    out = Path(out)
+    if out.suffix != ".onnx":
+        raise ConfigError(f"--out must be a .onnx file, got {out}")
+    info = read_checkpoint_info(run_dir)
+    if info.family != "imle":
+        raise ConfigError(f"{run_dir}: a {info.family} checkpoint; ONNX export supports imle generators only")
+    model, info = load_model(run_dir)
+    content = onnx_model_bytes(model, info, num_candidates, opset, source=input_record(run_dir))
+    with atomic_file(out) as tmp:
+        tmp.write_bytes(content)
+    return out
+
+
+def onnx_model_bytes(
+    model: torch.nn.Module,
+    info: CheckpointInfo,
+    num_candidates: int | None = None,
+    opset: int | None = None,
+    *,
+    source: dict[str, str] | None = None,
+) -> bytes:
+    """The serialised ONNX model of a float32 IMLE generator, with its imlectl metadata."""
+    onnx = _onnx()
+    opset = DEFAULT_OPSET if opset is None else opset
+    if not MIN_OPSET <= opset <= MAX_OPSET:
+        raise ConfigError(f"--opset must be in [{MIN_OPSET}, {MAX_OPSET}], got {opset}")
+    if num_candidates is not None and num_candidates <= 0:
+        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+    if not isinstance(model, IMLEGenerator):
+        raise ConfigError(f"ONNX export supports imle generators only, got {type(model).__name__}")
+    if any(p.dtype != torch.float32 for p in model.parameters()):
+        raise ConfigError("ONNX export needs float32 weights (--dtype fp32)")
+    metadata = ExportedModelInfo(
+        family=info.family,
+        env=info.env,
+        observation_dim=info.observation_dim,
+        transition_dim=info.transition_dim,
+        condition_dim=info.condition_dim,
+        latent_dim=model.latent_dim,
+        horizon=model.horizon,
+        normalizer_low=info.normalizer.low,
+        normalizer_high=info.normalizer.high,
+        step=info.step,
+        num_candidates=num_candidates or info.run.plan.num_candidates,
+        imlectl_version=__version__,
+        source=source or {},
+    )
+    proto = onnx.load_from_string(_trace(model.eval(), opset))
+    proto.producer_name, proto.producer_version = "imlectl", __version__
+    proto.doc_string = "IMLE generator f(z (N, latent_dim, H), cond (N, C)) -> normalised trajectories (N, H, D)"
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = METADATA_KEY, metadata.to_json()
+    onnx.checker.check_model(proto)
+    return proto.SerializeToString()
+
+
+def onnx_planner_from_model(model: torch.nn.Module, info: CheckpointInfo, num_candidates: int) -> OnnxIMLEPlanner:
+    """An ONNX Runtime planner around a torch generator, exported in memory (for `wrap_model` and benches)."""
+    return OnnxIMLEPlanner(onnx_model_bytes(model, info, num_candidates), num_candidates=num_candidates)
+
+
+class ClosedFormMish(nn.Module):
+    """Mish, x tanh(softplus(x)), as x n / (n + 2) with n = e^x (e^x + 2); x itself for x > 20."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e = torch.exp(torch.clamp(x, max=_MISH_LINEAR_FROM))
+        n = e * (e + 2.0)
+        return torch.where(x > _MISH_LINEAR_FROM, x, x * n / (n + 2.0))
+
+
+def _with_closed_form_mish(module: nn.Module) -> nn.Module:
+    """A copy of `module` whose nn.Mish children are ClosedFormMish (the caller's network is left alone)."""
+    module = copy.deepcopy(module)
+    for parent in list(module.modules()):
+        for name, child in parent.named_children():
+            if isinstance(child, nn.Mish):
+                setattr(parent, name, ClosedFormMish())
+    return module
+
+
+def _trace(model: IMLEGenerator, opset: int) -> bytes:
+    model = _with_closed_form_mish(model)
+    z = torch.zeros(_TRACE_BATCH, model.latent_dim, model.horizon)
+    cond = torch.zeros(_TRACE_BATCH, model.condition_dim)
+    buffer = io.BytesIO()
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+        warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
+        warnings.filterwarnings("ignore", message="The feature will be removed.*")
+        torch.onnx.export(
+            model,
+            (z, cond),
+            buffer,
+            dynamo=False,
+            input_names=[INPUT_LATENTS, INPUT_CONDITION],
+            output_names=[OUTPUT_TRAJECTORY],
+            dynamic_axes={name: {0: "batch"} for name in (INPUT_LATENTS, INPUT_CONDITION, OUTPUT_TRAJECTORY)},
+            opset_version=opset,
+            do_constant_folding=True,
+        )
+    return buffer.getvalue()
+
+
+def _onnx() -> Any:
+    try:
+        import onnx
+    except ImportError:
+        raise ConfigError(
+            "onnx is not installed; install the deploy extra in its own environment: "
+            "pip install 'imlectl[deploy]' (docs/deploy.md)"
+        ) from None
+    return onnx

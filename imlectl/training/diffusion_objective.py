@@ -1,0 +1,64 @@
+"""The DDPM training objective of the diffusion family (Diffuser, janner2022diffuser `GaussianDiffusion.p_losses`).
+
+Each step draws a mini-batch of windows tau^0, steps t ~ U{0..T-1} and noise eps ~ N(0, I), forms
+tau^t = sqrt(abar_t) tau^0 + sqrt(1 - abar_t) eps (paper eq. 2), writes the known start and goal into it
+(inpainting, as Diffuser does before the network call), and regresses the network's output on tau^0 or on
+eps (paper eq. 4) with an L1 or L2 loss, weighted per window as the cIMLE objective is:
+`mean_i w_i * mean_{h,d} m_{h,d} |pred - target|^p`, with m = 0 on the inpainted entries.
+
+Deviations: Diffuser overwrites the inpainted entries of the prediction with the known values, which zeroes
+their loss for x0 prediction but gives them a meaningless target for epsilon prediction; here they are
+masked out of the loss in both cases. Diffuser's EMA starts at step 2000 and updates every 10 steps, and it
+accumulates 2 mini-batches per step; the shared loop updates the EMA every step and does not accumulate.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from imlectl.config import DiffusionConfig
+from imlectl.models.diffusion import endpoint_inpainting
+from imlectl.models.samplers import DDPMSampler
+from imlectl.training.data import WindowTensors
+
+
+def weighted_regression_loss(
+    pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, mask: torch.Tensor | None, loss: str
+) -> torch.Tensor:
+    """mean_i w_i * mean_{h,d} m_{h,d} err_{i,h,d}, err = |pred - target| (l1) or its square (l2); pred (B, H, D)."""
+    diff = pred.float() - target
+    err = diff.abs() if loss == "l1" else diff.square()
+    if mask is not None:
+        err = err * mask
+    return (weights * err.mean(dim=(1, 2))).mean()
+
+
+class DiffusionObjective:
+    """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
+
+    def __init__(self, model: nn.Module, data: WindowTensors, config: DiffusionConfig, batch_size: int):
+        self.model = model
+        self.data = data
+        self.config = config
+        self.batch_size = batch_size
+        self.sampler = DDPMSampler(config.num_train_steps, config.schedule)  # only its schedule and add_noise
+
+    def loss(
+        self, step: int, generator: torch.Generator, autocast: bool = False
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        idx = torch.randint(len(self.data), (self.batch_size,), generator=generator)
+        traj, cond, weights = self.data.batch(idx)
+        t = torch.randint(self.config.num_train_steps, (len(idx),), generator=generator)
+        noise = torch.randn(traj.shape, generator=generator)
+        noisy = self.sampler.add_noise(traj, noise, t)
+        mask = None
+        if self.config.inpaint:
+            obs = self.data.observation_dim
+            known = endpoint_inpainting(cond[:, :obs], cond[:, obs:], traj.shape[1], traj.shape[2])
+            noisy, mask = known.apply(noisy), ~known.mask
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            pred = self.model(noisy, t, cond)
+        target = noise if self.config.predict_epsilon else traj
+        loss = weighted_regression_loss(pred, target, weights, mask, self.config.loss)
+        return loss, {"loss": float(loss.detach())}
