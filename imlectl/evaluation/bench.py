@@ -30,6 +30,9 @@ from imlectl.planners.registry import PLANNERS, check_planner, wrap_model
 # (task, planner) -> preset whose architecture a random-weight benchmark uses.
 RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
     ("maze2d", "imle"): "maze2d-umaze",
+    ("maze2d", "imle-onnx"): "maze2d-umaze",
+    ("maze2d", "diffuser"): "diffuser-maze2d-umaze",
+    ("maze2d", "cfm"): "cfm-maze2d-umaze",
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
 
