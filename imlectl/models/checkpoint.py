@@ -53,8 +53,12 @@ class CheckpointInfo:
     step: int
     seed: int
     data_sha256: str
+    # Navigation runs only (eth-ucy-windows data): condition layout, dt, condition normaliser; see
+    # imlectl/training/nav_data.py. None for other data; absent from older manifests.
+    navigation: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
+        extra = {} if self.navigation is None else {"navigation": self.navigation}
         return {
             "run": self.run.as_dict(),
             "family": self.family,
@@ -66,6 +70,7 @@ class CheckpointInfo:
             "step": self.step,
             "seed": self.seed,
             "data_sha256": self.data_sha256,
+            **extra,
         }
 
     @classmethod
@@ -82,6 +87,7 @@ class CheckpointInfo:
             step=int(record["step"]),
             seed=int(record["seed"]),
             data_sha256=record["data_sha256"],
+            navigation=record.get("navigation"),
         )
 
 

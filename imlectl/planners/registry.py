@@ -20,6 +20,16 @@ from imlectl.planners.base import Planner
 from imlectl.planners.cfm import CFMPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
+from imlectl.planners.mppi import MPPIPlanner
+from imlectl.planners.straight import StraightPlanner
+
+
+def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
+    """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
+    if info.navigation is not None:
+        return NavIMLEPlanner(model, info, num_candidates)
+    return IMLEPlanner(model, info, num_candidates)
 
 
 def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
@@ -30,11 +40,16 @@ def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candida
 
 # name -> (model families it plans with, factory(model, info, num_candidates))
 PLANNERS: dict[str, tuple[tuple[str, ...], Callable[..., Planner]]] = {
-    "imle": (("imle",), IMLEPlanner),
+    "imle": (("imle",), _imle_planner),
     "imle-onnx": (("imle",), _onnx_planner_from_model),
     "diffuser": (("diffusion",), DiffuserPlanner),
     "cfm": (("cfm",), CFMPlanner),
+    "imle-mppi": (("imle",), IMLEMPPIPlanner),
+    "straight": ((), lambda model, info, num_candidates: StraightPlanner(num_candidates=num_candidates)),
+    "mppi": ((), lambda model, info, num_candidates: MPPIPlanner(num_candidates=num_candidates)),
 }
+# planners that need no checkpoint (navigation baselines); build_planner(name, None) makes them
+CHECKPOINT_FREE_PLANNERS = ("straight", "mppi")
 ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
 
 
@@ -47,13 +62,23 @@ def check_planner(name: str) -> None:
 DTYPES: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
-def build_planner(name: str, checkpoint: Path, num_candidates: int | None = None, dtype: str = "fp32") -> Planner:
+def build_planner(
+    name: str, checkpoint: Path | None, num_candidates: int | None = None, dtype: str = "fp32"
+) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
     `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
     inputs to the weights' dtype and their outputs back to float32. A `.onnx` checkpoint (from
-    `imlectl export onnx`) goes to an ONNX planner as it is, without torch.
+    `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
+    CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one.
     """
+    if name in CHECKPOINT_FREE_PLANNERS:
+        _check_options(name, num_candidates, dtype)
+        return PLANNERS[name][1](None, None, num_candidates)
+    if checkpoint is None:
+        check_planner(name)
+        free = ", ".join(CHECKPOINT_FREE_PLANNERS)
+        raise ConfigError(f"--planner {name} needs --checkpoint (only {free} run without one)")
     if Path(checkpoint).suffix == ".onnx":
         check_planner(name)
         if name not in ONNX_PLANNERS:

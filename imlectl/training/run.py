@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import torch
 
-from imlectl.artifacts import input_record
+from imlectl.artifacts import input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig
 from imlectl.datasets.windows import load_windows
@@ -24,6 +25,7 @@ from imlectl.models.registry import build_model
 from imlectl.training.data import WindowTensors
 from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
+from imlectl.training.nav_data import NAV_ENV, NAV_WINDOWS_KIND, NavWindowTensors, load_nav_tensors
 
 
 def train_model(
@@ -40,35 +42,22 @@ def train_model(
 ) -> CheckpointInfo:
     """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
+    The data artifact's kind picks the path: `windows` (D4RL format) or `eth-ucy-windows` (navigation,
+    imlectl/training/nav_data.py; imle family only).
+
     `on_start(first_step)` is called once the data is loaded, before the first step.
     """
-    windows = load_windows(data, weights)
-    if windows.horizon != config.task.horizon:
-        raise ConfigError(
-            f"{data}: windows have horizon {windows.horizon}, preset {config.task.name} needs {config.task.horizon}; "
-            f"re-run `imlectl data prepare` with --horizon {config.task.horizon}"
-        )
-    task_env = f"{config.task.name}-v1"
-    if windows.env.startswith("maze2d") and windows.env != task_env:
-        raise ConfigError(f"{data}: data is {windows.env}, preset {config.task.name} is for {task_env}")
+    if read_manifest(data).kind == NAV_WINDOWS_KIND:
+        tensors, facts = _navigation_data(data, config, family, weights)
+    else:
+        tensors, facts = _d4rl_data(data, config, weights)
     data_record = input_record(data)
-    info = CheckpointInfo(
-        run=config,
-        family=family,
-        env=windows.env,
-        observation_dim=windows.observation_dim,
-        transition_dim=windows.transition_dim,
-        condition_dim=windows.condition_dim,
-        normalizer=windows.normalizer,
-        step=0,
-        seed=seed,
-        data_sha256=data_record["sha256"],
-    )
+    info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])
     state = _resume_state(out, info) if resume else _refuse_existing(out)
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     model = build_model(info)
-    objective = build_objective(family, model, WindowTensors.from_windows(windows), config)
+    objective = build_objective(family, model, tensors, config)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
 
     def save(snapshot: TrainingState) -> None:
@@ -78,6 +67,45 @@ def train_model(
         on_start(state.step if state else 0)
     final = run_loop(model, objective, config.train, generator, LoopCallbacks(save, progress), state)
     return replace(info, step=final.step)
+
+
+def _d4rl_data(data: Path, config: RunConfig, weights: Path | None) -> tuple[WindowTensors, dict[str, Any]]:
+    """Tensors and checkpoint facts of a D4RL-format `windows` artifact."""
+    windows = load_windows(data, weights)
+    if windows.horizon != config.task.horizon:
+        raise ConfigError(
+            f"{data}: windows have horizon {windows.horizon}, preset {config.task.name} needs {config.task.horizon}; "
+            f"re-run `imlectl data prepare` with --horizon {config.task.horizon}"
+        )
+    task_env = f"{config.task.name}-v1"
+    if windows.env.startswith("maze2d") and windows.env != task_env:
+        raise ConfigError(f"{data}: data is {windows.env}, preset {config.task.name} is for {task_env}")
+    facts = {
+        "env": windows.env,
+        "observation_dim": windows.observation_dim,
+        "transition_dim": windows.transition_dim,
+        "condition_dim": windows.condition_dim,
+        "normalizer": windows.normalizer,
+    }
+    return WindowTensors.from_windows(windows), facts
+
+
+def _navigation_data(
+    data: Path, config: RunConfig, family: str, weights: Path | None
+) -> tuple[NavWindowTensors, dict[str, Any]]:
+    """Tensors and checkpoint facts of an `eth-ucy-windows` artifact (imlectl/training/nav_data.py)."""
+    if family != "imle":
+        raise ConfigError(f"{data}: navigation windows train the imle family only, not {family!r}")
+    tensors = load_nav_tensors(data, config.task.horizon, weights)
+    facts = {
+        "env": NAV_ENV,
+        "observation_dim": tensors.observation_dim,
+        "transition_dim": 2,
+        "condition_dim": tensors.layout.condition_dim,
+        "normalizer": tensors.normalizer,
+        "navigation": tensors.checkpoint_facts(),
+    }
+    return tensors, facts
 
 
 def _refuse_existing(out: Path) -> None:

@@ -1,0 +1,457 @@
+"""Navigation evaluation on the seeded UCY evaluation set of an `eth-ucy-windows` artifact (paper V-B).
+
+Open loop (the paper's Table IV): one plan per scene from the window's current state, executed in full; the
+robot path p_0..p_H is judged against the ground-truth pedestrians (nav_metrics.py).
+
+Closed loop (paper V-B "Mobile Robot": 50 Hz replanning, batch 8): simulated time advances in ticks of
+1 / rate_hz over the window's horizon (H dt seconds). At each tick the robot replans from its own state and
+the latest pedestrian observations, which are replayed from the data (the ground-truth state at the last data
+step at or before now); the previous accepted plan, shifted to now, is the warm start. A plan whose measured
+wall-clock latency exceeds the tick is a deadline miss: it is dropped and the robot keeps executing the
+previous plan (shifted); the very first plan is always used. Controls are piecewise constant over the plan's
+dt steps and integrated exactly. Reported: achieved rate (plans on time per simulated second), latency
+p50 / p99, deadline misses, and the same metrics on the path sampled at the data steps.
+
+Deviation: the paper does not describe its evaluation loop; time is simulated (the robot does not move
+while a plan is computed), so latency affects only which plan is executed, not where the robot is.
+Artifact (kind `evaluation`, task "ucy"): `summary.parquet` (one row), `scenes.parquet` (one row per
+scene), `latency.parquet` (one row per plan), `rollouts.hdf5` (paths, plans, candidates, pedestrians for
+plots and MCAP), `manifest.json`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import pyarrow as pa
+import torch
+
+from imlectl.artifacts import (
+    Manifest,
+    atomic_directory,
+    input_record,
+    read_arrays,
+    read_manifest,
+    read_table,
+    write_arrays,
+    write_manifest,
+    write_table,
+)
+from imlectl.artifacts.manifest import check_schema
+from imlectl.errors import ArtifactError, ConfigError
+from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scene_metrics
+from imlectl.evaluation.stats import mean_and_stderr
+from imlectl.planners.base import Plan, Planner
+from imlectl.planners.nav_base import NavPlanContext
+from imlectl.training.nav_data import read_nav_windows
+
+EVALUATION_KIND: Final[str] = "evaluation"
+EVALUATION_SCHEMA_VERSION: Final[int] = 1
+TASK: Final[str] = "ucy"
+WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
+WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
+
+
+@dataclass(frozen=True)
+class NavScenes:
+    """E evaluation windows (world metres). States are x, y, vx, vy."""
+
+    window_id: np.ndarray  # (E,) int64
+    scene: np.ndarray  # (E,) str, file stem (students001, ...)
+    scene_set: np.ndarray  # (E,) str (univ, zara1, ...)
+    ego_history: np.ndarray  # (E, P+1, 4), the last row is the current state
+    goal: np.ndarray  # (E, 2)
+    neighbour_history: np.ndarray  # (E, M, P+1, 4)
+    neighbour_mask: np.ndarray  # (E, M) bool: present at the current step
+    neighbour_future: np.ndarray  # (E, M, H, 4) ground truth at t = 1..H
+    neighbour_future_mask: np.ndarray  # (E, M, H) bool
+    horizon: int
+    dt_s: float
+
+    def __len__(self) -> int:
+        return len(self.window_id)
+
+    def pedestrians(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth pedestrian states at t = 0..H (E, M, H+1, 4) and their mask (E, M, H+1)."""
+        states = np.concatenate([self.neighbour_history[:, :, -1:], self.neighbour_future], axis=2)
+        mask = np.concatenate(
+            [self.neighbour_mask[..., None], self.neighbour_future_mask & self.neighbour_mask[..., None]], 2
+        )
+        return states, mask
+
+
+def load_eval_scenes(windows: Path, scenes: int | Sequence[int]) -> NavScenes:
+    """The evaluation set's first `scenes` windows (its seeded order), or the windows with these window ids."""
+    arrays, index, config = read_nav_windows(windows, "test")
+    ids = index.window_id.to_numpy()
+    if isinstance(scenes, int | np.integer):
+        if not 0 < scenes <= len(ids):
+            raise ConfigError(f"--scenes must be in 1..{len(ids)} (the evaluation set of {windows}), got {scenes}")
+        rows = np.arange(int(scenes))
+    else:
+        position = {int(i): row for row, i in enumerate(ids)}
+        unknown = [int(i) for i in scenes if int(i) not in position]
+        if unknown or len(scenes) == 0:
+            shown = ", ".join(map(str, unknown[:5])) or "none given"
+            raise ConfigError(
+                f"scene id(s) {shown} not in the evaluation set of {windows} (window ids {ids.min()}..{ids.max()})"
+            )
+        rows = np.array([position[int(i)] for i in scenes])
+    return NavScenes(
+        window_id=ids[rows].astype(np.int64),
+        scene=index.scene.to_numpy()[rows].astype(str),
+        scene_set=index.scene_set.to_numpy()[rows].astype(str),
+        ego_history=arrays["ego/history"][rows],
+        goal=arrays["ego/goal"][rows],
+        neighbour_history=arrays["neighbours/history"][rows],
+        neighbour_mask=arrays["neighbours/mask"][rows].astype(bool),
+        neighbour_future=arrays["neighbours/future"][rows],
+        neighbour_future_mask=arrays["neighbours/future_mask"][rows].astype(bool),
+        horizon=int(config["horizon"]),
+        dt_s=float(config["dt_s"]),
+    )
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """One plan call: its timings and whether it met the deadline (always True open loop)."""
+
+    generate_ms: float
+    refine_ms: float
+    select_ms: float
+    wall_ms: float  # measured around the whole `plan` call
+    on_time: bool
+
+
+@dataclass(frozen=True)
+class SceneResult:
+    path: np.ndarray  # (H+1, 2) robot positions at the data steps t = 0..H
+    first_plan: Plan  # the first plan (B = 1), for plots and MCAP
+    records: list[PlanRecord]
+    tick_path: np.ndarray | None = None  # (N+1, 2) closed loop: robot positions at every tick
+
+
+@dataclass(frozen=True)
+class NavigationResults:
+    config: dict[str, Any]
+    scenes: NavScenes
+    results: list[SceneResult]
+    metrics: SceneMetrics
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def scene_context(
+    scenes: NavScenes,
+    i: int,
+    radius: float,
+    *,
+    state: np.ndarray | None = None,
+    history: np.ndarray | None = None,
+    step: int = 0,
+    previous: Plan | None = None,
+    shift_s: float = 0.0,
+) -> NavPlanContext:
+    """Context of scene i with the pedestrians as observed at data step `step` (0: the window's current step)."""
+    peds, mask = scenes.pedestrians()
+    state = scenes.ego_history[i, -1] if state is None else state
+    return NavPlanContext(
+        observation=state[None].astype(np.float32),
+        goal=scenes.goal[i][None],
+        previous=previous,
+        neighbours=peds[i, :, step][None],
+        neighbour_mask=mask[i, :, step][None],
+        ego_history=(scenes.ego_history[i] if history is None else history)[None],
+        radius_m=radius,
+        horizon=scenes.horizon,
+        dt_s=scenes.dt_s,
+        previous_shift_s=shift_s,
+    )
+
+
+def _timed_plan(planner: Planner, ctx: NavPlanContext, generator: torch.Generator) -> tuple[Plan, float]:
+    start = time.perf_counter()
+    plan = planner.plan(ctx, generator=generator)
+    return plan, (time.perf_counter() - start) * 1e3
+
+
+def _record(plan: Plan, wall_ms: float, on_time: bool) -> PlanRecord:
+    t = plan.timings
+    return PlanRecord(t.generate_ms, t.refine_ms, t.select_ms, wall_ms, on_time)
+
+
+def run_open_loop(
+    planner: Planner, scenes: NavScenes, i: int, radius: float, generator: torch.Generator
+) -> SceneResult:
+    """One plan from the window's current state, executed in full."""
+    plan, wall = _timed_plan(planner, scene_context(scenes, i, radius), generator)
+    path = np.concatenate([scenes.ego_history[i, -1:, :2], plan.trajectory[0, :, :2]])
+    return SceneResult(path, plan, [_record(plan, wall, True)])
+
+
+def _control_at(plan: Plan, elapsed: float, dt: float) -> np.ndarray:
+    controls = plan.trajectory[0, :, 2:4]
+    return controls[min(int(np.floor(elapsed / dt + 1e-9)), len(controls) - 1)]
+
+
+def run_closed_loop(
+    planner: Planner, scenes: NavScenes, i: int, radius: float, rate_hz: float, generator: torch.Generator
+) -> SceneResult:
+    """Replan every 1 / rate_hz seconds on the latest observations (see the module docstring)."""
+    dt, horizon = scenes.dt_s, scenes.horizon
+    period = 1.0 / rate_hz
+    ticks = max(1, int(round(horizon * dt * rate_hz)))
+    duration = horizon * dt
+    state = scenes.ego_history[i, -1].astype(np.float64).copy()
+    history = list(scenes.ego_history[i].astype(np.float64))
+    path = [state[:2].copy()]
+    tick_path = [state[:2].copy()]
+    records: list[PlanRecord] = []
+    plan: Plan | None = None
+    plan_time = 0.0
+    first: Plan | None = None
+    for k in range(ticks):
+        now = k * period
+        step = min(int(np.floor(now / dt + 1e-9)), horizon)
+        hist = np.asarray(history[-scenes.ego_history.shape[1] :], np.float32)
+        ctx = scene_context(
+            scenes, i, radius, state=state.astype(np.float32), history=hist, step=step, previous=plan,
+            shift_s=now - plan_time,
+        )  # fmt: skip
+        new, wall = _timed_plan(planner, ctx, generator)
+        on_time = wall <= period * 1e3
+        records.append(_record(new, wall, on_time))
+        if on_time or plan is None:
+            plan, plan_time = new, now
+            first = first or new
+        # integrate piecewise-constant controls exactly over [now, end], splitting at plan steps and data steps
+        end = min((k + 1) * period, duration) if k < ticks - 1 else duration
+        t = now
+        while t < end - 1e-12:
+            next_plan = plan_time + (np.floor((t - plan_time) / dt + 1e-9) + 1) * dt
+            next_data = (np.floor(t / dt + 1e-9) + 1) * dt
+            stop = min(end, next_plan, next_data)
+            u = _control_at(plan, t - plan_time, dt)
+            state[:2] += (stop - t) * u
+            state[2:] = u
+            t = stop
+            if abs(t / dt - round(t / dt)) < 1e-9 and len(path) <= round(t / dt) <= horizon:
+                path.append(state[:2].copy())
+                history.append(state.copy())
+        tick_path.append(state[:2].copy())
+    assert first is not None and len(path) == horizon + 1, len(path)
+    return SceneResult(np.asarray(path), first, records, np.asarray(tick_path))
+
+
+def _check_planner(planner: Planner, scenes: NavScenes) -> None:
+    if not getattr(planner, "navigation", False):
+        raise ConfigError(f"planner {planner.name!r} is not a navigation planner")
+    horizon, dt = getattr(planner, "horizon", None), getattr(planner, "dt_s", None)
+    if horizon is not None and (horizon != scenes.horizon or abs(dt - scenes.dt_s) > 1e-9):
+        raise ConfigError(
+            f"the checkpoint was trained for H {horizon} at dt {dt:g} s, the scenes have H {scenes.horizon} "
+            f"at dt {scenes.dt_s:g} s; use a checkpoint of the matching nav preset"
+        )
+
+
+def evaluate_navigation(
+    planner: Planner,
+    windows_path: Path,
+    *,
+    scenes: int | Sequence[int],
+    radius: float,
+    seed: int,
+    closed_loop: bool = False,
+    rate_hz: float | None = None,
+    batch: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> NavigationResults:
+    """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
+
+    scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
+    of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. batch: trajectory
+    samples per plan (the planner's K; None keeps the planner's own). Scene i draws from the seed (seed, i).
+    """
+    if not radius > 0:
+        raise ConfigError(f"--radius must be > 0, got {radius}")
+    if closed_loop and (rate_hz is None or not rate_hz > 0):
+        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
+    if batch is not None:
+        if batch <= 0:
+            raise ConfigError(f"--batch must be > 0, got {batch}")
+        if planner.name != "straight":
+            planner.num_candidates = batch
+    data = load_eval_scenes(Path(windows_path), scenes)
+    _check_planner(planner, data)
+    planner.reset()
+    warm = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, WARMUP_STREAM]).generate_state(1)[0]))
+    for _ in range(WARMUP_PLANS):
+        planner.plan(scene_context(data, 0, radius), generator=warm)
+    results = []
+    for i in range(len(data)):
+        generator = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, i]).generate_state(1)[0]))
+        planner.reset()
+        if closed_loop:
+            assert rate_hz is not None
+            results.append(run_closed_loop(planner, data, i, radius, rate_hz, generator))
+        else:
+            results.append(run_open_loop(planner, data, i, radius, generator))
+        if progress is not None:
+            progress(1)
+    peds, mask = data.pedestrians()
+    radii = tuple(sorted({*COLLISION_RADII_M, float(radius)}))
+    metrics = scene_metrics(
+        np.stack([r.path for r in results]),
+        data.ego_history[:, -1, 2:4],
+        data.goal,
+        peds[:, :, 1:, :2],
+        mask[:, :, 1:],
+        data.dt_s,
+        radii,
+    )
+    config = {
+        "task": TASK,
+        "planner": planner.name,
+        "windows": str(windows_path),
+        "radius_m": float(radius),
+        "seed": seed,
+        "scenes": len(data),
+        "closed_loop": closed_loop,
+        "rate_hz": rate_hz,
+        "batch": planner.num_candidates,
+        "horizon": data.horizon,
+        "dt_s": data.dt_s,
+        "threads": torch.get_num_threads(),
+    }
+    out = NavigationResults(config, data, results, metrics)
+    return NavigationResults(config, data, results, metrics, summarize_navigation(out))
+
+
+def _tag(radius: float) -> str:
+    return f"{radius:.1f}".replace(".", "p")
+
+
+def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
+    """The summary row: the metrics' means (and standard errors), throughput and latency percentiles."""
+    c, m = results.config, results.metrics
+    records = [r for res in results.results for r in res.records]
+    wall = np.array([r.wall_ms for r in records])
+    summary: dict[str, Any] = {
+        "task": TASK,
+        "planner": c["planner"],
+        "radius_m": c["radius_m"],
+        "scenes": c["scenes"],
+        "batch": c["batch"],
+        "closed_loop": c["closed_loop"],
+        "collision_rate": float(m.collision[c["radius_m"]].mean()),
+        **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},
+    }
+    for name, values in (
+        ("goal_error_m", m.goal_error_m),
+        ("smoothness_mps", m.smoothness_mps),
+        ("jerk_mps3", m.jerk_mps3),
+    ):
+        mean, se = mean_and_stderr(values)
+        summary[name], summary[f"{name}_se"] = mean, se
+    summary |= {
+        "plans": len(records),
+        "plans_per_s": float(len(records) / (wall.sum() / 1e3)),
+        "latency_median_ms": float(np.median(wall)),
+        "latency_p95_ms": float(np.percentile(wall, 95)),
+        "latency_p99_ms": float(np.percentile(wall, 99)),
+        "generate_ms": float(np.median([r.generate_ms for r in records])),
+        "refine_ms": float(np.median([r.refine_ms for r in records])),
+        "select_ms": float(np.median([r.select_ms for r in records])),
+        "rate_hz": c["rate_hz"],
+        "deadline_misses": int(sum(not r.on_time for r in records)),
+        "achieved_rate_hz": None,
+        "threads": c["threads"],
+    }
+    if c["closed_loop"]:
+        on_time = sum(r.on_time for r in records)
+        summary["achieved_rate_hz"] = float(on_time / (c["scenes"] * c["horizon"] * c["dt_s"]))
+    return summary
+
+
+def write_navigation_evaluation(
+    out: Path, results: NavigationResults, inputs: list[dict[str, str]] | None = None
+) -> dict[str, Any]:
+    """Write the `evaluation` artifact atomically; returns the summary row. `inputs` default to the windows."""
+    scenes, summary = results.scenes, results.summary
+    inputs = [input_record(Path(results.config["windows"]))] if inputs is None else inputs
+    peds, mask = scenes.pedestrians()
+    first = [r.first_plan for r in results.results]
+    per_scene = {
+        "scene_index": np.arange(len(scenes)),
+        "window_id": scenes.window_id,
+        "scene": scenes.scene,
+        "scene_set": scenes.scene_set,
+        **results.metrics.columns(),
+        "plans": [len(r.records) for r in results.results],
+        "deadline_misses": [sum(not p.on_time for p in r.records) for r in results.results],
+        "latency_median_ms": [float(np.median([p.wall_ms for p in r.records])) for r in results.results],
+    }
+    latency = {
+        "scene_index": [i for i, r in enumerate(results.results) for _ in r.records],
+        "plan": [j for r in results.results for j in range(len(r.records))],
+        **{
+            name: [getattr(p, name) for r in results.results for p in r.records]
+            for name in ("generate_ms", "refine_ms", "select_ms", "wall_ms", "on_time")
+        },
+    }
+    rollouts = {
+        "window_id": scenes.window_id,
+        "paths": np.stack([r.path for r in results.results]).astype(np.float32),
+        "goals": scenes.goal.astype(np.float32),
+        "start_states": scenes.ego_history[:, -1].astype(np.float32),
+        "plans": np.stack([p.trajectory[0] for p in first]).astype(np.float32),
+        "candidates": np.stack([p.candidates[0] for p in first]).astype(np.float32),
+        "costs": np.stack([p.costs[0] for p in first]).astype(np.float32),
+        "pedestrians": peds.astype(np.float32),
+        "pedestrian_mask": mask,
+    }
+    if results.results[0].tick_path is not None:
+        rollouts["tick_paths"] = np.stack([r.tick_path for r in results.results]).astype(np.float32)
+    with atomic_directory(Path(out)) as tmp:
+        write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
+        write_table(tmp / "scenes.parquet", per_scene)
+        write_table(tmp / "latency.parquet", latency)
+        write_arrays(tmp / "rollouts.hdf5", rollouts, attrs={"dt_s": scenes.dt_s, "horizon": scenes.horizon})
+        manifest = Manifest(
+            EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, "eval", results.config | {"summary": summary}, inputs
+        )
+        write_manifest(tmp, manifest)
+    return summary
+
+
+@dataclass(frozen=True)
+class NavigationEvaluation:
+    """A navigation evaluation artifact read back."""
+
+    path: Path
+    config: dict[str, Any]
+    summary: dict[str, Any]
+    scenes: pa.Table
+    latency: pa.Table
+    rollouts: dict[str, np.ndarray]
+
+
+def read_navigation_evaluation(path: Path) -> NavigationEvaluation:
+    """Read a navigation (task "ucy") evaluation artifact; ArtifactError for any other."""
+    path = Path(path)
+    manifest = read_manifest(path, EVALUATION_KIND)
+    check_schema(path, manifest, EVALUATION_SCHEMA_VERSION)
+    if manifest.config.get("task") != TASK:
+        raise ArtifactError(f"{path}: a {manifest.config.get('task')!r} evaluation, not a navigation (ucy) one")
+    return NavigationEvaluation(
+        path=path,
+        config=manifest.config,
+        summary=read_table(path / "summary.parquet").to_pylist()[0],
+        scenes=read_table(path / "scenes.parquet", required=("window_id", "goal_error_m")),
+        latency=read_table(path / "latency.parquet", required=("wall_ms",)),
+        rollouts=read_arrays(path / "rollouts.hdf5"),
+    )

@@ -1,0 +1,132 @@
+"""IMLE navigation planners: `imle` (64 candidates, the cheapest) and `imle-mppi` (IMLE proposals inside MPPI).
+
+Paper: imle_gmpc.tex IV-D ("IMLE replaces the standard Gaussian proposal distribution with a learned multi-modal
+trajectory generator") and V-B; appendix planning table: 64 trajectory samples, 32 MPPI perturbation samples,
+temperature 0.5. The generator is conditioned on `nav_condition` (imlectl/training/nav_data.py) and outputs
+ego-centric single-integrator controls; positions follow by p = p_0 + cumsum(dt u).
+
+`imle-mppi` refines each of the 64 proposals with its own 32 Gaussian perturbations (the proposal itself kept
+as one of them) and the MPPI softmax weights, then picks the cheapest refined proposal. Deviation: the paper
+does not say whether the weights are taken per proposal or over all 2,048 samples at once; a single weighted
+mean over every mode can average two ways around a pedestrian into a collision, so we weight per proposal
+(a mixture of MPPIs, one per IMLE mode). The perturbation std (0.3 m/s) is ours.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from imlectl.control.nav_cost import NavCostConfig, nav_cost
+from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.imle import IMLEGenerator
+from imlectl.planners.base import Plan, PlanTimings
+from imlectl.planners.mppi import MPPIConfig, mppi_update, nav_cost_fn, single_integrator
+from imlectl.planners.nav_base import MAX_SPEED_MPS, NavPlanContext, cost_scene, nav_trajectories
+from imlectl.training.nav_data import NavLayout, nav_condition
+
+PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
+PROPOSAL_NOISE_MPS = 0.3  # std of those perturbations (ours)
+
+
+def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]:
+    """The condition layout and condition normaliser of a navigation checkpoint; ConfigError for any other."""
+    if info.navigation is None:
+        raise ConfigError(f"a {info.env} checkpoint is not a navigation model; train one on eth-ucy-windows data")
+    norm = info.navigation["condition_normalizer"]
+    layout = NavLayout.from_dict(info.navigation["layout"])
+    return layout, LimitsNormalizer(np.asarray(norm["low"], np.float32), np.asarray(norm["high"], np.float32))
+
+
+class NavIMLEPlanner:
+    """K candidates from one forward pass of the navigation generator; the lowest-cost one is chosen."""
+
+    name = "imle"
+    navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
+
+    def __init__(
+        self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, cost: NavCostConfig | None = None
+    ):
+        self.model = model.eval()
+        self.info = info
+        self.layout, self._cond_norm = navigation_facts(info)
+        self.horizon = self.layout.horizon
+        self.dt_s = self.layout.dt_s
+        self.num_candidates = num_candidates
+        self.cost = cost or NavCostConfig()
+
+    def reset(self) -> None:
+        """Stateless: the previous plan comes in the context."""
+
+    def check_context(self, ctx: NavPlanContext) -> None:
+        """ConfigError when the context's time grid is not the one the model was trained for."""
+        if ctx.horizon != self.horizon or abs(ctx.dt_s - self.dt_s) > 1e-9:
+            raise ConfigError(
+                f"the checkpoint was trained for H {self.horizon} at dt {self.dt_s:g} s; the scenes have "
+                f"H {ctx.horizon} at dt {ctx.dt_s:g} s"
+            )
+
+    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
+        """World-frame candidate controls (B, K, H, 2), float32."""
+        self.check_context(ctx)
+        goal = np.asarray(ctx.goal)[:, :2]
+        cond = nav_condition(self.layout, ctx.observation, goal, ctx.neighbours, ctx.neighbour_mask, ctx.ego_history)
+        cond_t = torch.from_numpy(self._cond_norm.normalize(cond))
+        normalised = self.model.generate(cond_t, self.num_candidates, generator)
+        return self.info.normalizer.unnormalize(normalised.float())
+
+    @torch.inference_mode()
+    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        start = time.perf_counter()
+        controls = self.generate_controls(ctx, generator)
+        generated = time.perf_counter()
+        scene = cost_scene(ctx)
+        costs = nav_cost(controls, scene, self.cost)
+        candidates = nav_trajectories(scene.position, controls, ctx.dt_s)
+        best = costs.argmin(dim=1)
+        trajectory = candidates[torch.arange(len(best)), best]
+        done = time.perf_counter()
+        timings = PlanTimings((generated - start) * 1e3, 0.0, (done - generated) * 1e3)
+        return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)
+
+
+class IMLEMPPIPlanner(NavIMLEPlanner):
+    """IMLE proposals (K = 64) each refined by MPPI over its own perturbations (32), the cheapest one chosen."""
+
+    name = "imle-mppi"
+
+    def __init__(
+        self,
+        model: IMLEGenerator,
+        info: CheckpointInfo,
+        num_candidates: int,
+        cost: NavCostConfig | None = None,
+        mppi: MPPIConfig | None = None,
+    ):
+        super().__init__(model, info, num_candidates, cost)
+        self.mppi = mppi or MPPIConfig(
+            num_samples=PERTURBATIONS, temperature=0.5, noise_sigma=PROPOSAL_NOISE_MPS, max_action_norm=MAX_SPEED_MPS
+        )
+
+    @torch.inference_mode()
+    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        start = time.perf_counter()
+        proposals = self.generate_controls(ctx, generator)  # (B, P, H, 2)
+        generated = time.perf_counter()
+        scene = cost_scene(ctx)
+        position = scene.position[:, None].expand(-1, proposals.shape[1], -1)  # (B, P, 2)
+        result = mppi_update(
+            proposals, position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), self.mppi, generator
+        )
+        refined = time.perf_counter()
+        costs = nav_cost(result.actions, scene, self.cost)  # (B, P)
+        candidates = nav_trajectories(scene.position, result.actions, ctx.dt_s)
+        best = costs.argmin(dim=1)
+        trajectory = candidates[torch.arange(len(best)), best]
+        done = time.perf_counter()
+        timings = PlanTimings((generated - start) * 1e3, (refined - generated) * 1e3, (done - refined) * 1e3)
+        return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)

@@ -1,0 +1,179 @@
+"""Gaussian MPPI (Williams et al. 2016) in the shape of pytorch_mppi 0.8 (UM-ARM-Lab), and the `mppi` planner.
+
+The controller is shaped by callables, as in pytorch_mppi's `MPPI(dynamics, running_cost, ...)`:
+`dynamics(state (..., K, nx), action (..., K, nu)) -> (..., K, nx)` and
+`cost(states (..., K, T, nx), actions (..., K, T, nu)) -> (..., K)`. Symbols: K samples, T horizon, nx state
+dim, nu action dim; `...` any leading batch dims (B problems, or B x P proposals in imle-mppi).
+One update: perturb the nominal action sequence with Gaussian noise (K samples, the nominal itself kept as
+sample 0), roll out, weight by `softmax(-(c - min c) / lambda)`, and return the weighted mean of the samples.
+
+Deviations from pytorch_mppi: no hidden state (the nominal comes in, the result goes out; the warm start of
+the `mppi` planner is `PlanContext.previous`, shifted, or else the straight line to the goal), batched over
+leading dims, actions bounded by norm (not per component), and the cost sees whole rollouts at once
+(pytorch_mppi sums a running cost step by step).
+The `mppi` planner: 64 samples, temperature 0.5 (paper appendix planning table), noise std 0.5 m/s (ours).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost
+from imlectl.errors import ConfigError
+from imlectl.planners.base import Plan, PlanTimings
+from imlectl.planners.nav_base import (
+    MAX_SPEED_MPS,
+    NavPlanContext,
+    cost_scene,
+    nav_trajectories,
+    shifted_controls,
+    straight_controls,
+)
+
+Dynamics = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # ((..., K, nx), (..., K, nu)) -> (..., K, nx)
+Cost = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # ((..., K, T, nx), (..., K, T, nu)) -> (..., K)
+
+
+@dataclass(frozen=True)
+class MPPIConfig:
+    num_samples: int = 64  # K perturbed action sequences per nominal (paper: 64; imle-mppi: 32 per proposal)
+    temperature: float = 0.5  # lambda of the softmax weights (paper: 0.5)
+    noise_sigma: float = 0.5  # std of the Gaussian action perturbation, per component (ours; m/s for navigation)
+    iterations: int = 1  # updates per call, each re-centred on the last result (pytorch_mppi: 1 per command)
+    max_action_norm: float | None = None  # actions are scaled back to this norm (None: unbounded)
+    keep_nominal: bool = True  # sample 0 is the unperturbed nominal
+
+    def __post_init__(self) -> None:
+        if self.num_samples <= 0 or self.iterations <= 0:
+            raise ConfigError(f"mppi.num_samples and mppi.iterations must be > 0, got {self.num_samples}")
+        if not self.temperature > 0 or self.noise_sigma < 0:
+            raise ConfigError(f"mppi.temperature must be > 0 and noise_sigma >= 0, got {self.temperature}")
+
+
+@dataclass(frozen=True)
+class MPPIResult:
+    """One MPPI update's outcome and its diagnostics (pytorch_mppi keeps these as attributes)."""
+
+    actions: torch.Tensor  # (..., T, nu) weighted mean of the samples
+    samples: torch.Tensor  # (..., K, T, nu)
+    states: torch.Tensor  # (..., K, T, nx) rollouts of the samples
+    costs: torch.Tensor  # (..., K)
+    weights: torch.Tensor  # (..., K), sum to 1
+
+
+def rollout_states(dynamics: Dynamics, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """States x_1..x_T of every sample: state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx)."""
+    x = state[..., None, :].expand(*actions.shape[:-2], state.shape[-1])
+    out = []
+    for t in range(actions.shape[-2]):
+        x = dynamics(x, actions[..., t, :])
+        out.append(x)
+    return torch.stack(out, dim=-2)
+
+
+def mppi_weights(costs: torch.Tensor, temperature: float) -> torch.Tensor:
+    """softmax(-(c - min c) / lambda) over the last dim: (..., K) -> (..., K)."""
+    return torch.softmax(-(costs - costs.amin(-1, keepdim=True)) / temperature, dim=-1)
+
+
+def bound_norm(actions: torch.Tensor, max_norm: float | None) -> torch.Tensor:
+    """Scale each action (last dim) back to at most `max_norm`."""
+    if max_norm is None:
+        return actions
+    norm = (actions * actions).sum(-1, keepdim=True).clamp_min(1e-24).sqrt()  # faster than linalg.norm on CPU
+    return actions * (max_norm / norm).clamp(max=1.0)
+
+
+def mppi_update(
+    nominal: torch.Tensor,
+    state: torch.Tensor,
+    dynamics: Dynamics,
+    cost: Cost,
+    config: MPPIConfig,
+    generator: torch.Generator | None = None,
+) -> MPPIResult:
+    """`config.iterations` MPPI updates of nominal (..., T, nu) from state (..., nx)."""
+    result = None
+    for _ in range(config.iterations):
+        shape = (*nominal.shape[:-2], config.num_samples, *nominal.shape[-2:])
+        noise = config.noise_sigma * torch.randn(shape, generator=generator, dtype=nominal.dtype)
+        if config.keep_nominal:
+            noise[..., 0, :, :] = 0.0
+        samples = bound_norm(nominal[..., None, :, :] + noise, config.max_action_norm)
+        states = rollout_states(dynamics, state, samples)
+        costs = cost(states, samples)
+        weights = mppi_weights(costs, config.temperature)
+        actions = (weights[..., None, None] * samples).sum(-3)
+        result = MPPIResult(actions, samples, states, costs, weights)
+        nominal = actions
+    assert result is not None
+    return result
+
+
+def single_integrator(dt: float) -> Dynamics:
+    """p' = u: x_{t+1} = x_t + dt u_t, with nx = nu = 2."""
+
+    def step(state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return state + dt * action
+
+    return step
+
+
+def nav_cost_fn(scene: NavScene, config: NavCostConfig) -> Cost:
+    """The navigation cost as an MPPI cost: actions (B, ..., K, T, 2) -> (B, ..., K) (states are recomputed)."""
+
+    def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        batch = actions.shape[0]
+        flat = actions.reshape(batch, -1, *actions.shape[-2:])
+        return nav_cost(flat, scene, config).view(actions.shape[:-2])
+
+    return cost
+
+
+class MPPIPlanner:
+    """Gaussian MPPI around the shifted previous plan, or else the straight line to the goal."""
+
+    name = "mppi"
+    navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
+
+    def __init__(
+        self,
+        config: MPPIConfig | None = None,
+        cost: NavCostConfig | None = None,
+        num_candidates: int | None = None,
+    ):
+        base = config or MPPIConfig(max_action_norm=MAX_SPEED_MPS)
+        if num_candidates is not None:
+            base = MPPIConfig(**{**vars(base), "num_samples": num_candidates})
+        self.config = base
+        self.cost = cost or NavCostConfig()
+        self.num_candidates = base.num_samples
+
+    def reset(self) -> None:
+        """Stateless: the warm start comes in the context."""
+
+    @torch.inference_mode()
+    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        start = time.perf_counter()
+        if ctx.previous is not None:
+            nominal = shifted_controls(ctx.previous, ctx.previous_shift_s, ctx.dt_s, ctx.horizon)
+        else:
+            nominal = straight_controls(ctx)
+        nominal_t = torch.as_tensor(np.ascontiguousarray(nominal), dtype=torch.float32)
+        scene = cost_scene(ctx)
+        generated = time.perf_counter()
+        config = MPPIConfig(**{**vars(self.config), "num_samples": self.num_candidates})
+        result = mppi_update(
+            nominal_t, scene.position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), config, generator
+        )
+        refined = time.perf_counter()
+        chosen = nav_trajectories(scene.position, result.actions[:, None], ctx.dt_s)[:, 0]
+        candidates = nav_trajectories(scene.position, result.samples, ctx.dt_s)
+        done = time.perf_counter()
+        timings = PlanTimings((generated - start) * 1e3, (refined - generated) * 1e3, (done - refined) * 1e3)
+        return Plan(chosen.numpy(), candidates.numpy(), result.costs.numpy(), timings)

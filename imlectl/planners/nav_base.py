@@ -1,0 +1,86 @@
+"""What the navigation planners (straight, mppi, imle, imle-mppi) share: their context and plan layout.
+
+A navigation plan's trajectory is (B, H, 4): rows [x_{t+1}, y_{t+1}, u_x,t, u_y,t] for t = 0..H-1, world
+metres and metres per second, with single-integrator controls u and p_{t+1} = p_t + dt u_t (CoBL's robot,
+REFERENCE.md section 4). `NavPlanContext` extends `PlanContext` with the pedestrians' last observed states,
+the safety radius chosen at inference, and the time grid; the warm start travels in `previous`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from imlectl.control.nav_cost import NavScene
+from imlectl.errors import ConfigError
+from imlectl.planners.base import Plan, PlanContext
+
+NAV_TRAJECTORY_DIM = 4  # x, y, u_x, u_y
+MAX_SPEED_MPS = 2.5  # control bound of sampled plans (pedestrian speeds in ETH/UCY stay below ~2 m/s; ours)
+
+
+@dataclass(frozen=True)
+class NavPlanContext(PlanContext):
+    """PlanContext for navigation. observation (B, 4) robot x, y, vx, vy; goal (B, 2)."""
+
+    neighbours: np.ndarray | None = None  # (B, M, 4) pedestrians' last observed x, y, vx, vy
+    neighbour_mask: np.ndarray | None = None  # (B, M) bool
+    ego_history: np.ndarray | None = None  # (B, P+1, 4) the robot's past states ending at the current one
+    radius_m: float = 0.5  # safety radius of the cost
+    horizon: int = 20  # H steps to plan
+    dt_s: float = 0.4  # seconds per step
+    previous_shift_s: float = 0.0  # seconds since `previous` was planned (its controls are shifted by this)
+
+    def __post_init__(self) -> None:
+        if self.goal is None or self.neighbours is None or self.neighbour_mask is None:
+            raise ValueError("a navigation context needs goal, neighbours and neighbour_mask")
+        if not self.radius_m > 0:
+            raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
+
+
+def shifted_controls(previous: Plan, shift_s: float, dt: float, horizon: int) -> np.ndarray:
+    """The previous plan's controls from `shift_s` seconds on, piecewise constant, last one held: (B, H, 2)."""
+    controls = previous.trajectory[..., 2:4]
+    offset = int(np.floor(shift_s / dt + 1e-9))
+    index = np.minimum(np.arange(horizon) + offset, controls.shape[1] - 1)
+    return controls[:, index]
+
+
+def cost_scene(ctx: NavPlanContext) -> NavScene:
+    """The cost's view of a context (float32 tensors): pedestrian slots empty in every problem dropped, the
+    previous plan shifted to now when there is one."""
+    obs = torch.as_tensor(ctx.observation, dtype=torch.float32)
+    present = np.asarray(ctx.neighbour_mask, bool)
+    keep = present.any(0)  # slots empty in every problem cost time and add nothing
+    neighbours = torch.as_tensor(np.asarray(ctx.neighbours)[:, keep], dtype=torch.float32)
+    previous = None
+    if ctx.previous is not None:
+        previous = torch.as_tensor(
+            shifted_controls(ctx.previous, ctx.previous_shift_s, ctx.dt_s, ctx.horizon), dtype=torch.float32
+        )
+    return NavScene(
+        position=obs[:, :2],
+        velocity=obs[:, 2:4],
+        goal=torch.as_tensor(ctx.goal, dtype=torch.float32)[:, :2],
+        obstacles=neighbours[..., :2],
+        obstacle_velocities=neighbours[..., 2:4],
+        obstacle_mask=torch.as_tensor(present[:, keep]),
+        radius_m=ctx.radius_m,
+        dt_s=ctx.dt_s,
+        previous=previous,
+    )
+
+
+def straight_controls(ctx: NavPlanContext) -> np.ndarray:
+    """Constant-velocity line from the robot to the goal, arriving after H steps: (B, H, 2)."""
+    velocity = (np.asarray(ctx.goal)[:, :2] - ctx.observation[:, :2]) / (ctx.horizon * ctx.dt_s)
+    return np.repeat(velocity[:, None].astype(np.float32), ctx.horizon, axis=1)
+
+
+def nav_trajectories(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:
+    """[p_{t+1}, u_t] rows from p_0 (B, 2) and controls (B, ..., H, 2) -> (B, ..., H, 4)."""
+    p0 = position.view(position.shape[0], *([1] * (controls.dim() - 3)), 2)
+    positions = p0[..., None, :] + dt * controls.cumsum(-2)
+    return torch.cat([positions, controls], dim=-1)

@@ -1,0 +1,133 @@
+"""Navigation report parts: the paper's Table IV layout and a PNG per sampled scene.
+
+Table IV (imle_gmpc.tex V-B): planners side by side as columns; one block of rows per collision radius
+(collision rate %, goal error m, smoothness m/s, jerk m/s^3), then sampling frequency and latency. Each radius
+block is filled from the evaluations run at that radius (the safety radius of the cost and the collision
+radius are the same, as in the paper); a missing (planner, radius) pair shows "-". The best value of each
+row is bold. Latency rows come from the 0.5 m evaluations when there are any.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from imlectl.evaluation.navigation import NavigationEvaluation, read_navigation_evaluation  # noqa: E402
+
+PLANNER_ORDER: Final[tuple[str, ...]] = ("straight", "mppi", "imle", "imle-mppi")
+TABLE_RADII_M: Final[tuple[float, ...]] = (0.5, 0.7)
+# (label, summary key, scale, format, lower is better)
+METRIC_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
+    ("Collision rate (%) ↓", "collision_rate", 100.0, "{:.2f}", True),
+    ("Goal error (m) ↓", "goal_error_m", 1.0, "{:.3f}", True),
+    ("Smoothness (m/s) ↓", "smoothness_mps", 1.0, "{:.3f}", True),
+    ("Jerk (m/s³) ↓", "jerk_mps3", 1.0, "{:.3f}", True),
+)
+SPEED_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
+    ("Plans per second (CPU) ↑", "plans_per_s", 1.0, "{:.2f}", False),
+    ("Latency median (ms) ↓", "latency_median_ms", 1.0, "{:.2f}", True),
+    ("Latency p99 (ms) ↓", "latency_p99_ms", 1.0, "{:.2f}", True),
+    ("Generate (ms, median)", "generate_ms", 1.0, "{:.2f}", True),
+    ("Refine (ms, median)", "refine_ms", 1.0, "{:.2f}", True),
+    ("Select (ms, median)", "select_ms", 1.0, "{:.2f}", True),
+)
+
+
+def _ordered(planners: set[str]) -> list[str]:
+    return [p for p in PLANNER_ORDER if p in planners] + sorted(planners - set(PLANNER_ORDER))
+
+
+def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bool = True) -> str:
+    known = [v for v in values if v is not None]
+    best = (min(known) if lower else max(known)) if known and bold else None
+    cells = []
+    for value in values:
+        if value is None:
+            cells.append("-")
+        else:
+            text = fmt.format(value)
+            cells.append(f"**{text}**" if best is not None and value == best and len(known) > 1 else text)
+    return f"| {label} | " + " | ".join(cells) + " |"
+
+
+def navigation_table(evaluations: Sequence[Path | NavigationEvaluation]) -> str:
+    """Markdown table in the layout of the paper's Table IV from navigation evaluation artifacts."""
+    evals = [e if isinstance(e, NavigationEvaluation) else read_navigation_evaluation(e) for e in evaluations]
+    by_key: dict[tuple[str, float], dict[str, Any]] = {}
+    for e in evals:
+        by_key[(e.summary["planner"], round(float(e.summary["radius_m"]), 6))] = e.summary
+    planners = _ordered({p for p, _ in by_key})
+    radii = sorted({r for _, r in by_key} | set(TABLE_RADII_M))
+    lines = ["| Metric | " + " | ".join(planners) + " |", "|---|" + "---|" * len(planners)]
+    for radius in radii:
+        if not any((p, radius) in by_key for p in planners):
+            continue
+        lines.append(f"| **Collision radius = {radius:g} m** |" + " |" * len(planners))
+        for label, key, scale, fmt, lower in METRIC_ROWS:
+            values = [by_key[(p, radius)][key] * scale if (p, radius) in by_key else None for p in planners]
+            lines.append(_row(label, values, fmt, lower))
+    speed_radius = 0.5 if any((p, 0.5) in by_key for p in planners) else radii[0]
+    lines.append("| **Speed** |" + " |" * len(planners))
+    for label, key, scale, fmt, lower in SPEED_ROWS:
+        values = []
+        for p in planners:
+            summary = by_key.get((p, speed_radius)) or next((s for (q, _), s in by_key.items() if q == p), None)
+            values.append(None if summary is None else summary[key] * scale)
+        lines.append(_row(label, values, fmt, lower, bold=key in ("plans_per_s", "latency_median_ms")))
+    batches = sorted({int(s["batch"]) for s in by_key.values()})
+    scenes = sorted({int(s["scenes"]) for s in by_key.values()})
+    lines.append("")
+    lines.append(
+        f"UCY scenes: {', '.join(map(str, scenes))}; trajectory samples per plan: {', '.join(map(str, batches))}; "
+        "collision rate at the radius of each block (also the cost's safety radius)."
+    )
+    return "\n".join(lines) + "\n"
+
+
+def plot_navigation_scenes(evaluation: Path, out_dir: Path, *, count: int = 4, seed: int = 0) -> list[Path]:
+    """A PNG per scene for `count` scenes drawn with `seed`: pedestrians, candidates, chosen plan, robot path."""
+    e = read_navigation_evaluation(evaluation)
+    roll = e.rollouts
+    total = len(roll["window_id"])
+    picks = np.sort(np.random.default_rng(seed).choice(total, size=min(count, total), replace=False))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    radius = float(e.config["radius_m"])
+    written = []
+    for i in picks:
+        fig, ax = plt.subplots(figsize=(5, 5))
+        peds, mask = roll["pedestrians"][i], roll["pedestrian_mask"][i]
+        for m in range(peds.shape[0]):
+            if not mask[m].any():
+                continue
+            known = peds[m, mask[m], :2]
+            ax.plot(known[:, 0], known[:, 1], "-", color="tab:blue", lw=0.8, alpha=0.7)
+            ax.add_patch(Circle(known[0], radius, color="tab:blue", alpha=0.25))
+        for candidate in roll["candidates"][i]:
+            ax.plot(candidate[:, 0], candidate[:, 1], "-", color="0.6", lw=0.5, alpha=0.5)
+        start = roll["start_states"][i, :2]
+        plan = np.concatenate([start[None], roll["plans"][i, :, :2]])
+        path = roll["paths"][i]
+        ax.plot(plan[:, 0], plan[:, 1], "--", color="tab:red", lw=1.5, label="chosen plan")
+        ax.plot(path[:, 0], path[:, 1], "-", color="tab:orange", lw=1.5, label="robot path")
+        ax.plot(*start, "o", color="tab:orange", ms=6)
+        ax.plot(*roll["goals"][i], "*", color="tab:green", ms=12, label="goal")
+        ax.plot([], [], "-", color="tab:blue", label="pedestrians (ground truth)")
+        ax.set_aspect("equal")
+        ax.legend(loc="best", fontsize=7)
+        ax.set_title(f"{e.config['planner']}, r {radius:g} m, window {int(roll['window_id'][i])}", fontsize=9)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        target = out_dir / f"{e.config['planner']}-r{radius:g}-window{int(roll['window_id'][i])}.png"
+        fig.savefig(target, dpi=100, bbox_inches="tight")
+        plt.close(fig)
+        written.append(target)
+    return written

@@ -1,0 +1,129 @@
+"""End to end on the real ETH/UCY files: a tiny nav-h20 run, all four planners open loop on a handful of UCY
+scenes, closed loop on one scene, the evaluation artifacts, the report table and PNGs, and the bad inputs."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from nav_helpers import small_windows, tiny_nav_run
+
+from imlectl.errors import ConfigError
+from imlectl.evaluation.navigation import (
+    evaluate_navigation,
+    load_eval_scenes,
+    read_navigation_evaluation,
+    write_navigation_evaluation,
+)
+from imlectl.planners.registry import build_planner
+from imlectl.reports.navigation import navigation_table, plot_navigation_scenes
+
+PLANNERS = ("straight", "mppi", "imle", "imle-mppi")
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> tuple[Path, Path]:
+    return small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+
+
+def _planner(name: str, run: Path, **kwargs: object):
+    return build_planner(name, None if name in ("straight", "mppi") else run, **kwargs)
+
+
+def test_open_loop_all_planners_and_report(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    windows, run = setup
+    outs = []
+    for name in PLANNERS:
+        results = evaluate_navigation(_planner(name, run), windows, scenes=3, radius=0.5, seed=0)
+        out = tmp_path / name
+        summary = write_navigation_evaluation(out, results)
+        outs.append(out)
+        back = read_navigation_evaluation(out)
+        assert back.summary == summary and back.summary["planner"] == name and back.summary["task"] == "ucy"
+        assert back.scenes.num_rows == 3 and back.latency.num_rows == 3
+        assert 0 <= summary["collision_rate_0p5m"] <= summary["collision_rate_0p7m"] <= 1
+        assert summary["plans_per_s"] > 0 and summary["latency_p99_ms"] >= summary["latency_median_ms"]
+        roll = back.rollouts
+        assert roll["paths"].shape == (3, 21, 2) and roll["plans"].shape == (3, 20, 4)
+        # the executed path is the plan, from the window's start
+        np.testing.assert_allclose(roll["paths"][:, 1:], roll["plans"][..., :2], atol=1e-5)
+        np.testing.assert_allclose(roll["paths"][:, 0], roll["start_states"][:, :2])
+    straight = read_navigation_evaluation(outs[0])
+    assert straight.summary["goal_error_m"] < 1e-4  # the line ends on the goal
+    again = evaluate_navigation(_planner("imle-mppi", run), windows, scenes=3, radius=0.5, seed=0)
+    np.testing.assert_array_equal(
+        np.stack([r.path for r in again.results]), read_navigation_evaluation(outs[3]).rollouts["paths"]
+    )
+
+    table = navigation_table(outs)
+    assert table.splitlines()[0] == "| Metric | straight | mppi | imle | imle-mppi |"
+    assert "Collision radius = 0.5 m" in table and "Plans per second" in table and "Jerk" in table
+    pngs = plot_navigation_scenes(outs[3], tmp_path / "png", count=2)
+    assert len(pngs) == 2 and all(p.stat().st_size > 5000 for p in pngs)
+
+
+def test_closed_loop_one_scene(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    windows, run = setup
+    scene = int(load_eval_scenes(windows, 2).window_id[1])
+    results = evaluate_navigation(
+        _planner("imle-mppi", run), windows, scenes=[scene], radius=0.7, seed=0, closed_loop=True, rate_hz=5, batch=8
+    )
+    s = results.summary
+    assert s["closed_loop"] and s["batch"] == 8 and s["scenes"] == 1
+    assert s["plans"] == 40  # 8 s at 5 Hz
+    assert s["deadline_misses"] + round(s["achieved_rate_hz"] * 8) == 40
+    assert results.results[0].path.shape == (21, 2) and results.results[0].tick_path.shape == (41, 2)
+    np.testing.assert_allclose(results.results[0].path[-1], results.results[0].tick_path[-1], atol=1e-5)
+    out = tmp_path / "closed"
+    write_navigation_evaluation(out, results)
+    back = read_navigation_evaluation(out)
+    assert back.latency.num_rows == 40 and back.scenes.column("window_id").to_pylist() == [scene]
+
+
+class _SlowOnSomeCalls:
+    """A real planner whose calls number 3 and 6 take 0.25 s longer (a busy CPU), to exercise the deadline."""
+
+    def __init__(self, planner, slow: tuple[int, ...] = (3, 6)):
+        self.planner, self.slow, self.calls = planner, slow, 0
+        self.name, self.navigation, self.num_candidates = planner.name, True, planner.num_candidates
+
+    def reset(self) -> None:
+        self.calls = 0
+
+    def plan(self, ctx, *, generator=None):
+        self.calls += 1
+        if self.calls in self.slow:
+            time.sleep(0.25)
+        return self.planner.plan(ctx, generator=generator)
+
+
+def test_closed_loop_deadline_misses_keep_the_previous_plan(setup: tuple[Path, Path]) -> None:
+    windows, _ = setup
+    planner = _SlowOnSomeCalls(build_planner("straight", None))
+    results = evaluate_navigation(planner, windows, scenes=1, radius=0.5, seed=0, closed_loop=True, rate_hz=5)
+    records = results.results[0].records
+    assert [i for i, r in enumerate(records) if not r.on_time] == [2, 5]  # calls 3 and 6 (1-based)
+    assert results.summary["deadline_misses"] == 2 and results.summary["achieved_rate_hz"] == 38 / 8
+
+
+def test_bad_input(setup: tuple[Path, Path]) -> None:
+    windows, run = setup
+    straight = build_planner("straight", None)
+    with pytest.raises(ConfigError, match="radius"):
+        evaluate_navigation(straight, windows, scenes=2, radius=-1, seed=0)
+    with pytest.raises(ConfigError, match="--rate"):
+        evaluate_navigation(straight, windows, scenes=2, radius=0.5, seed=0, closed_loop=True, rate_hz=0)
+    with pytest.raises(ConfigError, match="not in the evaluation set"):
+        evaluate_navigation(straight, windows, scenes=[123456], radius=0.5, seed=0)
+    with pytest.raises(ConfigError, match="--scenes"):
+        evaluate_navigation(straight, windows, scenes=11, radius=0.5, seed=0)
+    maze = build_planner("straight", None)
+    maze.navigation = False
+    with pytest.raises(ConfigError, match="not a navigation planner"):
+        evaluate_navigation(maze, windows, scenes=1, radius=0.5, seed=0)
+    other = _planner("imle", run)
+    other.horizon, other.dt_s = 40, 0.2  # as a nav-h40 checkpoint would say
+    with pytest.raises(ConfigError, match="trained for H 40"):
+        evaluate_navigation(other, windows, scenes=1, radius=0.5, seed=0)
