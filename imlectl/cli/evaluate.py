@@ -12,39 +12,73 @@ from imlectl.cli.options import Seed, Threads, set_threads
 
 
 def evaluate(
-    planner: Annotated[str, typer.Option("--planner", help="Planner: imle, imle-onnx, diffuser or cfm.")],
-    task: Annotated[str, typer.Option("--task", help="Task: maze2d-umaze, maze2d-medium or maze2d-large.")],
-    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="Run folder from `imlectl train`.")],
+    planner: Annotated[
+        str,
+        typer.Option(
+            "--planner", help="imle, imle-onnx, diffuser, cfm (Maze2D); straight, mppi, imle, imle-mppi (ucy)."
+        ),
+    ],
+    task: Annotated[str, typer.Option("--task", help="maze2d-umaze, maze2d-medium, maze2d-large or ucy.")],
     out: Annotated[Path, typer.Option("--out", help="Evaluation artifact folder to write.")],
-    episodes: Annotated[int, typer.Option("--episodes", help="Number of episodes.")] = 50,
-    multi_task: Annotated[bool, typer.Option("--multi-task", help="A random target per episode.")] = False,
-    candidates: Annotated[int | None, typer.Option("--candidates", help="Candidates per plan.")] = None,
+    checkpoint: Annotated[
+        Path | None, typer.Option("--checkpoint", help="Run folder from `imlectl train` (or an .onnx file).")
+    ] = None,
+    episodes: Annotated[int, typer.Option("--episodes", help="Maze2D: number of episodes.")] = 50,
+    multi_task: Annotated[bool, typer.Option("--multi-task", help="Maze2D: a random target per episode.")] = False,
+    candidates: Annotated[int | None, typer.Option("--candidates", help="Maze2D: candidates per plan.")] = None,
+    data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
+    scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
+    radius: Annotated[float, typer.Option("--radius", help="ucy: safety radius of the planning cost (m).")] = 0.5,
+    closed_loop: Annotated[
+        bool, typer.Option("--closed-loop", help="ucy: replan at --rate on replayed scenes.")
+    ] = False,
+    rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
+    batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Run the task's evaluation protocol: returns, normalised scores (mean and standard error), latency."""
-    from imlectl.evaluation.run import evaluate as run_evaluation
+    """Run the task's protocol: Maze2D normalised scores (mean ± s.e.) or UCY navigation metrics, and latency."""
+    from imlectl.errors import ConfigError
+    from imlectl.evaluation import run
 
     set_threads(threads)
+    if task == run.NAVIGATION_TASK:
+        if data is None:
+            raise ConfigError(
+                "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
+            )
+        with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
+            summary = run.evaluate_ucy(
+                planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
+                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, progress=advance,
+            )  # fmt: skip
+        console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
+        return
+    if checkpoint is None:
+        raise ConfigError(f"--task {task} needs --checkpoint")
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
-        summary = run_evaluation(
-            task=task,
-            planner=planner,
-            checkpoint=checkpoint,
-            episodes=episodes,
-            seed=seed,
-            out=out,
-            multi_task=multi_task,
-            num_candidates=candidates,
-            dtype=dtype,
-            progress=advance,
-        )
+        summary = run.evaluate(
+            task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
+            multi_task=multi_task, num_candidates=candidates, dtype=dtype, progress=advance,
+        )  # fmt: skip
     console.print(
         f"[green]{task}[/green] {planner}: score {summary['score_mean']:.1f} ± {summary['score_se']:.1f} "
         f"over {summary['episodes']} episodes; plan latency median {summary['latency_median_ms']:.2f} ms, "
         f"p95 {summary['latency_p95_ms']:.2f} ms -> {out}"
     )
+
+
+def _navigation_line(summary: dict) -> str:
+    line = (
+        f"collision {summary['collision_rate_0p5m']:.1%} (0.5 m) / {summary['collision_rate_0p7m']:.1%} (0.7 m), "
+        f"goal error {summary['goal_error_m']:.3f} m, jerk {summary['jerk_mps3']:.3f} m/s^3, "
+        f"{summary['plans_per_s']:.1f} plans/s, latency p50 {summary['latency_median_ms']:.2f} ms "
+        f"p99 {summary['latency_p99_ms']:.2f} ms"
+    )
+    if summary["closed_loop"]:
+        line += f", achieved {summary['achieved_rate_hz']:.1f} Hz, {summary['deadline_misses']} deadline misses"
+    return line
 
 
 def register(app: typer.Typer) -> None:

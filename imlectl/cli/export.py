@@ -9,7 +9,7 @@ import typer
 
 from imlectl.cli.console import console
 
-app = typer.Typer(help="Export trained models.", no_args_is_help=True)
+app = typer.Typer(help="Export trained models (ONNX) and evaluations (MCAP).", no_args_is_help=True)
 
 
 @app.command("onnx")
@@ -26,3 +26,17 @@ def onnx(
 
     path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset)
     console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
+
+
+@app.command("mcap")
+def mcap(
+    evaluation: Annotated[
+        Path, typer.Option("--in", help="Navigation evaluation artifact (`imlectl eval --task ucy`).")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="MCAP file to write (.mcap), for Foxglove.")],
+) -> None:
+    """Per scene: pedestrians, candidate plans, the chosen plan and the robot path, as Foxglove SceneUpdates."""
+    from imlectl.reports.mcap_export import export_mcap
+
+    path = export_mcap(evaluation, out)
+    console.print(f"[green]exported[/green] {evaluation} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")

@@ -16,12 +16,14 @@ from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.planners.registry import build_planner, check_planner
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
+NAVIGATION_TASK = "ucy"
+TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK)
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     """Reject an unknown task or planner, or a non-positive episode count, before any work."""
-    if task not in MAZE2D_TASKS:
-        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(MAZE2D_TASKS)}")
+    if task not in TASKS:
+        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
     check_planner(planner)
     if episodes <= 0:
         raise ConfigError(f"--episodes must be > 0, got {episodes}")
@@ -40,8 +42,10 @@ def evaluate(
     dtype: str = "fp32",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Evaluate a planner on a task; writes an evaluation artifact to `out` and returns its summary."""
+    """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
     check_task_and_planner(task, planner, episodes)
+    if task not in MAZE2D_TASKS:
+        raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
     if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
         from imlectl.planners.onnx_runtime import read_onnx_info
 
@@ -70,3 +74,33 @@ def evaluate(
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
+
+
+def evaluate_ucy(
+    *,
+    planner: str,
+    checkpoint: Path | None,
+    data: Path,
+    scenes: int,
+    radius: float,
+    seed: int,
+    out: Path,
+    closed_loop: bool = False,
+    rate_hz: float | None = None,
+    batch: int | None = None,
+    dtype: str = "fp32",
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B)."""
+    from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
+
+    check_planner(planner)
+    torch.manual_seed(seed)
+    built = build_planner(planner, checkpoint, dtype=dtype)
+    results = evaluate_navigation(
+        built, data, scenes=scenes, radius=radius, seed=seed, closed_loop=closed_loop, rate_hz=rate_hz,
+        batch=batch, progress=progress,
+    )  # fmt: skip
+    results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
+    inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
+    return write_navigation_evaluation(out, results, inputs)

@@ -1,0 +1,57 @@
+"""Issue 4 end to end from the CLI: train nav-h20 (tiny), eval all four planners, closed loop, MCAP, report."""
+
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from nav_helpers import TINY_NAV, small_windows
+
+from imlectl.artifacts import read_manifest
+from imlectl.cli import main
+
+
+def _ok(*args: str) -> None:
+    try:
+        main(list(args))
+    except SystemExit as exit_info:
+        assert exit_info.code in (0, None)
+
+
+def _error(capsys: pytest.CaptureFixture, *args: str) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        main(list(args))
+    assert exit_info.value.code == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1
+    return lines[0]
+
+
+def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    run = tmp_path / "run"
+    _ok("train", "--preset", "nav-h20", "--data", str(windows), "--out", str(run), *(f"--set={s}" for s in TINY_NAV))
+    assert read_manifest(run, "checkpoint").config["step"] == 20
+    common = ["--task", "ucy", "--data", str(windows), "--scenes", "3", "--threads", "1"]
+    for planner in ("straight", "mppi", "imle", "imle-mppi"):
+        checkpoint = ["--checkpoint", str(run)] if planner.startswith("imle") else []
+        _ok("eval", "--planner", planner, *checkpoint, *common, "--out", str(tmp_path / planner))
+        summary = read_manifest(tmp_path / planner, "evaluation").config["summary"]
+        assert summary["scenes"] == 3 and 0 <= summary["collision_rate_0p5m"] <= 1
+    closed = tmp_path / "closed"
+    _ok("eval", "--planner", "imle-mppi", "--checkpoint", str(run), *common[:4], "--scenes", "1",
+        "--closed-loop", "--rate", "50", "--batch", "8", "--out", str(closed))  # fmt: skip
+    summary = read_manifest(closed).config["summary"]
+    assert summary["closed_loop"] and summary["batch"] == 8 and summary["plans"] > 1
+    _ok("export", "mcap", "--in", str(tmp_path / "imle-mppi"), "--out", str(tmp_path / "scenes.mcap"))
+    with open(tmp_path / "scenes.mcap", "rb") as handle:
+        assert sum(1 for _ in make_reader(handle).iter_messages()) > 0
+    evals = [f"--in={tmp_path / p}" for p in ("straight", "mppi", "imle", "imle-mppi")]
+    _ok("report", *evals, "--out", str(tmp_path / "report"))
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "## UCY navigation" in text and "imle-mppi" in text
+    capsys.readouterr()
+    assert "--radius must be > 0" in _error(capsys, "eval", "--planner", "mppi", *common, "--radius", "-1",
+                                            "--out", str(tmp_path / "x"))  # fmt: skip
+    assert "--rate must be > 0" in _error(capsys, "eval", "--planner", "mppi", *common, "--closed-loop",
+                                          "--rate", "0", "--out", str(tmp_path / "x"))  # fmt: skip
+    assert "needs --data" in _error(capsys, "eval", "--planner", "mppi", "--task", "ucy", "--out", str(tmp_path / "x"))
