@@ -123,7 +123,7 @@ def _resume_state(out: Path, info: CheckpointInfo) -> TrainingState | None:
         raise ConfigError(f"{out}: was trained on other data (sha256 {saved.data_sha256[:12]}...); cannot resume")
     if saved.family != info.family:
         raise ConfigError(f"{out}: holds a {saved.family} run, not {info.family}; cannot resume")
-    for part in ("task", "model", "imle"):
+    for part in ("task", "model", "imle", "diffusion", "flow"):
         if getattr(saved.run, part) != getattr(info.run, part):
             raise ConfigError(f"{out}: saved {part} config differs from the one asked for; cannot resume")
     if saved.seed != info.seed:
