@@ -22,7 +22,10 @@ def _split(value: str, cast: type = str) -> list:
 
 def bench(
     out: Annotated[Path, typer.Option("--out", help="Benchmark artifact folder to write.")],
-    task: Annotated[str, typer.Option("--task", help="Task whose planning problem is timed: maze2d.")] = "maze2d",
+    task: Annotated[
+        str, typer.Option("--task", help="Task whose planning problem is timed: maze2d or nav.")
+    ] = "maze2d",
+    data: Annotated[Path | None, typer.Option("--data", help="nav: eth-ucy-windows artifact (UCY scenes).")] = None,
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
@@ -54,7 +57,14 @@ def bench(
         cases = [lib.BenchCase(p, b, d) for p in names for b in sizes for d in dtypes]
         with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats) as advance:
             rows = lib.bench_planning(
-                task, cases, checkpoint=checkpoint, repeats=repeats, warmup=warmup, seed=seed, progress=advance
+                task,
+                cases,
+                checkpoint=checkpoint,
+                repeats=repeats,
+                warmup=warmup,
+                seed=seed,
+                data=data,
+                progress=advance,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
         lib.add_precision_errors(summary, task, checkpoint, seed)

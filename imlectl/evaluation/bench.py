@@ -25,7 +25,7 @@ from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model, load_model
 from imlectl.planners.base import PlanContext, Planner
-from imlectl.planners.registry import PLANNERS, check_planner, wrap_model
+from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS, PLANNERS, build_planner, check_planner, wrap_model
 
 # (task, planner) -> preset whose architecture a random-weight benchmark uses.
 RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
@@ -35,6 +35,7 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
     ("maze2d", "cfm"): "cfm-maze2d-umaze",
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
+BENCH_TASKS = ("maze2d", "nav")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,23 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     return build_model(info).eval(), info
 
 
+def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int) -> Planner:
+    if case.planner in CHECKPOINT_FREE_PLANNERS:
+        return build_planner(case.planner, None, case.batch, case.dtype)
+    if task == "nav" and checkpoint is None:
+        raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
+    model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
+    return wrap_model(case.planner, model, info, case.batch, case.dtype)
+
+
+def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:
+    """Planning problems from the first `count` scenes of a UCY evaluation set."""
+    from imlectl.evaluation.navigation import load_eval_scenes, scene_context
+
+    scenes = load_eval_scenes(windows, count)
+    return [scene_context(scenes, i, radius) for i in range(len(scenes))]
+
+
 def maze2d_contexts(count: int, seed: int) -> list[PlanContext]:
     """Planning problems from real Maze2D resets (umaze), start and goal."""
     env = Maze2DEnv("umaze")
@@ -83,20 +101,24 @@ def bench_planning(
     repeats: int,
     warmup: int,
     seed: int,
+    data: Path | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, list]:
-    """Time every case `repeats` times, interleaved; returns the per-plan table as columns."""
-    if task != "maze2d":
-        raise ConfigError(f"unknown bench --task {task!r}; known: maze2d")
+    """Time every case `repeats` times, interleaved; returns the per-plan table as columns.
+
+    maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
+    the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
+    """
+    if task not in BENCH_TASKS:
+        raise ConfigError(f"unknown bench --task {task!r}; known: {', '.join(BENCH_TASKS)}")
     if repeats <= 0 or warmup < 0:
         raise ConfigError(f"--repeats must be > 0 and --warmup >= 0, got {repeats} and {warmup}")
+    if task == "nav" and data is None:
+        raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
     for case in cases:
         check_planner(case.planner)
-    planners: dict[BenchCase, Planner] = {}
-    for case in cases:
-        model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
-        planners[case] = wrap_model(case.planner, model, info, case.batch, case.dtype)
-    contexts = maze2d_contexts(repeats, seed)
+    planners = {case: _bench_planner(task, case, checkpoint, seed) for case in cases}
+    contexts = maze2d_contexts(repeats, seed) if task == "maze2d" else nav_contexts(data, repeats)
     rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "repeat", "generate_ms", "refine_ms")}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
     with torch.inference_mode():
@@ -151,8 +173,11 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
 
 
 def add_precision_errors(summary: list[dict[str, Any]], task: str, checkpoint: Path | None, seed: int) -> None:
-    """Add `rel_error_vs_fp32` to each summary row (0 for fp32 rows)."""
+    """Add `rel_error_vs_fp32` to each Maze2D summary row (0 for fp32 rows; NaN where not measured)."""
     for row in summary:
+        if task != "maze2d":
+            row["rel_error_vs_fp32"] = float("nan")
+            continue
         low = row["dtype"] == "bf16"
         row["rel_error_vs_fp32"] = (
             bf16_relative_error(task, row["planner"], row["batch"], checkpoint, seed) if low else 0.0

@@ -43,3 +43,17 @@ def test_bench_rejects_unknown_planner_and_task() -> None:
         bench_planning("maze2d", [BenchCase("nope", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
     with pytest.raises(ConfigError, match="unknown bench --task"):
         bench_planning("loco", [BenchCase("imle", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
+
+
+def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, shared_data: Path) -> None:
+    from nav_helpers import small_windows, tiny_nav_run
+
+    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    cases = [BenchCase(p, 4, "fp32") for p in ("straight", "mppi", "imle", "imle-mppi")]
+    rows = bench_planning("nav", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
+    assert rows["planner"] == ["straight", "mppi", "imle", "imle-mppi"] * 2
+    assert all(r > 0 for p, r in zip(rows["planner"], rows["refine_ms"], strict=True) if p == "imle-mppi")
+    with pytest.raises(ConfigError, match="needs --checkpoint"):
+        bench_planning(
+            "nav", [BenchCase("imle", 4, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0, data=windows
+        )
