@@ -26,10 +26,10 @@ import numpy as np
 import torch
 
 from imlectl.artifacts import read_arrays, read_manifest, read_table
+from imlectl.datasets.eth_ucy.prepare import WINDOWS_KIND as NAV_WINDOWS_KIND
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError, DataError
 
-NAV_WINDOWS_KIND: Final[str] = "eth-ucy-windows"
 NAV_ENV: Final[str] = "eth-ucy"
 DEFAULT_NEIGHBOURS: Final[int] = 8  # M nearest neighbours in the condition (the paper's peers' code uses 8)
 DEFAULT_HISTORY: Final[int] = 4  # P past ego positions in the condition (1.6 s at dt 0.4)
