@@ -112,8 +112,9 @@ def onnx_model_bytes(
 
 
 def onnx_planner_from_model(model: torch.nn.Module, info: CheckpointInfo, num_candidates: int) -> OnnxIMLEPlanner:
-    """An ONNX Runtime planner around a torch generator, exported in memory (for `wrap_model` and benches)."""
-    return OnnxIMLEPlanner(onnx_model_bytes(model, info, num_candidates), num_candidates=num_candidates)
+    """An ONNX Runtime planner around a torch generator, exported in memory, on as many threads as torch."""
+    data = onnx_model_bytes(model, info, num_candidates)
+    return OnnxIMLEPlanner(data, num_candidates=num_candidates, threads=torch.get_num_threads())
 
 
 class ClosedFormMish(nn.Module):

@@ -86,7 +86,7 @@ def build_planner(
         _check_options(name, num_candidates, dtype)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
-        return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates)
+        return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
     return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint))
 
