@@ -15,7 +15,9 @@ def evaluate(
     planner: Annotated[
         str,
         typer.Option(
-            "--planner", help="imle, imle-onnx, diffuser, cfm (Maze2D); straight, mppi, imle, imle-mppi (ucy)."
+            "--planner",
+            help="Maze2D: imle, imle-onnx, diffuser, cfm. "
+            "ucy: straight, mppi, imle, imle-mppi, cobl, cobl-mppi, cfm-nav, cfm-mppi.",
         ),
     ],
     task: Annotated[str, typer.Option("--task", help="maze2d-umaze, maze2d-medium, maze2d-large or ucy.")],

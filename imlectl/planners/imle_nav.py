@@ -47,6 +47,8 @@ class NavIMLEPlanner:
 
     name = "imle"
     navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
+    # ms of the last generate_controls spent refining inside the generator (guided samplers; reported as refine)
+    guide_ms: float = 0.0
 
     def __init__(
         self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, cost: NavCostConfig | None = None
@@ -70,13 +72,16 @@ class NavIMLEPlanner:
                 f"H {ctx.horizon} at dt {ctx.dt_s:g} s"
             )
 
-    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
-        """World-frame candidate controls (B, K, H, 2), float32."""
+    def condition(self, ctx: NavPlanContext) -> torch.Tensor:
+        """The normalised navigation condition (B, C) of a context, after checking its time grid."""
         self.check_context(ctx)
         goal = np.asarray(ctx.goal)[:, :2]
         cond = nav_condition(self.layout, ctx.observation, goal, ctx.neighbours, ctx.neighbour_mask, ctx.ego_history)
-        cond_t = torch.from_numpy(self._cond_norm.normalize(cond))
-        normalised = self.model.generate(cond_t, self.num_candidates, generator)
+        return torch.from_numpy(self._cond_norm.normalize(cond))
+
+    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
+        """World-frame candidate controls (B, K, H, 2), float32."""
+        normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator)
         return self.info.normalizer.unnormalize(normalised.float())
 
     @torch.inference_mode()
@@ -90,7 +95,8 @@ class NavIMLEPlanner:
         best = costs.argmin(dim=1)
         trajectory = candidates[torch.arange(len(best)), best]
         done = time.perf_counter()
-        timings = PlanTimings((generated - start) * 1e3, 0.0, (done - generated) * 1e3)
+        generate_ms = (generated - start) * 1e3 - self.guide_ms
+        timings = PlanTimings(generate_ms, self.guide_ms, (done - generated) * 1e3)
         return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)
 
 
@@ -128,5 +134,7 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         best = costs.argmin(dim=1)
         trajectory = candidates[torch.arange(len(best)), best]
         done = time.perf_counter()
-        timings = PlanTimings((generated - start) * 1e3, (refined - generated) * 1e3, (done - refined) * 1e3)
+        generate_ms = (generated - start) * 1e3 - self.guide_ms
+        refine_ms = (refined - generated) * 1e3 + self.guide_ms
+        timings = PlanTimings(generate_ms, refine_ms, (done - refined) * 1e3)
         return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)

@@ -18,6 +18,8 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import load_model
 from imlectl.planners.base import Planner
 from imlectl.planners.cfm import CFMPlanner
+from imlectl.planners.cfm_nav import CFMMPPIPlanner, CFMNavPlanner
+from imlectl.planners.cobl import CoBLMPPIPlanner, CoBLPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
@@ -45,6 +47,10 @@ PLANNERS: dict[str, tuple[tuple[str, ...], Callable[..., Planner]]] = {
     "diffuser": (("diffusion",), DiffuserPlanner),
     "cfm": (("cfm",), CFMPlanner),
     "imle-mppi": (("imle",), IMLEMPPIPlanner),
+    "cobl": (("diffusion",), CoBLPlanner),
+    "cobl-mppi": (("diffusion",), CoBLMPPIPlanner),
+    "cfm-nav": (("cfm",), CFMNavPlanner),
+    "cfm-mppi": (("cfm",), CFMMPPIPlanner),
     "straight": ((), lambda model, info, num_candidates: StraightPlanner(num_candidates=num_candidates)),
     "mppi": ((), lambda model, info, num_candidates: MPPIPlanner(num_candidates=num_candidates)),
 }

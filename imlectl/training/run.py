@@ -27,6 +27,8 @@ from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
 from imlectl.training.nav_data import NAV_ENV, NAV_WINDOWS_KIND, NavWindowTensors, load_nav_tensors
 
+NAV_FAMILIES = ("imle", "diffusion", "cfm")  # families that train on eth-ucy-windows (diffusion, cfm: FiLM only)
+
 
 def train_model(
     data: Path,
@@ -43,7 +45,7 @@ def train_model(
     """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
     The data artifact's kind picks the path: `windows` (D4RL format) or `eth-ucy-windows` (navigation,
-    imlectl/training/nav_data.py; imle family only).
+    imlectl/training/nav_data.py; the imle, diffusion and cfm families, the latter two FiLM-conditioned).
 
     `on_start(first_step)` is called once the data is loaded, before the first step.
     """
@@ -94,8 +96,16 @@ def _navigation_data(
     data: Path, config: RunConfig, family: str, weights: Path | None
 ) -> tuple[NavWindowTensors, dict[str, Any]]:
     """Tensors and checkpoint facts of an `eth-ucy-windows` artifact (imlectl/training/nav_data.py)."""
-    if family != "imle":
-        raise ConfigError(f"{data}: navigation windows train the imle family only, not {family!r}")
+    if family not in NAV_FAMILIES:
+        raise ConfigError(f"{data}: navigation windows train the {', '.join(NAV_FAMILIES)} families, not {family!r}")
+    section = {"diffusion": "diffusion", "cfm": "flow"}.get(family)
+    if section and (getattr(config, section).inpaint or not getattr(config, section).film_condition):
+        # the trajectory is controls: nothing to inpaint, and the navigation context reaches the network by FiLM
+        raise ConfigError(
+            f"{data}: {family} on navigation windows needs {section}.inpaint false and {section}.film_condition "
+            f"true (preset {'cobl' if family == 'diffusion' else 'cfm'}-nav-h20); other presets are for the imle "
+            "family only"
+        )
     tensors = load_nav_tensors(data, config.task.horizon, weights)
     facts = {
         "env": NAV_ENV,

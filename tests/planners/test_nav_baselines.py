@@ -1,0 +1,112 @@
+"""Navigation baselines (cobl, cobl-mppi, cfm-nav, cfm-mppi): guidance on a hand-made scene and UCY evaluation.
+
+Tiny diffusion and CFM runs (10 steps) on the small nav windows; the planners use fewer sampling steps than the
+presets (5 DDIM steps) and 8 samples so that the whole file stays within seconds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from nav_helpers import TINY_NAV, small_windows
+
+from imlectl.artifacts import read_manifest
+from imlectl.cli import main
+from imlectl.errors import ConfigError
+from imlectl.models.registry import load_model
+from imlectl.planners.cfm_nav import CFMNavPlanner
+from imlectl.planners.cobl import CoBLPlanner, GuidanceConfig, guidance_costs
+from imlectl.planners.nav_base import NavPlanContext, cost_scene
+from imlectl.planners.registry import PLANNERS, build_planner
+
+TINY_BASELINE = [s for s in TINY_NAV if not s.startswith("imle.")] + ["train.steps=10"]
+RUN_SETTINGS = {
+    "diffusion": ("cobl-nav-h20", ["diffusion.num_train_steps=20", "diffusion.sample_steps=5"]),
+    "cfm": ("cfm-nav-h20", []),
+}
+
+
+def _ok(*args: str) -> None:
+    try:
+        main(list(args))
+    except SystemExit as exit_info:
+        assert exit_info.code in (0, None)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> dict[str, Path]:
+    """Tiny diffusion and cfm runs trained through `imlectl train` on the small windows."""
+    windows = small_windows(tmp_path_factory, shared_data)
+    out = {}
+    for family, (preset, extra) in RUN_SETTINGS.items():
+        run = tmp_path_factory.mktemp(f"nav-{family}") / "run"
+        settings = [f"--set={s}" for s in [*TINY_BASELINE, *extra]]
+        _ok("train", "--model", family, "--preset", preset, "--data", str(windows), "--out", str(run), *settings)
+        assert read_manifest(run, "checkpoint").config["step"] == 10
+        out[family] = run
+    return out
+
+
+def _blocked_scene() -> NavPlanContext:
+    """Robot at the origin walking +x at 1 m/s, goal 8 m ahead, a pedestrian standing on the line at (3, 0)."""
+    return NavPlanContext(
+        observation=np.array([[0.0, 0.0, 1.0, 0.0]], np.float32),
+        goal=np.array([[8.0, 0.0]], np.float32),
+        neighbours=np.array([[[3.0, 0.0, 0.0, 0.0]]], np.float32),
+        neighbour_mask=np.array([[True]]),
+        ego_history=np.tile(np.array([0.0, 0.0, 1.0, 0.0], np.float32), (1, 9, 1)),
+        radius_m=0.5,
+        horizon=20,
+        dt_s=0.4,
+    )
+
+
+def test_registered() -> None:
+    assert PLANNERS["cobl"][0] == PLANNERS["cobl-mppi"][0] == ("diffusion",)
+    assert PLANNERS["cfm-nav"][0] == PLANNERS["cfm-mppi"][0] == ("cfm",)
+
+
+@pytest.mark.parametrize(("family", "planner_cls"), [("diffusion", CoBLPlanner), ("cfm", CFMNavPlanner)])
+def test_guidance_lowers_cbf_clf_cost(runs: dict[str, Path], family: str, planner_cls: type) -> None:
+    model, info = load_model(runs[family])
+    ctx = _blocked_scene()
+    scene = cost_scene(ctx)
+    costs = {}
+    for iterations in (0, 10):
+        planner = planner_cls(model, info, 32, guidance=GuidanceConfig(iterations=iterations))
+        with torch.inference_mode():
+            controls = planner.generate_controls(ctx, torch.Generator().manual_seed(0))
+        cbf, clf = guidance_costs(controls, scene, planner.guidance)
+        costs[iterations] = float((cbf + clf).mean())
+        assert (planner.guide_ms > 0) == (iterations > 0)
+    assert costs[10] < costs[0]
+
+
+def test_guided_plan_timings_split(runs: dict[str, Path]) -> None:
+    model, info = load_model(runs["diffusion"])
+    plan = CoBLPlanner(model, info, 8).plan(_blocked_scene(), generator=torch.Generator().manual_seed(0))
+    assert plan.trajectory.shape == (1, 20, 4) and plan.candidates.shape == (1, 8, 20, 4)
+    assert plan.timings.refine_ms > 0 and plan.timings.generate_ms > 0 and plan.timings.select_ms >= 0
+    np.testing.assert_allclose(plan.trajectory[0], plan.candidates[0, plan.costs[0].argmin()])  # lowest nav cost
+
+
+@pytest.mark.parametrize(
+    ("planner", "family"), [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")]
+)
+def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, shared_data: Path, tmp_path: Path, planner, family) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    out = tmp_path / planner
+    _ok("eval", "--task", "ucy", "--planner", planner, "--checkpoint", str(runs[family]), "--data", str(windows),
+        "--scenes", "2", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
+    summary = read_manifest(out, "evaluation").config["summary"]
+    assert summary["planner"] == planner and summary["scenes"] == 2 and 0 <= summary["collision_rate_0p5m"] <= 1
+
+
+def test_planner_refuses_other_family(runs: dict[str, Path]) -> None:
+    with pytest.raises(ConfigError, match="needs one of: diffusion"):
+        build_planner("cobl", runs["cfm"])
+    with pytest.raises(ConfigError, match="needs one of: cfm"):
+        build_planner("cfm-mppi", runs["diffusion"])
