@@ -28,9 +28,6 @@ def evaluate(
     episodes: Annotated[int, typer.Option("--episodes", help="Maze2D: number of episodes.")] = 50,
     multi_task: Annotated[bool, typer.Option("--multi-task", help="Maze2D: a random target per episode.")] = False,
     candidates: Annotated[int | None, typer.Option("--candidates", help="Maze2D: candidates per plan.")] = None,
-    replan_every: Annotated[
-        int, typer.Option("--replan-every", help="Maze2D: replan every N steps (0: open loop, the paper's protocol).")
-    ] = 0,
     data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
     scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
     radius: Annotated[float, typer.Option("--radius", help="ucy: safety radius of the planning cost (m).")] = 0.5,
@@ -65,8 +62,7 @@ def evaluate(
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, dtype=dtype, replan_every=replan_every,
-            progress=advance,
+            multi_task=multi_task, num_candidates=candidates, dtype=dtype, progress=advance,
         )  # fmt: skip
     console.print(
         f"[green]{task}[/green] {planner}: score {summary['score_mean']:.1f} ± {summary['score_se']:.1f} "

@@ -29,13 +29,8 @@ class EpisodeResult:
     target: np.ndarray  # (2,)
     total_return: float
     score: float
-    plans: list[Plan]  # the first plan, then one per replanning
+    plan: Plan
     path: np.ndarray  # (T + 1, 4) executed observations
-
-    @property
-    def plan(self) -> Plan:
-        """The episode's first plan (the only one in open loop)."""
-        return self.plans[0]
 
 
 def track_waypoint(state: np.ndarray, waypoint: np.ndarray) -> np.ndarray:
@@ -44,39 +39,27 @@ def track_waypoint(state: np.ndarray, waypoint: np.ndarray) -> np.ndarray:
 
 
 def run_episode(
-    env: Maze2DEnv,
-    planner: Planner,
-    rng: np.random.Generator,
-    generator: torch.Generator,
-    multi_task: bool,
-    replan_every: int = 0,
-) -> tuple[list[Plan], np.ndarray, float]:
-    """One episode; returns (plans, executed observations, return).
-
-    replan_every 0 is the paper's and Diffuser's open loop (one plan). N > 0 plans again from the current
-    state every N steps (receding horizon; not the published protocol, reported separately).
-    """
+    env: Maze2DEnv, planner: Planner, rng: np.random.Generator, generator: torch.Generator, multi_task: bool
+) -> tuple[Plan, np.ndarray, float]:
+    """One open-loop episode; returns (plan, executed observations, return)."""
     if multi_task:
         env.set_target(rng)
     obs = env.reset(rng)
     goal = np.concatenate([env.target, np.zeros(2)]).astype(np.float32)
-    plans: list[Plan] = []
+    plan = planner.plan(PlanContext(obs[None].astype(np.float32), goal[None]), generator=generator)
+    sequence = plan.trajectory[0, :, :4]
     path = np.empty((env.max_episode_steps + 1, 4))
     path[0] = obs
     total = 0.0
     for t in range(env.max_episode_steps):
-        if t == 0 or (replan_every and t % replan_every == 0):
-            plans.append(planner.plan(PlanContext(obs[None].astype(np.float32), goal[None]), generator=generator))
-            sequence, since = plans[-1].trajectory[0, :, :4], t
-        k = t - since
-        if k < len(sequence) - 1:
-            waypoint = sequence[k + 1]
+        if t < len(sequence) - 1:
+            waypoint = sequence[t + 1]
         else:
             waypoint = np.concatenate([sequence[-1, :2], np.zeros(2)])
         obs, reward = env.step(track_waypoint(obs, waypoint))
         path[t + 1] = obs
         total += reward
-    return plans, path, total
+    return plan, path, total
 
 
 def evaluate_maze2d(
@@ -86,7 +69,6 @@ def evaluate_maze2d(
     seed: int,
     multi_task: bool = False,
     progress: Callable[[int], None] | None = None,
-    replan_every: int = 0,
 ) -> list[EpisodeResult]:
     """Run `episodes` seeded episodes (episode i uses seed (seed, i)); results in episode order."""
     env = Maze2DEnv(maze)
@@ -101,9 +83,9 @@ def evaluate_maze2d(
         rng = np.random.default_rng([seed, episode])
         generator = torch.Generator().manual_seed(seed * 1_000_003 + episode)
         planner.reset()
-        plans, path, total = run_episode(env, planner, rng, generator, multi_task, replan_every)
+        plan, path, total = run_episode(env, planner, rng, generator, multi_task)
         score = normalized_score(maze, total)
-        results.append(EpisodeResult(episode, path[0], env.target.copy(), total, score, plans, path))
+        results.append(EpisodeResult(episode, path[0], env.target.copy(), total, score, plan, path))
         if progress:
             progress(1)
     return results

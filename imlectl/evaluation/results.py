@@ -1,8 +1,8 @@
 """The `evaluation` artifact: per-episode table, per-plan latency table, summary, and rollouts for plots.
 
 Files: `episodes.parquet` (episode, return, score, start, target), `latency.parquet` (one row per plan:
-episode, plan, generate_ms, refine_ms, select_ms, total_ms), `summary.parquet` (one row), `rollouts.hdf5`
-(first plans (E, H, D), candidates (E, K, H, D), paths (E, T+1, O), targets (E, 2)).
+generate_ms, refine_ms, select_ms, total_ms), `summary.parquet` (one row), `rollouts.hdf5` (plans (E, H, D),
+candidates (E, K, H, D), paths (E, T+1, O), targets (E, 2)).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def summarize(results: list[EpisodeResult], task: str, planner: str) -> dict[str
     returns = np.array([r.total_return for r in results])
     score, score_se = mean_and_stderr(scores)
     ret, ret_se = mean_and_stderr(returns)
-    totals = np.array([plan.timings.total_ms for r in results for plan in r.plans])
+    totals = np.array([r.plan.timings.total_ms for r in results])
     return {
         "task": task,
         "planner": planner,
@@ -81,16 +81,14 @@ def write_maze2d_evaluation(
                 "target_y": [float(r.target[1]) for r in results],
             },
         )
-        plans = [(r.episode, index, plan) for r in results for index, plan in enumerate(r.plans)]
         write_table(
             tmp / "latency.parquet",
             {
-                "episode": [episode for episode, _, _ in plans],
-                "plan": [index for _, index, _ in plans],
-                "generate_ms": [plan.timings.generate_ms for _, _, plan in plans],
-                "refine_ms": [plan.timings.refine_ms for _, _, plan in plans],
-                "select_ms": [plan.timings.select_ms for _, _, plan in plans],
-                "total_ms": [plan.timings.total_ms for _, _, plan in plans],
+                "episode": [r.episode for r in results],
+                "generate_ms": [r.plan.timings.generate_ms for r in results],
+                "refine_ms": [r.plan.timings.refine_ms for r in results],
+                "select_ms": [r.plan.timings.select_ms for r in results],
+                "total_ms": [r.plan.timings.total_ms for r in results],
             },
         )
         write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})

@@ -40,7 +40,6 @@ def evaluate(
     multi_task: bool = False,
     num_candidates: int | None = None,
     dtype: str = "fp32",
-    replan_every: int = 0,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
@@ -58,12 +57,10 @@ def evaluate(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
-    if replan_every < 0:
-        raise ConfigError(f"--replan-every must be >= 0 (0: open loop), got {replan_every}")
     torch.manual_seed(seed)
     built = build_planner(planner, checkpoint, num_candidates, dtype)
     maze = task.removeprefix("maze2d-")
-    results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress, replan_every)
+    results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
         "task": task,
         "planner": planner,
@@ -72,7 +69,6 @@ def evaluate(
         "episodes": episodes,
         "seed": seed,
         "multi_task": multi_task,
-        "replan_every": replan_every,
         "num_candidates": built.num_candidates,
         "dtype": dtype,
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs

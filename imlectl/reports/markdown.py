@@ -27,8 +27,6 @@ def score_table(evaluations: list[Evaluation]) -> str:
         s, c = ev.summary, ev.config
         diffuser, paper = MAZE2D_PUBLISHED.get((s["task"], bool(c["multi_task"])), (float("nan"),) * 2)
         setting = "multi-task" if c["multi_task"] else "single-task"
-        if c.get("replan_every"):
-            setting += f", replan every {c['replan_every']}"
         lines.append(
             f"| {s['task']} | {setting} | {s['planner']} | {c['checkpoint_step']} | {s['episodes']} | "
             f"{s['score_mean']:.1f} ± {s['score_se']:.1f} | {diffuser} | {paper} | "

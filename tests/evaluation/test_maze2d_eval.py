@@ -66,13 +66,3 @@ def test_evaluation_artifact(tiny_run: Path, tmp_path: Path) -> None:
 def test_standard_error() -> None:
     mean, se = mean_and_stderr(np.array([1.0, 2.0, 3.0, 4.0]))
     assert mean == 2.5 and se == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / 2)
-
-
-def test_replanning_plans_every_n_steps(tiny_run: Path, tmp_path: Path) -> None:
-    evaluate(
-        task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=2, seed=0, out=tmp_path / "ev",
-        replan_every=100,
-    )  # fmt: skip
-    ev = read_evaluation(tmp_path / "ev")
-    assert ev.latency.column("plan").to_pylist() == [0, 1, 2, 0, 1, 2]  # t = 0, 100, 200 in 300 steps
-    assert ev.config["replan_every"] == 100
