@@ -27,6 +27,7 @@ pedestrians, the pairing of p_t = p_0 + dt sum_{s<=t} u_s with u_t and the pedes
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -89,7 +90,7 @@ def _detached_scene(scene: NavScene) -> NavScene:
     return NavScene(**fields)
 
 
-class GuidedNavSampling:
+class GuidedNavSampling(ABC):
     """An iterative sampler with CoBL guidance as the `generate_controls` of a navigation planner.
 
     Mixed in before `NavIMLEPlanner` or `IMLEMPPIPlanner`, whose selection and MPPI it keeps; subclasses
@@ -115,13 +116,15 @@ class GuidedNavSampling:
         super().__init__(model, info, num_candidates, *args, **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
+    @abstractmethod
     def _timesteps(self) -> torch.Tensor:
-        raise NotImplementedError
+        """The sampler's timesteps, in sampling order."""
 
+    @abstractmethod
     def _step(
         self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
     ) -> torch.Tensor:
-        raise NotImplementedError
+        """One sampler step from x given the network's output at step `index` (timestep t)."""
 
     def guide(self, x: torch.Tensor, scene: NavScene) -> torch.Tensor:
         """`guidance.iterations` CBF/CLF steps from normalised samples x (B K, H, 2); a new tensor."""

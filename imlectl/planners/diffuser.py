@@ -21,6 +21,7 @@ Deviations: Diffuser plans one trajectory (batch 1); here K candidates share eac
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
@@ -35,7 +36,7 @@ from imlectl.planners.base import Plan, PlanContext, PlanTimings
 Guide = Callable[[torch.Tensor], torch.Tensor]  # normalised trajectories (N, H, D) -> costs (N,)
 
 
-class SamplingPlanner:
+class SamplingPlanner(ABC):
     """Shared loop of the iterative (diffusion, flow) planners; subclasses supply the sampler and its step."""
 
     name = "sampling"
@@ -66,13 +67,15 @@ class SamplingPlanner:
     def reset(self) -> None:
         """Stateless: nothing to reset."""
 
+    @abstractmethod
     def _timesteps(self) -> torch.Tensor:
-        raise NotImplementedError
+        """The sampler's timesteps, in sampling order."""
 
+    @abstractmethod
     def _step(
         self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
     ) -> torch.Tensor:
-        raise NotImplementedError
+        """One sampler step from x given the network's output at step `index` (timestep t)."""
 
     def follow_guide(self, x: torch.Tensor) -> torch.Tensor:
         """`guide_steps` gradient steps down the guide's cost from x (N, H, D); x itself is left as it is."""
