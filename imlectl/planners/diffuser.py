@@ -64,7 +64,7 @@ class SamplingPlanner(ABC):
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
         self._normalizer = info.normalizer
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (the protocol's reset; sampling planners keep no state)
         """Stateless: nothing to reset."""
 
     @abstractmethod
