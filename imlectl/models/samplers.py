@@ -293,3 +293,23 @@ def build_flow_sampler(config: FlowConfig) -> FlowEulerSampler:
     sampler = FlowEulerSampler(config.schedule, config.sigma_min)
     sampler.set_timesteps()
     return sampler
+
+
+Sampler = DDPMSampler | DDIMSampler | FlowEulerSampler
+
+
+def sampler_step(
+    sampler: Sampler,
+    output: torch.Tensor,
+    index: int,
+    t: torch.Tensor,
+    x: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """One step of any sampler here, from the network's output at step `index` (timestep t) of `timesteps`.
+
+    The Gaussian samplers take the timestep and a generator; the flow Euler sampler takes the step index.
+    """
+    if isinstance(sampler, FlowEulerSampler):
+        return sampler.step(output, index, x).prev_sample
+    return sampler.step(output, t, x, generator).prev_sample

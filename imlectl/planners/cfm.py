@@ -14,7 +14,6 @@ here the step moves x by scale * grad directly, the same hook for every sampler.
 
 from __future__ import annotations
 
-import torch
 from torch import nn
 
 from imlectl.models.checkpoint import CheckpointInfo
@@ -51,11 +50,3 @@ class CFMPlanner(SamplingPlanner):
         self.sampler = sampler if sampler is not None else build_flow_sampler(config)
         if self.sampler.timesteps is None:
             raise ValueError("call sampler.set_timesteps() before handing it to the planner")
-
-    def _timesteps(self) -> torch.Tensor:
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return self.sampler.step(output, index, x).prev_sample

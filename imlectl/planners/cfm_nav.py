@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import torch
 from torch import nn
 
 from imlectl.models.checkpoint import CheckpointInfo
@@ -33,15 +32,6 @@ class _EulerSampling(GuidedNavSampling):
     def __init__(self, model: nn.Module, info: CheckpointInfo, num_candidates: int, *args: Any, **kwargs: Any):
         super().__init__(model, info, num_candidates, *args, **kwargs)
         self.sampler = build_flow_sampler(info.run.flow)
-
-    def _timesteps(self) -> torch.Tensor:
-        assert self.sampler.timesteps is not None
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return self.sampler.step(output, index, x).prev_sample
 
 
 class CFMNavPlanner(_EulerSampling, NavIMLEPlanner):

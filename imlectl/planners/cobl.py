@@ -27,7 +27,6 @@ pedestrians, the pairing of p_t = p_0 + dt sum_{s<=t} u_s with u_t and the pedes
 from __future__ import annotations
 
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -40,7 +39,7 @@ from imlectl.control.clf import CLF_RATE, clf_penalty, clf_residual
 from imlectl.control.nav_cost import NavScene
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.samplers import build_diffusion_sampler
+from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene
 
@@ -90,11 +89,11 @@ def _detached_scene(scene: NavScene) -> NavScene:
     return NavScene(**fields)
 
 
-class GuidedNavSampling(ABC):
+class GuidedNavSampling:
     """An iterative sampler with CoBL guidance as the `generate_controls` of a navigation planner.
 
     Mixed in before `NavIMLEPlanner` or `IMLEMPPIPlanner`, whose selection and MPPI it keeps; subclasses
-    supply `_timesteps` and `_step` (the diffusion or flow sampler).
+    set `self.sampler` (the diffusion or flow sampler of the checkpoint).
     """
 
     model: nn.Module
@@ -102,6 +101,7 @@ class GuidedNavSampling(ABC):
     num_candidates: int
     horizon: int
     guide_ms: float
+    sampler: Sampler  # set by the subclass: the checkpoint family's sampler
     condition: Callable[[NavPlanContext], torch.Tensor]  # NavIMLEPlanner.condition
 
     def __init__(
@@ -116,15 +116,15 @@ class GuidedNavSampling(ABC):
         super().__init__(model, info, num_candidates, *args, **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
-    @abstractmethod
     def _timesteps(self) -> torch.Tensor:
         """The sampler's timesteps, in sampling order."""
+        assert self.sampler.timesteps is not None, "call sampler.set_timesteps() first"
+        return self.sampler.timesteps
 
-    @abstractmethod
     def _step(
         self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
     ) -> torch.Tensor:
-        """One sampler step from x given the network's output at step `index` (timestep t)."""
+        return sampler_step(self.sampler, output, index, t, x, generator)
 
     def guide(self, x: torch.Tensor, scene: NavScene) -> torch.Tensor:
         """`guidance.iterations` CBF/CLF steps from normalised samples x (B K, H, 2); a new tensor."""
@@ -170,15 +170,6 @@ class _DDIMSampling(GuidedNavSampling):
     def __init__(self, model: nn.Module, info: CheckpointInfo, num_candidates: int, *args: Any, **kwargs: Any):
         super().__init__(model, info, num_candidates, *args, **kwargs)
         self.sampler = build_diffusion_sampler(info.run.diffusion)
-
-    def _timesteps(self) -> torch.Tensor:
-        assert self.sampler.timesteps is not None
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return self.sampler.step(output, t, x, generator).prev_sample
 
 
 class CoBLPlanner(_DDIMSampling, NavIMLEPlanner):

@@ -21,7 +21,6 @@ Deviations: Diffuser plans one trajectory (batch 1); here K candidates share eac
 from __future__ import annotations
 
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
@@ -30,16 +29,17 @@ from torch import nn
 
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import endpoint_inpainting
-from imlectl.models.samplers import DDIMSampler, DDPMSampler, build_diffusion_sampler
+from imlectl.models.samplers import DDIMSampler, DDPMSampler, Sampler, build_diffusion_sampler, sampler_step
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 
 Guide = Callable[[torch.Tensor], torch.Tensor]  # normalised trajectories (N, H, D) -> costs (N,)
 
 
-class SamplingPlanner(ABC):
-    """Shared loop of the iterative (diffusion, flow) planners; subclasses supply the sampler and its step."""
+class SamplingPlanner:
+    """Shared loop of the iterative (diffusion, flow) planners; subclasses set `self.sampler`."""
 
     name = "sampling"
+    sampler: Sampler
 
     def __init__(
         self,
@@ -67,15 +67,15 @@ class SamplingPlanner(ABC):
     def reset(self) -> None:  # noqa: B027 (the protocol's reset; sampling planners keep no state)
         """Stateless: nothing to reset."""
 
-    @abstractmethod
     def _timesteps(self) -> torch.Tensor:
         """The sampler's timesteps, in sampling order."""
+        assert self.sampler.timesteps is not None, "call sampler.set_timesteps() first"
+        return self.sampler.timesteps
 
-    @abstractmethod
     def _step(
         self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
     ) -> torch.Tensor:
-        """One sampler step from x given the network's output at step `index` (timestep t)."""
+        return sampler_step(self.sampler, output, index, t, x, generator)
 
     def follow_guide(self, x: torch.Tensor) -> torch.Tensor:
         """`guide_steps` gradient steps down the guide's cost from x (N, H, D); x itself is left as it is."""
@@ -155,11 +155,3 @@ class DiffuserPlanner(SamplingPlanner):
         self.sampler = sampler if sampler is not None else build_diffusion_sampler(config)
         if self.sampler.timesteps is None:
             raise ValueError("call sampler.set_timesteps(n) before handing it to the planner")
-
-    def _timesteps(self) -> torch.Tensor:
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return self.sampler.step(output, t, x, generator).prev_sample
