@@ -29,6 +29,9 @@ def bench(
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
+    graph: Annotated[
+        str, typer.Option("--graph", help="IMLE planners' network: frozen (TorchScript graph) or eager.")
+    ] = "frozen",
     reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Trained run (default: random weights).")
@@ -64,12 +67,14 @@ def bench(
                 warmup=warmup,
                 seed=seed,
                 data=data,
+                graph=graph,
                 progress=advance,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
         lib.add_precision_errors(summary, task, checkpoint, seed)
         weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
         config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
+        config["graph"] = graph
         write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
     _print(summary, out)
 

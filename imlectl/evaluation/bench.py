@@ -68,13 +68,13 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     return build_model(info).eval(), info
 
 
-def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int) -> Planner:
+def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, graph: str) -> Planner:
     if case.planner in CHECKPOINT_FREE_PLANNERS:
-        return build_planner(case.planner, None, case.batch, case.dtype)
+        return build_planner(case.planner, None, case.batch, case.dtype, graph)
     if task == "nav" and checkpoint is None:
         raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
-    return wrap_model(case.planner, model, info, case.batch, case.dtype)
+    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph)
 
 
 def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:
@@ -102,10 +102,12 @@ def bench_planning(
     warmup: int,
     seed: int,
     data: Path | None = None,
+    graph: str = "frozen",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, list]:
     """Time every case `repeats` times, interleaved; returns the per-plan table as columns.
 
+    graph: "frozen" (the planners' default) or "eager", how the IMLE planners run their network.
     maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
     the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
     """
@@ -117,7 +119,7 @@ def bench_planning(
         raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
     for case in cases:
         check_planner(case.planner)
-    planners = {case: _bench_planner(task, case, checkpoint, seed) for case in cases}
+    planners = {case: _bench_planner(task, case, checkpoint, seed, graph) for case in cases}
     contexts = maze2d_contexts(repeats, seed) if task == "maze2d" else nav_contexts(data, repeats)
     rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "repeat", "generate_ms", "refine_ms")}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}

@@ -11,22 +11,19 @@ exporter is deprecated upstream, so a later torch may need `dynamo=True` and onn
 about tensor-to-bool conversions inside `F.group_norm`'s batch check; these bake nothing batch-dependent
 into the graph (the parity tests run batches other than the traced one), so they are silenced here.
 
-Deviation: Mish is exported in closed form, `x n / (n + 2)` with `n = e^x (e^x + 2)` (= x tanh(softplus(x));
-x itself above 20, where float32 tanh(softplus(x)) is 1), instead of the exporter's Softplus -> Tanh -> Mul:
-ONNX Runtime's Softplus kernel took 38% of a batch-64 Maze2D plan, and the closed form makes the whole
-plan about a quarter faster (docs/deploy.md). It differs from `F.mish` by at most 2e-6 on [-100, 100].
+Mish goes into the graph in the network's own closed form (imlectl/models/activations.py: Exp, Add, Mul,
+Div), not as the exporter's Softplus -> Tanh -> Mul: ONNX Runtime's Softplus kernel took 38% of a batch-64
+Maze2D plan, and the closed form makes the whole plan about a quarter faster (docs/deploy.md).
 """
 
 from __future__ import annotations
 
-import copy
 import io
 import warnings
 from pathlib import Path
 from typing import Any, Final
 
 import torch
-from torch import nn
 
 from imlectl import __version__
 from imlectl.artifacts import atomic_file, input_record
@@ -47,7 +44,6 @@ DEFAULT_OPSET: Final = 17  # ONNX Runtime >= 1.13 runs it; 18+ adds nothing this
 MIN_OPSET: Final = 13
 MAX_OPSET: Final = 20  # the TorchScript exporter's newest in torch 2.13
 _TRACE_BATCH: Final = 2  # example batch for tracing; any size works at run time
-_MISH_LINEAR_FROM: Final = 20.0  # above this, float32 Mish(x) == x
 
 
 def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, opset: int | None = None) -> Path:
@@ -117,27 +113,7 @@ def onnx_planner_from_model(model: torch.nn.Module, info: CheckpointInfo, num_ca
     return OnnxIMLEPlanner(data, num_candidates=num_candidates, threads=torch.get_num_threads())
 
 
-class ClosedFormMish(nn.Module):
-    """Mish, x tanh(softplus(x)), as x n / (n + 2) with n = e^x (e^x + 2); x itself for x > 20."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        e = torch.exp(torch.clamp(x, max=_MISH_LINEAR_FROM))
-        n = e * (e + 2.0)
-        return torch.where(x > _MISH_LINEAR_FROM, x, x * n / (n + 2.0))
-
-
-def _with_closed_form_mish(module: nn.Module) -> nn.Module:
-    """A copy of `module` whose nn.Mish children are ClosedFormMish (the caller's network is left alone)."""
-    module = copy.deepcopy(module)
-    for parent in list(module.modules()):
-        for name, child in parent.named_children():
-            if isinstance(child, nn.Mish):
-                setattr(parent, name, ClosedFormMish())
-    return module
-
-
 def _trace(model: IMLEGenerator, opset: int) -> bytes:
-    model = _with_closed_form_mish(model)
     z = torch.zeros(_TRACE_BATCH, model.latent_dim, model.horizon)
     cond = torch.zeros(_TRACE_BATCH, model.condition_dim)
     buffer = io.BytesIO()

@@ -7,6 +7,8 @@ batch of candidate trajectories comes out of one forward pass.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import nn
 
@@ -40,11 +42,20 @@ class IMLEGenerator(nn.Module):
         shape = (count, self.latent_dim, self.horizon)
         return torch.randn(shape, generator=generator, device=weight.device).to(weight.dtype)
 
-    def generate(self, cond: torch.Tensor, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Candidates (B, K, H, D) for conditions (B, C), K = num_samples, in one forward pass."""
+    def generate(
+        self,
+        cond: torch.Tensor,
+        num_samples: int,
+        generator: torch.Generator | None = None,
+        forward: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """Candidates (B, K, H, D) for conditions (B, C), K = num_samples, in one forward pass.
+
+        `forward` runs the network instead of the module itself (planners pass a FrozenForward of it).
+        """
         batch = cond.shape[0]
         z = self.sample_latents(batch * num_samples, generator)
-        out = self(z, cond.to(z.dtype).repeat_interleave(num_samples, dim=0))
+        out = (forward or self)(z, cond.to(z.dtype).repeat_interleave(num_samples, dim=0))
         return out.view(batch, num_samples, self.horizon, self.transition_dim)
 
 

@@ -4,7 +4,8 @@ Follows Diffuser's TemporalUnet (janner2022diffuser, `diffuser/models/temporal.p
 generator (imle_gmpc.tex, section IV-C): residual blocks of Conv1d -> GroupNorm -> FiLM -> Mish, twice,
 plus a 1x1 residual convolution; stride-2 convolutions down, transposed convolutions up, skip connections.
 Deviations: no diffusion time embedding (the IMLE generator has none; the diffusion family adds one
-through the condition); FiLM is applied as `gamma(c) * x + beta(c)` with gamma initialised at 1.
+through the condition); FiLM is applied as `gamma(c) * x + beta(c)` with gamma initialised at 1; Mish is
+computed in closed form (imlectl/models/activations.py), the same function at a fraction of the cost.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import torch
 from torch import nn
 
 from imlectl.config import UNetConfig
+from imlectl.models.activations import Mish
 
 
 class FiLMResidualBlock(nn.Module):
@@ -32,7 +34,7 @@ class FiLMResidualBlock(nn.Module):
             self.film.bias[:out_channels] = 1.0
             self.film.bias[2 * out_channels : 3 * out_channels] = 1.0
         self.residual = nn.Conv1d(in_channels, out_channels, 1) if in_channels != out_channels else nn.Identity()
-        self.act = nn.Mish()
+        self.act = Mish()
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         gamma1, beta1, gamma2, beta2 = self.film(cond).unsqueeze(-1).chunk(4, dim=1)
@@ -48,7 +50,7 @@ class TemporalUNet(nn.Module):
         super().__init__()
         c = config
         self.cond_encoder = nn.Sequential(
-            nn.Linear(cond_in, c.cond_dim), nn.Mish(), nn.Linear(c.cond_dim, c.cond_dim), nn.Mish()
+            nn.Linear(cond_in, c.cond_dim), Mish(), nn.Linear(c.cond_dim, c.cond_dim), Mish()
         )
         dims = [in_channels, *(c.base_dim * m for m in c.dim_mults)]
         pairs = list(zip(dims[:-1], dims[1:], strict=True))
@@ -67,7 +69,7 @@ class TemporalUNet(nn.Module):
         self.head = nn.Sequential(
             nn.Conv1d(c.base_dim, c.base_dim, c.kernel_size, padding=c.kernel_size // 2),
             nn.GroupNorm(c.groups, c.base_dim),
-            nn.Mish(),
+            Mish(),
             nn.Conv1d(c.base_dim, out_dim, 1),
         )
 

@@ -113,7 +113,8 @@ class GuidedNavSampling:
         guidance: GuidanceConfig | None = None,
         **kwargs: Any,
     ):
-        super().__init__(model, info, num_candidates, *args, **kwargs)  # type: ignore[call-arg]
+        # the sampler loop calls the eager network itself; the IMLE base's frozen forward is not used
+        super().__init__(model, info, num_candidates, *args, frozen=False, **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
     def _timesteps(self) -> torch.Tensor:

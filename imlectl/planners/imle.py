@@ -2,7 +2,8 @@
 
 Paper: imle_gmpc.tex section IV-D. For goal-conditioned Maze2D the condition is (start, goal) and the
 cost of a candidate is how far its first and last observations are from the start and the goal; with one
-candidate (the paper's Maze2D setting) selection is trivial.
+candidate (the paper's Maze2D setting) selection is trivial. The network runs as a frozen graph
+(imlectl/models/frozen.py; `frozen=False` runs the eager module).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 import torch
 
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.frozen import FrozenForward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 
@@ -22,8 +24,9 @@ class IMLEPlanner:
 
     name = "imle"
 
-    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int):
+    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, frozen: bool = True):
         self.model = model.eval()
+        self._forward = FrozenForward(model) if frozen else model
         self.info = info
         self.num_candidates = num_candidates
         obs = info.observation_dim
@@ -39,7 +42,7 @@ class IMLEPlanner:
             raise ValueError("the IMLE Maze2D planner needs a goal")
         start = time.perf_counter()
         cond = np.concatenate([self._obs_norm.normalize(ctx.observation), self._obs_norm.normalize(ctx.goal)], 1)
-        normalised = self.model.generate(torch.from_numpy(cond), self.num_candidates, generator)
+        normalised = self.model.generate(torch.from_numpy(cond), self.num_candidates, generator, self._forward)
         candidates = self._normalizer.unnormalize(normalised.float()).numpy()
         generated = time.perf_counter()
         obs = self.info.observation_dim

@@ -23,6 +23,7 @@ from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.frozen import FrozenForward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.mppi import MPPIConfig, mppi_update, nav_cost_fn, single_integrator
@@ -51,9 +52,15 @@ class NavIMLEPlanner:
     guide_ms: float = 0.0
 
     def __init__(
-        self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, cost: NavCostConfig | None = None
+        self,
+        model: IMLEGenerator,
+        info: CheckpointInfo,
+        num_candidates: int,
+        cost: NavCostConfig | None = None,
+        frozen: bool = True,
     ):
         self.model = model.eval()
+        self._forward = FrozenForward(model) if frozen else model  # imlectl/models/frozen.py
         self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon
@@ -81,7 +88,7 @@ class NavIMLEPlanner:
 
     def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
         """World-frame candidate controls (B, K, H, 2), float32."""
-        normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator)
+        normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator, self._forward)
         return self.info.normalizer.unnormalize(normalised.float())
 
     @torch.inference_mode()
@@ -112,8 +119,9 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         num_candidates: int,
         cost: NavCostConfig | None = None,
         mppi: MPPIConfig | None = None,
+        frozen: bool = True,
     ):
-        super().__init__(model, info, num_candidates, cost)
+        super().__init__(model, info, num_candidates, cost, frozen)
         self.mppi = mppi or MPPIConfig(
             num_samples=PERTURBATIONS, temperature=0.5, noise_sigma=PROPOSAL_NOISE_MPS, max_action_norm=MAX_SPEED_MPS
         )

@@ -27,11 +27,11 @@ from imlectl.planners.mppi import MPPIPlanner
 from imlectl.planners.straight import StraightPlanner
 
 
-def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
+def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int, frozen: bool = True) -> Planner:
     """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
     if info.navigation is not None:
-        return NavIMLEPlanner(model, info, num_candidates)
-    return IMLEPlanner(model, info, num_candidates)
+        return NavIMLEPlanner(model, info, num_candidates, frozen=frozen)
+    return IMLEPlanner(model, info, num_candidates, frozen=frozen)
 
 
 def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
@@ -57,6 +57,9 @@ PLANNERS: dict[str, tuple[tuple[str, ...], Callable[..., Planner]]] = {
 # planners that need no checkpoint (navigation baselines); build_planner(name, None) makes them
 CHECKPOINT_FREE_PLANNERS = ("straight", "mppi")
 ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
+# planners whose network runs as a frozen graph (imlectl/models/frozen.py) unless built with graph "eager"
+FROZEN_GRAPH_PLANNERS = ("imle", "imle-mppi")
+GRAPHS = ("frozen", "eager")
 
 
 def check_planner(name: str) -> None:
@@ -69,17 +72,18 @@ DTYPES: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
 def build_planner(
-    name: str, checkpoint: Path | None, num_candidates: int | None = None, dtype: str = "fp32"
+    name: str, checkpoint: Path | None, num_candidates: int | None = None, dtype: str = "fp32", graph: str = "frozen"
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
     `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
     inputs to the weights' dtype and their outputs back to float32. A `.onnx` checkpoint (from
     `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
-    CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one.
+    CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one. `graph` "eager"
+    runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do).
     """
     if name in CHECKPOINT_FREE_PLANNERS:
-        _check_options(name, num_candidates, dtype)
+        _check_options(name, num_candidates, dtype, graph)
         return PLANNERS[name][1](None, None, num_candidates)
     if checkpoint is None:
         check_planner(name)
@@ -89,12 +93,12 @@ def build_planner(
         check_planner(name)
         if name not in ONNX_PLANNERS:
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {' or '.join(ONNX_PLANNERS)}")
-        _check_options(name, num_candidates, dtype)
+        _check_options(name, num_candidates, dtype, graph)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
-    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint))
+    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph)
 
 
 def wrap_model(
@@ -104,18 +108,22 @@ def wrap_model(
     num_candidates: int | None = None,
     dtype: str = "fp32",
     source: str = "model",
+    graph: str = "frozen",
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     check_planner(name)
     families, factory = PLANNERS[name]
-    _check_options(name, num_candidates, dtype)
+    _check_options(name, num_candidates, dtype, graph)
     model = model.to(DTYPES[dtype])
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
-    return factory(model, info, num_candidates or info.run.plan.num_candidates)
+    options = {"frozen": graph == "frozen"} if name in FROZEN_GRAPH_PLANNERS else {}
+    return factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
-def _check_options(name: str, num_candidates: int | None, dtype: str) -> None:
+def _check_options(name: str, num_candidates: int | None, dtype: str, graph: str = "frozen") -> None:
+    if graph not in GRAPHS:
+        raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
     if dtype not in DTYPES:

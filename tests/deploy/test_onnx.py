@@ -62,18 +62,6 @@ def test_forward_round_trips_within_1e4(tiny_run: Path, exported: Path, batch: i
     assert np.abs(out - reference).max() < PARITY_ATOL
 
 
-def test_closed_form_mish_matches_torch_and_leaves_the_model_alone(tiny_run: Path) -> None:
-    from imlectl.export.onnx import ClosedFormMish, onnx_model_bytes
-    from imlectl.models.registry import load_model
-
-    x = torch.linspace(-100, 100, 200_001)
-    assert (ClosedFormMish()(x) - torch.nn.functional.mish(x)).abs().max() < 1e-5
-    model, info = load_model(tiny_run)
-    onnx_model_bytes(model, info)
-    assert any(isinstance(m, torch.nn.Mish) for m in model.modules())
-    assert not any(isinstance(m, ClosedFormMish) for m in model.modules())
-
-
 def test_metadata_describes_the_run(tiny_run: Path, exported: Path) -> None:
     from imlectl.models.checkpoint import read_checkpoint_info
     from imlectl.planners.onnx_runtime import read_onnx_info

@@ -1,0 +1,42 @@
+"""The frozen inference graph computes what the eager network computes, for every shape it meets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from imlectl.errors import ConfigError
+from imlectl.models.frozen import FrozenForward
+from imlectl.models.registry import load_model
+from imlectl.planners.base import PlanContext
+from imlectl.planners.registry import build_planner
+
+
+def test_frozen_forward_matches_eager_and_traces_once_per_shape(tiny_run: Path) -> None:
+    model, info = load_model(tiny_run)
+    frozen = FrozenForward(model)
+    for batch in (1, 5, 1):
+        z = torch.randn(batch, model.latent_dim, model.horizon)
+        cond = torch.rand(batch, info.condition_dim) * 2 - 1
+        with torch.inference_mode():
+            torch.testing.assert_close(frozen(z, cond), model(z, cond), atol=1e-5, rtol=1e-5)
+    assert len(frozen._graphs) == 2
+
+
+@pytest.mark.parametrize("dtype", ["fp32", "bf16"])
+def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str) -> None:
+    ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
+    plans = [
+        build_planner("imle", tiny_run, 4, dtype, graph).plan(ctx, generator=torch.Generator().manual_seed(3))
+        for graph in ("frozen", "eager")
+    ]
+    tolerance = 1e-5 if dtype == "fp32" else 2e-2
+    np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=tolerance)
+
+
+def test_unknown_graph_is_one_clear_error(tiny_run: Path) -> None:
+    with pytest.raises(ConfigError, match="unknown graph 'jit'"):
+        build_planner("imle", tiny_run, graph="jit")
