@@ -11,10 +11,12 @@ from imlectl.cli.console import console
 
 
 def report(
-    inputs: Annotated[list[Path], typer.Option("--in", help="Evaluation artifact(s); repeat --in for several.")],
+    inputs: Annotated[
+        list[Path], typer.Option("--in", help="Evaluation or plan-benchmark artifact(s); repeat --in for several.")
+    ],
     out: Annotated[Path, typer.Option("--out", help="Report folder to write.")],
 ) -> None:
-    """Write report.md with the score table and a PNG of the maze with planned and executed paths."""
+    """Write report.md: score tables, plots of planned and executed paths, and the per-plan latency split."""
     from imlectl.reports.markdown import write_report
 
     path = write_report(inputs, out)

@@ -6,14 +6,18 @@ from pathlib import Path
 
 from imlectl.artifacts import atomic_directory, input_record
 from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
+from imlectl.evaluation.bench_results import BENCH_KIND
 from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
-from imlectl.evaluation.results import Evaluation, read_evaluation
+from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation
+from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS
+from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes
 from imlectl.reports.navigation import navigation_table, plot_navigation_scenes
 from imlectl.reports.references import MAZE2D_PUBLISHED
 
 REPORT_KIND = "report"
 REPORT_SCHEMA_VERSION = 1
+LATENCY_PNG = "latency_split.png"
 
 
 def score_table(evaluations: list[Evaluation]) -> str:
@@ -35,17 +39,78 @@ def score_table(evaluations: list[Evaluation]) -> str:
     return "\n".join(lines)
 
 
+def _reference(row: LatencyRow, rows: list[LatencyRow]) -> LatencyRow | None:
+    """The row a ratio divides by: in the row's task, imle where present, else the fastest generative planner;
+    among those, the fastest at the row's batch and dtype when there is one, else the fastest."""
+    same_task = [r for r in rows if r.task == row.task]
+    pool = [r for r in same_task if r.planner == "imle"] or [
+        r for r in same_task if r.planner not in CHECKPOINT_FREE_PLANNERS
+    ]
+    matching = [r for r in pool if (r.batch, r.dtype) == (row.batch, row.dtype)]
+    return min(matching or pool, key=lambda r: r.total_ms, default=None)
+
+
+def latency_split_table(rows: list[LatencyRow]) -> str:
+    """The Markdown table of the paper's Fig. 4: median ms per plan by stage, total, and ratio to a reference."""
+    lines = [
+        "| planner | task | K | generator (ms) | guidance (ms) | selection (ms) | total (ms) | ratio | reference "
+        "| measured median (ms) | artifact |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---|",
+    ]
+    for row in rows:
+        ref = _reference(row, rows)
+        ratio = f"{row.total_ms / ref.total_ms:.2f}" if ref is not None and ref.total_ms > 0 else "-"
+        ref_name = "-" if ref is None else ref.planner
+        if ref is not None and (ref.batch, ref.dtype) != (row.batch, row.dtype):
+            ref_name = " · ".join([ref.planner, f"K={ref.batch}", *([ref.dtype] if ref.dtype else [])])
+        planner = row.planner + (f" ({row.dtype})" if row.dtype and row.dtype != "fp32" else "")
+        measured = "-" if row.measured_ms is None else f"{row.measured_ms:.2f}"
+        lines.append(
+            f"| {planner} | {row.task} | {'-' if row.batch is None else row.batch} | {row.generate_ms:.2f} | "
+            f"{row.guidance_ms:.2f} | {row.select_ms:.2f} | {row.total_ms:.2f} | {ratio} | {ref_name} | {measured} | "
+            f"{Path(row.source).name} |"
+        )
+    return "\n".join(lines)
+
+
+def _latency_sections(rows: list[LatencyRow], folder: Path) -> list[str]:
+    """The paper's Fig. 4: the split table and a stacked bar chart of the same numbers."""
+    plot_latency_split(rows, folder / LATENCY_PNG, title="Median latency per plan by stage")
+    threads = sorted({int(r.threads) for r in rows if r.threads is not None})
+    return [
+        "## Latency split (paper Fig. 4)",
+        "",
+        latency_split_table(rows),
+        "",
+        "Each stage is the median over the artifact's timed plans, taken per stage (a benchmark's summary rows "
+        "hold the same medians): generator = sampling the candidates, guidance = refinement (MPPI or cost "
+        "guidance; 0 when there is none), selection = scoring and picking one. Total is the sum of the three "
+        "medians; measured median is the median of the whole plan's time (wall clock around the call for UCY "
+        "and benchmarks). K = candidates per plan. Ratio = total over the reference's total in the same task: "
+        "imle where present, else the fastest generative planner (not straight or mppi), at the same K and dtype "
+        f"when there is one. Torch threads: {', '.join(map(str, threads)) or 'unknown'}.",
+        "",
+        f"![latency split per plan]({LATENCY_PNG})",
+        "",
+    ]
+
+
 def write_report(inputs: list[Path], out: Path) -> Path:
-    """Read the evaluations (Maze2D and UCY navigation), then write `report.md` and PNGs, atomically."""
-    tasks = {path: read_manifest(path, "evaluation").config.get("task") for path in inputs}
-    navigation = [path for path in inputs if tasks[path] == NAVIGATION_TASK]
-    evaluations = [read_evaluation(path) for path in inputs if tasks[path] != NAVIGATION_TASK]
+    """Read the evaluations (Maze2D and UCY navigation) and plan benchmarks, then write `report.md` and PNGs,
+    atomically. Benchmarks only feed the latency split."""
+    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND)) for path in inputs}
+    tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
+    navigation = [path for path in inputs if path in tasks and tasks[path] == NAVIGATION_TASK]
+    evaluations = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
+    timings = latency_rows(inputs)
     with atomic_directory(Path(out)) as tmp:
         sections = ["# imlectl report", ""]
         if evaluations:
             sections += _maze2d_sections(evaluations, tmp)
         if navigation:
             sections += _navigation_sections(navigation, tmp)
+        if timings:
+            sections += _latency_sections(timings, tmp)
         (tmp / "report.md").write_text("\n".join(sections))
         config = {"evaluations": [str(p) for p in inputs]}
         write_manifest(
