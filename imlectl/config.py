@@ -159,6 +159,34 @@ class FlowConfig:
 
 
 @dataclass(frozen=True)
+class ValueConfig:
+    """A learned trajectory value (Diffuser's ValueFunction) and how locomotion planners use it.
+
+    Defaults are Diffuser's locomotion config (REFERENCE.md section 3): the value network has its own U-Net
+    encoder (dim 32, mults (1, 2, 4, 8)); the Diffuser planner ascends its gradient `guide_steps` times before
+    every denoising step, scaled by `guide_scale` and the posterior variance, and not below `t_stopgrad`;
+    the IMLE planner ranks its candidates by it (paper: score-ranked MPC).
+    """
+
+    base_dim: int = 32  # channels of the value network's first level
+    dim_mults: tuple[int, ...] = (1, 2, 4, 8)  # its channel multipliers; every level halves the length
+    discount: float = 0.99  # training target: the window's discounted return
+    guide_steps: int = 2  # Diffuser n_guide_steps
+    guide_scale: float = 0.1  # Diffuser scale
+    t_stopgrad: int = 2  # no guidance at diffusion steps t < t_stopgrad (Diffuser)
+    scale_grad_by_std: bool = True  # multiply the gradient by the posterior variance (Diffuser)
+
+    def __post_init__(self) -> None:
+        _positive(self, "base_dim")
+        if not self.dim_mults or any(m <= 0 for m in self.dim_mults):
+            raise ConfigError(f"value.dim_mults must be positive integers, got {list(self.dim_mults)}")
+        if not 0 < self.discount <= 1:
+            raise ConfigError(f"value.discount must be in (0, 1], got {self.discount}")
+        if self.guide_steps < 0 or self.guide_scale < 0 or self.t_stopgrad < 0:
+            raise ConfigError("value.guide_steps, value.guide_scale and value.t_stopgrad must be >= 0")
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """Everything a training run needs; the architecture part is fixed once training starts."""
 
@@ -170,6 +198,7 @@ class RunConfig:
     # Optional family sections: presets and checkpoints without them get the defaults.
     diffusion: DiffusionConfig = dataclasses.field(default_factory=DiffusionConfig)
     flow: FlowConfig = dataclasses.field(default_factory=FlowConfig)
+    value: ValueConfig = dataclasses.field(default_factory=ValueConfig)
 
     def __post_init__(self) -> None:
         levels = len(self.model.dim_mults) - 1
@@ -201,6 +230,7 @@ _SECTIONS: dict[str, type] = {
     "plan": PlanConfig,
     "diffusion": DiffusionConfig,
     "flow": FlowConfig,
+    "value": ValueConfig,
 }
 
 

@@ -23,7 +23,7 @@ def _split(value: str, cast: type = str) -> list:
 def bench(
     out: Annotated[Path, typer.Option("--out", help="Benchmark artifact folder to write.")],
     task: Annotated[
-        str, typer.Option("--task", help="Task whose planning problem is timed: maze2d or nav.")
+        str, typer.Option("--task", help="Planning problem timed: maze2d, nav or loco (hopper, random weights).")
     ] = "maze2d",
     data: Annotated[Path | None, typer.Option("--data", help="nav: eth-ucy-windows artifact (UCY scenes).")] = None,
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",

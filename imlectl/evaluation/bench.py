@@ -22,6 +22,7 @@ from imlectl.config import resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
+from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model, load_model
 from imlectl.planners.base import PlanContext, Planner
@@ -35,7 +36,7 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
     ("maze2d", "cfm"): "cfm-maze2d-umaze",
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
-BENCH_TASKS = ("maze2d", "nav")
+BENCH_TASKS = ("maze2d", "nav", "loco")
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,10 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 
 
 def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, graph: str) -> Planner:
+    if task == "loco":
+        if checkpoint is not None:
+            raise ConfigError("bench --task loco runs random weights (no locomotion training yet), drop --checkpoint")
+        return loco_planner(case.planner, case.batch, case.dtype, graph, seed)
     if case.planner in CHECKPOINT_FREE_PLANNERS:
         return build_planner(case.planner, None, case.batch, case.dtype, graph)
     if task == "nav" and checkpoint is None:
@@ -110,6 +115,7 @@ def bench_planning(
     graph: "frozen" (the planners' default) or "eager", how the IMLE planners run their network.
     maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
     the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
+    loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
     """
     if task not in BENCH_TASKS:
         raise ConfigError(f"unknown bench --task {task!r}; known: {', '.join(BENCH_TASKS)}")
@@ -118,12 +124,18 @@ def bench_planning(
     if task == "nav" and data is None:
         raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
     for case in cases:
-        check_planner(case.planner)
+        if task != "loco":
+            check_planner(case.planner)
     planners = {case: _bench_planner(task, case, checkpoint, seed, graph) for case in cases}
-    contexts = maze2d_contexts(repeats, seed) if task == "maze2d" else nav_contexts(data, repeats)
+    if task == "maze2d":
+        contexts = maze2d_contexts(repeats, seed)
+    elif task == "loco":
+        contexts = hopper_contexts(repeats, seed)
+    else:
+        contexts = nav_contexts(data, repeats)
     rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "repeat", "generate_ms", "refine_ms")}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
-    with torch.inference_mode():
+    with torch.no_grad():  # not inference_mode: guided planners take gradients inside (torch.enable_grad)
         for planner in planners.values():
             for index in range(warmup):
                 planner.plan(contexts[index % len(contexts)])

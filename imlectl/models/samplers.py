@@ -119,6 +119,16 @@ class _GaussianSampler:
     def _abar(self, t: int) -> float:
         return 1.0 if t < 0 else float(self.alphas_cumprod[t])
 
+    def posterior_variance(self, t: torch.Tensor | int) -> float:
+        """Variance of q(x_{t'} | x_t, x_0) for the step from t to the next timestep t' (about 0 at the last step).
+
+        Diffuser's value guidance scales its gradient by this (`scale_grad_by_std`); clipped at 1e-20 like
+        Diffuser's log-variance.
+        """
+        t, prev = self._previous(t)
+        abar, abar_prev = self._abar(t), self._abar(prev)
+        return max((1.0 - abar / abar_prev) * (1.0 - abar_prev) / (1.0 - abar), 1e-20)
+
     def _predict_x0_and_epsilon(
         self, model_output: torch.Tensor, t: int, x: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -42,7 +42,23 @@ def test_bench_rejects_unknown_planner_and_task() -> None:
     with pytest.raises(ConfigError, match="known planners"):
         bench_planning("maze2d", [BenchCase("nope", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
     with pytest.raises(ConfigError, match="unknown bench --task"):
-        bench_planning("loco", [BenchCase("imle", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
+        bench_planning("cartpole", [BenchCase("imle", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
+    with pytest.raises(ConfigError, match="no locomotion planner 'mppi'"):
+        bench_planning("loco", [BenchCase("mppi", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
+
+
+def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path) -> None:
+    from imlectl.evaluation.bench_loco import hopper_contexts
+
+    contexts = hopper_contexts(3, seed=0)
+    assert [c.observation.shape for c in contexts] == [(1, 11)] * 3
+    assert not np.allclose(contexts[0].observation, contexts[1].observation)  # seeded resets, then random steps
+    cases = [BenchCase("imle", 2, "fp32"), BenchCase("diffuser", 2, "fp32")]
+    rows = bench_planning("loco", cases, checkpoint=None, repeats=2, warmup=1, seed=0)
+    assert rows["planner"] == ["imle", "diffuser"] * 2
+    assert all(r > 0 for p, r in zip(rows["planner"], rows["refine_ms"], strict=True) if p == "diffuser")
+    with pytest.raises(ConfigError, match="random weights"):
+        bench_planning("loco", cases[:1], checkpoint=tiny_run, repeats=1, warmup=0, seed=0)
 
 
 def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, shared_data: Path) -> None:

@@ -1,0 +1,60 @@
+"""A learned value of a whole trajectory, Diffuser's ValueFunction (janner2022diffuser, `models/temporal.py`).
+
+The U-Net's down path over x (B, H, D), every level halving the length, then two residual blocks that halve
+the channels and the length again, then an MLP of the flattened features and the step embedding -> (B,).
+Diffuser trains it on noisy trajectories x_t to regress the discounted return, so its gradient can guide
+sampling at every step t; the IMLE planner scores clean candidates with t = 0 (paper IV-D: score-ranked MPC).
+Deviation, as in the denoiser (imlectl/models/diffusion.py): the step embedding enters each residual block by
+FiLM rather than as an added bias.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from imlectl.config import UNetConfig, ValueConfig
+from imlectl.models.activations import Mish
+from imlectl.models.diffusion import SinusoidalEmbedding
+from imlectl.models.unet import FiLMResidualBlock
+
+
+def _halved(length: int) -> int:
+    """Length after a stride-2, kernel-3, padding-1 convolution."""
+    return (length + 1) // 2
+
+
+class ValueFunction(nn.Module):
+    """Trajectory x (B, H, D) and diffusion step t (B,) or a scalar -> value (B,)."""
+
+    def __init__(self, config: ValueConfig, unet: UNetConfig, horizon: int, transition_dim: int):
+        super().__init__()
+        dim = config.base_dim
+        self.horizon = horizon
+        self.transition_dim = transition_dim
+        self.time_embedding = SinusoidalEmbedding(dim)
+        self.time_mlp = nn.Sequential(nn.Linear(dim, 4 * dim), Mish(), nn.Linear(4 * dim, dim))
+        block = lambda i, o: FiLMResidualBlock(i, o, dim, unet.kernel_size, unet.groups)  # noqa: E731
+        down = lambda c: nn.Conv1d(c, c, 3, stride=2, padding=1)  # noqa: E731
+        dims = [transition_dim, *(dim * m for m in config.dim_mults)]
+        length = horizon
+        self.levels = nn.ModuleList()
+        for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
+            self.levels.append(nn.ModuleList([block(d_in, d_out), block(d_out, d_out), down(d_out)]))
+            length = _halved(length)
+        mid = dims[-1]
+        self.mid = nn.ModuleList([block(mid, mid // 2), down(mid // 2), block(mid // 2, mid // 4), down(mid // 4)])
+        length = _halved(_halved(length))
+        features = (mid // 4) * length
+        self.head = nn.Sequential(nn.Linear(features + dim, features // 2), Mish(), nn.Linear(features // 2, 1))
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor | float = 0.0) -> torch.Tensor:
+        t = torch.as_tensor(t, device=x.device)
+        t = t.expand(x.shape[0]) if t.dim() == 0 else t
+        emb = self.time_mlp(self.time_embedding(t).to(x.dtype))
+        h = x.transpose(1, 2)
+        for block1, block2, downsample in self.levels:
+            h = downsample(block2(block1(h, emb), emb))
+        block1, down1, block2, down2 = self.mid
+        h = down2(block2(down1(block1(h, emb)), emb))
+        return self.head(torch.cat([h.flatten(1), emb], dim=1)).squeeze(-1)

@@ -1,0 +1,159 @@
+"""Locomotion planners: score-ranked IMLE MPC and value-guided Diffuser, K candidates from the current state.
+
+Paper IV-D (locomotion): generate 64 trajectories conditioned on the current observation, score each with a
+learned value, execute the first action of the best and replan every step. Diffuser
+(janner2022diffuser, `diffuser/sampling/functions.py::n_step_guided_p_sample`, `guides.py`): from noise,
+the current observation inpainted into the first step, and before every denoising step `guide_steps`
+ascents `x <- x + scale * var_t * grad_x V(x, t)` (no guidance below `t_stopgrad`, `var_t` the posterior
+variance when `scale_grad_by_std`), the observation written in again after each; the samples are
+ranked by the value the last guidance step computed (Diffuser's `y`). `Plan.costs` is minus the value;
+timings: generate = the generator or the denoiser and sampler, refine = the value gradients (Diffuser only),
+select = scoring and ranking.
+
+The networks are the IMLE generator (imlectl/models/imle.py) or the denoiser (imlectl/models/diffusion.py),
+and the value function (imlectl/models/value.py). The D4RL locomotion task (datasets, value training,
+gymnasium evaluation) does not exist yet; `imlectl bench --task loco` times these planners with random weights.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from imlectl.config import ValueConfig
+from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.diffusion import Inpainting, TemporalDenoiser
+from imlectl.models.frozen import FrozenForward
+from imlectl.models.imle import IMLEGenerator
+from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
+from imlectl.models.value import ValueFunction
+from imlectl.planners.base import Plan, PlanContext, PlanTimings
+
+
+def start_inpainting(start: torch.Tensor, horizon: int, transition_dim: int) -> Inpainting:
+    """Pin the first observation to `start` (B, O), normalised (Diffuser's locomotion apply_conditioning)."""
+    batch, obs = start.shape
+    values = torch.zeros(batch, horizon, transition_dim, dtype=start.dtype, device=start.device)
+    values[:, 0, :obs] = start
+    mask = torch.zeros(1, horizon, transition_dim, dtype=torch.bool, device=start.device)
+    mask[:, 0, :obs] = True
+    return Inpainting(values, mask)
+
+
+def _ranked(values: torch.Tensor, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the highest-value candidate per problem (B, H, D), costs = -values (B, K)) of candidates (B, K, H, D)."""
+    costs = -values.float().cpu().view(candidates.shape[:2]).numpy()
+    best = costs.argmin(axis=1)
+    return candidates[np.arange(len(best)), best], costs
+
+
+class LocomotionIMLEPlanner:
+    """Score-ranked IMLE: K candidates from one generator pass, the one of highest value chosen."""
+
+    name = "imle"
+
+    def __init__(
+        self,
+        model: IMLEGenerator,
+        value: ValueFunction,
+        info: CheckpointInfo,
+        num_candidates: int,
+        frozen: bool = True,
+    ):
+        self.model = model.eval()
+        self.value = value.eval()
+        self.info = info
+        self.num_candidates = num_candidates
+        self._forward = FrozenForward(model) if frozen else model
+        self._value = FrozenForward(value) if frozen else value
+        self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
+
+    def reset(self) -> None:
+        """Stateless: every step plans from the current observation."""
+
+    @torch.inference_mode()
+    def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        start = time.perf_counter()
+        cond = torch.from_numpy(self._obs_norm.normalize(ctx.observation))
+        normalised = self.model.generate(cond, self.num_candidates, generator, self._forward)  # (B, K, H, D)
+        generated = time.perf_counter()
+        flat = normalised.flatten(0, 1)
+        values = self._value(flat, torch.zeros(len(flat), dtype=flat.dtype))
+        candidates = self.info.normalizer.unnormalize(normalised.float()).numpy()
+        trajectory, costs = _ranked(values, candidates)
+        done = time.perf_counter()
+        timings = PlanTimings((generated - start) * 1e3, 0.0, (done - generated) * 1e3)
+        return Plan(trajectory, candidates, costs, timings)
+
+
+class LocomotionDiffuserPlanner:
+    """Diffuser with value guidance: K samples denoised together from the current observation, ranked by value."""
+
+    name = "diffuser"
+
+    def __init__(
+        self,
+        model: TemporalDenoiser,
+        value: ValueFunction,
+        info: CheckpointInfo,
+        num_candidates: int,
+        guidance: ValueConfig | None = None,
+        sampler: DDPMSampler | None = None,
+    ):
+        self.model = model.eval()
+        self.value = value.eval()
+        self.info = info
+        self.num_candidates = num_candidates
+        self.guidance = guidance or info.run.value
+        built = sampler or build_diffusion_sampler(info.run.diffusion)
+        if not isinstance(built, DDPMSampler):
+            raise ValueError("value-guided Diffuser samples with DDPM (diffusion.sampler = 'ddpm')")
+        self.sampler = built
+        self._value_dtype = next(value.parameters()).dtype
+        self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
+
+    def reset(self) -> None:
+        """Stateless: every step plans from the current observation."""
+
+    def guide(self, x: torch.Tensor, t: torch.Tensor, known: Inpainting) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """`guide_steps` value ascents from x (N, H, D) at step t; returns (x, V(x, t) before the last ascent).
+
+        Below `t_stopgrad` the value and its gradient are still computed (Diffuser zeroes the gradient there).
+        """
+        g = self.guidance
+        scale = g.guide_scale * (self.sampler.posterior_variance(t) if g.scale_grad_by_std else 1.0)
+        value = None
+        for _ in range(g.guide_steps):
+            with torch.enable_grad():
+                point = x.detach().requires_grad_(True)
+                value = self.value(point.to(self._value_dtype), t).float()
+                (grad,) = torch.autograd.grad(value.sum(), point)
+            if int(t) >= g.t_stopgrad:
+                x = known.apply(x + scale * grad)
+        return x, None if value is None else value.detach()
+
+    @torch.no_grad()
+    def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        begin = time.perf_counter()
+        dtype = next(self.model.parameters()).dtype  # the sampler and guide run in float32, the network in its own
+        k, horizon, dim = self.num_candidates, self.info.run.task.horizon, self.info.transition_dim
+        start = torch.from_numpy(self._obs_norm.normalize(ctx.observation)).repeat_interleave(k, dim=0)
+        known = start_inpainting(start, horizon, dim)
+        x = known.apply(torch.randn((len(start), horizon, dim), generator=generator))
+        guide_s, values = 0.0, None
+        for t in self.sampler.timesteps:
+            guided = time.perf_counter()
+            x, values = self.guide(x, t, known)
+            guide_s += time.perf_counter() - guided
+            output = self.model(x.to(dtype), t, start.to(dtype)).float()
+            x = known.apply(self.sampler.step(output, t, x, generator).prev_sample)
+        generated = time.perf_counter()
+        if values is None or not self.guidance.guide_steps:
+            values = self.value(x.to(self._value_dtype), torch.zeros(len(x), dtype=torch.long))
+        candidates = self.info.normalizer.unnormalize(x).view(-1, k, horizon, dim).numpy()
+        trajectory, costs = _ranked(values, candidates)
+        done = time.perf_counter()
+        generate_ms = (generated - begin - guide_s) * 1e3
+        return Plan(trajectory, candidates, costs, PlanTimings(generate_ms, guide_s * 1e3, (done - generated) * 1e3))
