@@ -12,7 +12,7 @@ from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluat
 from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes
-from imlectl.reports.navigation import navigation_table, plot_navigation_scenes
+from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 from imlectl.reports.references import MAZE2D_PUBLISHED
 
 REPORT_KIND = "report"
@@ -123,6 +123,9 @@ def write_report(inputs: list[Path], out: Path) -> Path:
 def _navigation_sections(paths: list[Path], folder: Path) -> list[str]:
     """The UCY table in the layout of the paper's Table IV, and a few scenes per evaluation."""
     sections = ["## UCY navigation", "", navigation_table(paths), ""]
+    breakdown = scene_breakdown_table(paths)
+    if breakdown:
+        sections += ["### By recording", "", breakdown, ""]
     for index, path in enumerate(paths):
         for png in plot_navigation_scenes(path, folder / f"nav-{index:02d}", count=2):
             sections += [f"![{png.stem}]({png.relative_to(folder)})", ""]

@@ -4,7 +4,9 @@ Table IV (imle_gmpc.tex V-B): planners side by side as columns; one block of row
 (collision rate %, goal error m, smoothness m/s, jerk m/s^3), then sampling frequency and latency. Each radius
 block is filled from the evaluations run at that radius (the safety radius of the cost and the collision
 radius are the same, as in the paper); a missing (planner, radius) pair shows "-". The best value of each
-row is bold. Latency rows come from the 0.5 m evaluations when there are any.
+row is bold. Latency rows come from the 0.5 m evaluations when there are any. A closed-loop evaluation is its
+own column, labelled with its replanning rate. `scene_breakdown_table` splits the collision rates by UCY
+recording (zara01, zara02 and the far denser students001/003), where the evaluation set's difficulty differs.
 """
 
 from __future__ import annotations
@@ -58,12 +60,22 @@ def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bo
     return f"| {label} | " + " | ".join(cells) + " |"
 
 
+def planner_label(summary: dict[str, Any]) -> str:
+    """The column name of an evaluation: its planner, with the replanning rate when it ran closed loop."""
+    if summary.get("closed_loop"):
+        return f"{summary['planner']} (closed loop {float(summary['rate_hz']):g} Hz)"
+    return str(summary["planner"])
+
+
+def _read(evaluations: Sequence[Path | NavigationEvaluation]) -> list[NavigationEvaluation]:
+    return [e if isinstance(e, NavigationEvaluation) else read_navigation_evaluation(e) for e in evaluations]
+
+
 def navigation_table(evaluations: Sequence[Path | NavigationEvaluation]) -> str:
     """Markdown table in the layout of the paper's Table IV from navigation evaluation artifacts."""
-    evals = [e if isinstance(e, NavigationEvaluation) else read_navigation_evaluation(e) for e in evaluations]
     by_key: dict[tuple[str, float], dict[str, Any]] = {}
-    for e in evals:
-        by_key[(e.summary["planner"], round(float(e.summary["radius_m"]), 6))] = e.summary
+    for e in _read(evaluations):
+        by_key[(planner_label(e.summary), round(float(e.summary["radius_m"]), 6))] = e.summary
     planners = _ordered({p for p, _ in by_key})
     radii = sorted({r for _, r in by_key} | set(TABLE_RADII_M))
     lines = ["| Metric | " + " | ".join(planners) + " |", "|---|" + "---|" * len(planners)]
@@ -89,6 +101,30 @@ def navigation_table(evaluations: Sequence[Path | NavigationEvaluation]) -> str:
         f"UCY scenes: {', '.join(map(str, scenes))}; trajectory samples per plan: {', '.join(map(str, batches))}; "
         "collision rate at the radius of each block (also the cost's safety radius)."
     )
+    return "\n".join(lines) + "\n"
+
+
+def scene_breakdown_table(evaluations: Sequence[Path | NavigationEvaluation], radius: float = 0.5) -> str:
+    """Collision rate (%) at `radius` per UCY recording (rows) and evaluation (columns), with scene counts."""
+    key = f"collision_{radius:.1f}".replace(".", "p") + "m"
+    columns: dict[str, dict[str, tuple[float, int]]] = {}
+    for e in _read(evaluations):
+        if key not in e.scenes.column_names:
+            continue
+        names = np.asarray(e.scenes.column("scene").to_pylist())
+        hits = np.asarray(e.scenes.column(key).to_pylist(), dtype=bool)
+        label = f"{planner_label(e.summary)}, r {float(e.summary['radius_m']):g} m"
+        columns[label] = {n: (float(hits[names == n].mean() * 100.0), int((names == n).sum())) for n in set(names)}
+    if not columns:
+        return ""
+    recordings = sorted({n for c in columns.values() for n in c})
+    labels = list(columns)
+    lines = ["| recording (scenes) | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
+    for name in recordings:
+        count = max(c[name][1] for c in columns.values() if name in c)
+        cells = [f"{columns[label][name][0]:.1f}" if name in columns[label] else "-" for label in labels]
+        lines.append(f"| {name} ({count}) | " + " | ".join(cells) + " |")
+    lines += ["", f"Collision rate (%) at {radius:g} m per UCY recording."]
     return "\n".join(lines) + "\n"
 
 

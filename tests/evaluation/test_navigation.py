@@ -18,7 +18,7 @@ from imlectl.evaluation.navigation import (
     write_navigation_evaluation,
 )
 from imlectl.planners.registry import build_planner
-from imlectl.reports.navigation import navigation_table, plot_navigation_scenes
+from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 
 PLANNERS = ("straight", "mppi", "imle", "imle-mppi")
 
@@ -60,6 +60,14 @@ def test_open_loop_all_planners_and_report(setup: tuple[Path, Path], tmp_path: P
     table = navigation_table(outs)
     assert table.splitlines()[0] == "| Metric | straight | mppi | imle | imle-mppi |"
     assert "Collision radius = 0.5 m" in table and "Plans per second" in table and "Jerk" in table
+    breakdown = scene_breakdown_table(outs).splitlines()
+    columns = " | ".join(f"{p}, r 0.5 m" for p in PLANNERS)
+    assert breakdown[0] == f"| recording (scenes) | {columns} |"
+    scenes = straight.scenes.to_pydict()
+    for name in sorted(set(scenes["scene"])):
+        hits = [c for n, c in zip(scenes["scene"], scenes["collision_0p5m"], strict=True) if n == name]
+        row = next(line for line in breakdown if line.startswith(f"| {name} ({len(hits)}) |"))
+        assert row.split("|")[2].strip() == f"{100 * np.mean(hits):.1f}"  # the straight column, by hand
     pngs = plot_navigation_scenes(outs[3], tmp_path / "png", count=2)
     assert len(pngs) == 2 and all(p.stat().st_size > 5000 for p in pngs)
 
@@ -80,6 +88,7 @@ def test_closed_loop_one_scene(setup: tuple[Path, Path], tmp_path: Path) -> None
     write_navigation_evaluation(out, results)
     back = read_navigation_evaluation(out)
     assert back.latency.num_rows == 40 and back.scenes.column("window_id").to_pylist() == [scene]
+    assert navigation_table([out]).splitlines()[0] == "| Metric | imle-mppi (closed loop 5 Hz) |"
 
 
 class _SlowOnSomeCalls:
