@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Seed, Threads, set_threads
+from imlectl.cli.options import Overrides, Seed, Threads, set_threads
 from imlectl.errors import ConfigError
 
 
@@ -42,6 +42,7 @@ def bench(
     preset: Annotated[str, typer.Option("--preset", help="Preset for --train.")] = "maze2d-umaze",
     model: Annotated[str, typer.Option("--model", help="Model family for --train.")] = "imle",
     steps: Annotated[int, typer.Option("--steps", help="Timed training steps for --train.")] = 50,
+    overrides: Overrides = None,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -53,8 +54,11 @@ def bench(
     dtypes = _split(dtype)
     if train:
         with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes)) as advance:
-            summary = lib.bench_training(preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, progress=advance)
-        write_bench(out, {"mode": "train", "preset": preset, "family": model, "warmup": warmup}, summary)
+            summary = lib.bench_training(
+                preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, progress=advance
+            )
+        config = {"mode": "train", "preset": preset, "family": model, "warmup": warmup, "overrides": overrides or []}
+        write_bench(out, config, summary)
     else:
         names, sizes = _split(planners), _split(batch, int)
         cases = [lib.BenchCase(p, b, d) for p in names for b in sizes for d in dtypes]

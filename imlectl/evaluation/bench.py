@@ -218,9 +218,13 @@ def bench_training(
     steps: int,
     warmup: int,
     seed: int,
+    overrides: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Training steps/s of a preset on freshly generated Maze2D data, per precision (timed through the real loop)."""
+    """Training steps/s of a preset on freshly generated Maze2D data, per precision (timed through the real loop).
+
+    `overrides` are `section.key=value` changes to the preset, as `imlectl train --set`.
+    """
     from imlectl.datasets.maze2d.generate import generate_maze2d
     from imlectl.datasets.windows import WindowSet, build_windows
     from imlectl.training.data import WindowTensors
@@ -229,7 +233,7 @@ def bench_training(
 
     if steps <= 0 or warmup < 0:
         raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
-    base = resolve_preset(preset)
+    base = resolve_preset(preset, overrides)
     maze = base.task.name.removeprefix("maze2d-")
     built = build_windows(generate_maze2d(maze, 20_000, seed), f"maze2d-{maze}-v1", base.task.horizon, stride=1)
     windows = WindowSet(
@@ -240,7 +244,8 @@ def bench_training(
     for precision in precisions:
         total = warmup + steps
         config = resolve_preset(
-            preset, [f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"]
+            preset,
+            [*(overrides or []), f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"],
         )
         info = CheckpointInfo(
             config, family, "bench", windows.observation_dim, windows.transition_dim, windows.condition_dim,
