@@ -30,7 +30,7 @@ def bench(
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
     graph: Annotated[
-        str, typer.Option("--graph", help="IMLE planners' network: frozen (TorchScript graph) or eager.")
+        str, typer.Option("--graph", help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager.")
     ] = "frozen",
     reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
     checkpoint: Annotated[
@@ -61,7 +61,7 @@ def bench(
         write_bench(out, config, summary)
     else:
         names, sizes = _split(planners), _split(batch, int)
-        cases = [lib.BenchCase(p, b, d) for p in names for b in sizes for d in dtypes]
+        cases = lib.bench_cases(names, sizes, dtypes, _split(graph))
         with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats) as advance:
             rows = lib.bench_planning(
                 task,
@@ -71,14 +71,12 @@ def bench(
                 warmup=warmup,
                 seed=seed,
                 data=data,
-                graph=graph,
                 progress=advance,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
         lib.add_precision_errors(summary, task, checkpoint, seed)
         weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
         config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
-        config["graph"] = graph
         write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
     _print(summary, out)
 

@@ -26,7 +26,14 @@ from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model, load_model
 from imlectl.planners.base import PlanContext, Planner
-from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS, PLANNERS, build_planner, check_planner, wrap_model
+from imlectl.planners.registry import (
+    CHECKPOINT_FREE_PLANNERS,
+    FROZEN_GRAPH_PLANNERS,
+    PLANNERS,
+    build_planner,
+    check_planner,
+    wrap_model,
+)
 
 # (task, planner) -> preset whose architecture a random-weight benchmark uses.
 RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
@@ -37,6 +44,7 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
 BENCH_TASKS = ("maze2d", "nav", "loco")
+GRAPH_PLANNERS = FROZEN_GRAPH_PLANNERS  # planners timed once per --graph value
 
 
 @dataclass(frozen=True)
@@ -44,6 +52,16 @@ class BenchCase:
     planner: str
     batch: int  # candidates per plan (K)
     dtype: str  # "fp32" | "bf16"
+    graph: str = "frozen"  # how an IMLE planner runs its network: "frozen" or "eager" (others: always eager)
+
+
+def bench_cases(planners: list[str], batches: list[int], dtypes: list[str], graphs: list[str]) -> list[BenchCase]:
+    """Every planner x batch x dtype x graph; planners without a frozen graph get one case, labelled "eager"."""
+    cases = []
+    for planner in planners:
+        own = graphs if planner in GRAPH_PLANNERS else ["eager"]
+        cases += [BenchCase(planner, b, d, g) for b in batches for d in dtypes for g in own]
+    return cases
 
 
 def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.Module, CheckpointInfo]:
@@ -69,7 +87,8 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     return build_model(info).eval(), info
 
 
-def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, graph: str) -> Planner:
+def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int) -> Planner:
+    graph = case.graph if case.planner in GRAPH_PLANNERS else "frozen"
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco runs random weights (no locomotion training yet), drop --checkpoint")
@@ -107,12 +126,10 @@ def bench_planning(
     warmup: int,
     seed: int,
     data: Path | None = None,
-    graph: str = "frozen",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, list]:
     """Time every case `repeats` times, interleaved; returns the per-plan table as columns.
 
-    graph: "frozen" (the planners' default) or "eager", how the IMLE planners run their network.
     maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
     the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
@@ -126,14 +143,15 @@ def bench_planning(
     for case in cases:
         if task != "loco":
             check_planner(case.planner)
-    planners = {case: _bench_planner(task, case, checkpoint, seed, graph) for case in cases}
+    planners = {case: _bench_planner(task, case, checkpoint, seed) for case in cases}
     if task == "maze2d":
         contexts = maze2d_contexts(repeats, seed)
     elif task == "loco":
         contexts = hopper_contexts(repeats, seed)
     else:
         contexts = nav_contexts(data, repeats)
-    rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "repeat", "generate_ms", "refine_ms")}
+    rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "graph", "repeat", "generate_ms")}
+    rows |= {"refine_ms": []}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
     with torch.no_grad():  # not inference_mode: guided planners take gradients inside (torch.enable_grad)
         for planner in planners.values():
@@ -144,8 +162,8 @@ def bench_planning(
                 start = time.perf_counter()
                 plan = planner.plan(ctx, generator=torch.Generator().manual_seed(seed + repeat))
                 wall = (time.perf_counter() - start) * 1e3
-                for key, value in (("planner", case.planner), ("batch", case.batch), ("dtype", case.dtype)):
-                    rows[key].append(value)
+                for key in ("planner", "batch", "dtype", "graph"):
+                    rows[key].append(getattr(case, key))
                 rows["repeat"].append(repeat)
                 rows["generate_ms"].append(plan.timings.generate_ms)
                 rows["refine_ms"].append(plan.timings.refine_ms)
@@ -158,19 +176,25 @@ def bench_planning(
 
 
 def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, Any]]:
-    """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype."""
-    keys = sorted({(p, b, d) for p, b, d in zip(rows["planner"], rows["batch"], rows["dtype"], strict=True)})
-    planner = np.array(rows["planner"])
-    batch, dtype = np.array(rows["batch"]), np.array(rows["dtype"])
+    """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype.
+
+    An IMLE planner's row refers to the reference with the same graph; any other planner's (always eager) to the
+    reference with the first graph timed (`frozen`, the default: what a user runs).
+    """
+    columns = ("planner", "batch", "dtype", "graph")
+    keys = sorted(set(zip(*(rows[c] for c in columns), strict=True)))
+    planner, batch = np.array(rows["planner"]), np.array(rows["batch"])
+    dtype, graph = np.array(rows["dtype"]), np.array(rows["graph"])
     summary = []
-    for name, size, kind in keys:
-        mask = (planner == name) & (batch == size) & (dtype == kind)
+    for name, size, kind, how in keys:
+        mask = (planner == name) & (batch == size) & (dtype == kind) & (graph == how)
         wall = np.array(rows["wall_ms"])[mask]
         summary.append(
             {
                 "planner": name,
                 "batch": int(size),
                 "dtype": kind,
+                "graph": how,
                 "median_ms": float(np.median(wall)),
                 "p95_ms": float(np.percentile(wall, 95)),
                 "generate_ms": float(np.median(np.array(rows["generate_ms"])[mask])),
@@ -179,9 +203,11 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
                 "plans_per_s": float(1e3 / np.median(wall)),
             }
         )
-    by_key = {(s["planner"], s["batch"], s["dtype"]): s["median_ms"] for s in summary}
+    by_key = {(s["planner"], s["batch"], s["dtype"], s["graph"]): s["median_ms"] for s in summary}
+    first_graph = next((g for p, g in zip(rows["planner"], rows["graph"], strict=True) if p == reference), None)
     for s in summary:
-        ref = by_key.get((reference, s["batch"], s["dtype"]))
+        graph = s["graph"] if s["planner"] in GRAPH_PLANNERS else first_graph
+        ref = by_key.get((reference, s["batch"], s["dtype"], graph))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
     return summary
 

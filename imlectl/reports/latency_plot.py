@@ -114,11 +114,14 @@ def bench_latency_rows(path: Path) -> list[LatencyRow]:
         raise ArtifactError(f"{path}: a {config.get('mode')!r} benchmark has no plan latency; pass a plan benchmark")
     task = str(config.get("task"))
     rows = []
-    for s in read_table(path / "summary.parquet", required=("planner", "batch", "dtype", *COLUMNS)).to_pylist():
+    table = read_table(path / "summary.parquet", required=("planner", "batch", "dtype", *COLUMNS)).to_pylist()
+    for s in table:
         batch = int(s["batch"])
+        frozen_too = any(r.get("graph") == "frozen" for r in table if r["planner"] == s["planner"])
+        eager = s.get("graph") == "eager" and frozen_too
         rows.append(
             LatencyRow(
-                row_label(s["planner"], task, batch, s["dtype"]),
+                row_label(s["planner"], task, batch, s["dtype"]) + (" · eager" if eager else ""),
                 *(float(s[c]) for c in COLUMNS),
                 planner=s["planner"],
                 task=task,

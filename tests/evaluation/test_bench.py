@@ -6,7 +6,7 @@ import pytest
 from imlectl.artifacts import read_manifest, read_table
 from imlectl.cli import main
 from imlectl.errors import ConfigError
-from imlectl.evaluation.bench import BenchCase, bench_planning, bench_training, summarize_planning
+from imlectl.evaluation.bench import BenchCase, bench_cases, bench_planning, bench_training, summarize_planning
 
 
 def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny_run: Path) -> None:
@@ -18,6 +18,22 @@ def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny
     summary = summarize_planning(rows, "imle")
     assert [s["ratio_to_imle"] for s in summary] == [1.0, 1.0]
     assert summary[0]["median_ms"] == pytest.approx(np.median(rows["wall_ms"][0::2]))
+
+
+def test_bench_cases_time_both_graphs_of_the_imle_planners_only() -> None:
+    cases = bench_cases(["imle", "diffuser"], [1], ["fp32"], ["frozen", "eager"])
+    assert [(c.planner, c.graph) for c in cases] == [("imle", "frozen"), ("imle", "eager"), ("diffuser", "eager")]
+    rows = {
+        "planner": ["imle", "imle", "diffuser"] * 2,
+        "batch": [1] * 6,
+        "dtype": ["fp32"] * 6,
+        "graph": ["frozen", "eager", "eager"] * 2,
+        "wall_ms": [2.0, 4.0, 100.0, 2.0, 4.0, 100.0],
+    }
+    rows |= {k: [0.0] * 6 for k in ("generate_ms", "refine_ms", "select_ms")}
+    ratios = {(s["planner"], s["graph"]): s["ratio_to_imle"] for s in summarize_planning(rows, "imle")}
+    # each IMLE graph against itself; a planner without graphs against the reference's first (default) one
+    assert ratios == {("imle", "frozen"): 1.0, ("imle", "eager"): 1.0, ("diffuser", "eager"): 50.0}
 
 
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
