@@ -44,7 +44,13 @@ SPEED_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
 
 
 def _ordered(planners: set[str]) -> list[str]:
-    return [p for p in PLANNER_ORDER if p in planners] + sorted(planners - set(PLANNER_ORDER))
+    """Column labels in PLANNER_ORDER by their planner (open loop before closed loop), then the others sorted."""
+
+    def key(label: str) -> tuple[int, str]:
+        base = label.split(" (")[0]
+        return (PLANNER_ORDER.index(base) if base in PLANNER_ORDER else len(PLANNER_ORDER), label)
+
+    return sorted(planners, key=key)
 
 
 def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bool = True) -> str:
@@ -113,7 +119,7 @@ def scene_breakdown_table(evaluations: Sequence[Path | NavigationEvaluation], ra
             continue
         names = np.asarray(e.scenes.column("scene").to_pylist())
         hits = np.asarray(e.scenes.column(key).to_pylist(), dtype=bool)
-        label = f"{planner_label(e.summary)}, r {float(e.summary['radius_m']):g} m"
+        label = f"{planner_label(e.summary)}, cost r {float(e.summary['radius_m']):g} m"
         columns[label] = {n: (float(hits[names == n].mean() * 100.0), int((names == n).sum())) for n in set(names)}
     if not columns:
         return ""
@@ -124,7 +130,7 @@ def scene_breakdown_table(evaluations: Sequence[Path | NavigationEvaluation], ra
         count = max(c[name][1] for c in columns.values() if name in c)
         cells = [f"{columns[label][name][0]:.1f}" if name in columns[label] else "-" for label in labels]
         lines.append(f"| {name} ({count}) | " + " | ".join(cells) + " |")
-    lines += ["", f"Collision rate (%) at {radius:g} m per UCY recording."]
+    lines += ["", f"Collision rate (%) at {radius:g} m per UCY recording; cost r: the planning cost's safety radius."]
     return "\n".join(lines) + "\n"
 
 

@@ -61,7 +61,7 @@ def test_open_loop_all_planners_and_report(setup: tuple[Path, Path], tmp_path: P
     assert table.splitlines()[0] == "| Metric | straight | mppi | imle | imle-mppi |"
     assert "Collision radius = 0.5 m" in table and "Plans per second" in table and "Jerk" in table
     breakdown = scene_breakdown_table(outs).splitlines()
-    columns = " | ".join(f"{p}, r 0.5 m" for p in PLANNERS)
+    columns = " | ".join(f"{p}, cost r 0.5 m" for p in PLANNERS)
     assert breakdown[0] == f"| recording (scenes) | {columns} |"
     scenes = straight.scenes.to_pydict()
     for name in sorted(set(scenes["scene"])):
