@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The UCY navigation benchmark of docs/benchmarks.md (paper Tables IV and V), end to end: ETH/UCY windows,
+# exponential CBF weights, IMLE / CoBL / CFM training, every planner on the 500 UCY scenes open loop at both
+# safety radii, the MPC (closed-loop, 2.5 Hz) protocol, and one report. Hours on 2 CPU cores: each training
+# runs STEPS steps (default 10000; the paper trains 250k / 1M) and is resumable, so a killed run continues.
+# Not run by CI (hours); tests/cli/test_navigation_cli.py runs the same commands on tiny settings.
+# Usage: bash pipelines/ucy-benchmark.sh [WORKDIR]   (env: STEPS, THREADS, SHARED=../shared/data)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+work=${1:-runs/ucy}
+steps=${STEPS:-10000}
+threads=${THREADS:-2}
+shared=${SHARED:-${IMLECTL_SHARED_DATA:-../shared/data}}
+. .venv/bin/activate  # created by pipelines/test.sh (the eth extra)
+
+imlectl data download eth-ucy --from "$shared/eth_ucy" --out "$work/eth-ucy-raw"
+imlectl data prepare eth-ucy --raw "$work/eth-ucy-raw" --train eth,hotel --test univ,zara1,zara2 --horizon 20 \
+  --dt 0.4 --augment 4 --seed 0 --out "$work/eth-ucy-h20"
+imlectl weights --in "$work/eth-ucy-h20" --scheme exp --out "$work/eth-ucy-h20-weights-exp"
+imlectl train --preset nav-h20 --data "$work/eth-ucy-h20" --weights "$work/eth-ucy-h20-weights-exp" \
+  --out "$work/nav-h20-run" --steps "$steps" --seed 0 --threads "$threads" --resume
+imlectl train --model diffusion --preset cobl-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cobl-nav-h20-run" \
+  --steps "$steps" --seed 0 --threads "$threads" --resume
+imlectl train --model cfm --preset cfm-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cfm-nav-h20-run" \
+  --steps "$steps" --seed 0 --threads "$threads" --resume
+
+checkpoint() {  # the run a planner plans with (none for straight and mppi)
+  case $1 in
+    imle | imle-mppi) echo "--checkpoint $work/nav-h20-run" ;;
+    cobl | cobl-mppi) echo "--checkpoint $work/cobl-nav-h20-run" ;;
+    cfm-nav | cfm-mppi) echo "--checkpoint $work/cfm-nav-h20-run" ;;
+  esac
+}
+evals=()
+for radius in 0.5 0.7; do
+  for planner in straight mppi imle imle-mppi cobl cobl-mppi cfm-nav cfm-mppi; do
+    out="$work/eval-$planner-r$radius"
+    # shellcheck disable=SC2046
+    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") --data "$work/eth-ucy-h20" --scenes 500 \
+      --radius "$radius" --seed 0 --threads "$threads" --out "$out"
+    evals+=(--in "$out")
+  done
+  for planner in straight mppi imle imle-mppi; do  # MPC: replan at every data step on the latest observations
+    out="$work/eval-$planner-r$radius-closed"
+    # shellcheck disable=SC2046
+    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") --data "$work/eth-ucy-h20" --scenes 500 \
+      --radius "$radius" --closed-loop --rate 2.5 --seed 0 --threads "$threads" --out "$out"
+    evals+=(--in "$out")
+  done
+done
+imlectl report "${evals[@]}" --out "$work/report"
+echo "ucy-benchmark: open $work/report/report.md"
