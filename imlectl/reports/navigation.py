@@ -24,7 +24,10 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from imlectl.evaluation.navigation import NavigationEvaluation, read_navigation_evaluation  # noqa: E402
 
-PLANNER_ORDER: Final[tuple[str, ...]] = ("straight", "mppi", "imle", "imle-mppi")
+# the paper's Table IV order: baselines, then IMLE
+PLANNER_ORDER: Final[tuple[str, ...]] = (
+    "straight", "mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi", "imle", "imle-mppi",
+)  # fmt: skip
 TABLE_RADII_M: Final[tuple[float, ...]] = (0.5, 0.7)
 # (label, summary key, scale, format, lower is better)
 METRIC_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
