@@ -99,20 +99,25 @@ def nav_cost_terms(controls: torch.Tensor, scene: NavScene, config: NavCostConfi
     obstacles = obstacle_paths(scene, steps + 1)[:, None]  # (B, 1, M, T+1, 2)
     dx = path[:, :, None, :, 0] - obstacles[..., 0]  # (B, K, M, T+1)
     dy = path[:, :, None, :, 1] - obstacles[..., 1]
-    squared = dx * dx + dy * dy
-    mask = scene.obstacle_mask[:, None, :, None]  # (B, 1, M, 1)
+    squared = torch.addcmul(dx * dx, dy, dy)
+    # cost_scene drops slots empty in every problem, so for one problem (the planners' case) all are present
+    mask = None if bool(scene.obstacle_mask.all()) else scene.obstacle_mask[:, None, :, None]  # (B, 1, M, 1)
     obstacle_u = scene.obstacle_velocities[:, None, :, None]  # (B, 1, M, 1, 2)
     rel_ux = controls[:, :, None, :, 0] - obstacle_u[..., 0]  # (B, K, M, T)
     rel_uy = controls[:, :, None, :, 1] - obstacle_u[..., 1]
+    dot = torch.addcmul(dx[..., :-1] * rel_ux, dy[..., :-1], rel_uy)  # (p - p_o) . (u - u_o)
     h = squared[..., :-1] - scene.radius_m**2
-    residual = 2.0 * (dx[..., :-1] * rel_ux + dy[..., :-1] * rel_uy) + config.cbf_alpha * h
-    cbf = -torch.where(mask, residual.clamp(max=0.0), 0.0).sum((-2, -1))
+    residual = torch.add(h if config.cbf_alpha == 1.0 else config.cbf_alpha * h, dot, alpha=2.0).clamp_(max=0.0)
+    cbf = -(residual if mask is None else torch.where(mask, residual, 0.0)).sum((-2, -1))
 
-    gap = squared[..., 1:].clamp_min(1e-12).sqrt()  # distances at t = 1..T
+    gap = squared[..., 1:].clamp_min(1e-12).sqrt_()  # distances at t = 1..T
     t = torch.arange(1, steps + 1, dtype=controls.dtype, device=controls.device)
     # min(exp(-s (d - r)), 1) = exp(min(-s (d - r), 0)); the floor at -30 keeps exp out of slow denormals
-    bump = torch.exp((-config.clearance_sharpness * (gap - scene.radius_m)).clamp(-30.0, 0.0)) * (1.0 + 0.99**t)
-    clearance = torch.where(mask, bump, 0.0).sum((-2, -1))
+    sharp = config.clearance_sharpness
+    bump = gap.mul_(-sharp).add_(sharp * scene.radius_m).clamp_(-30.0, 0.0).exp_()
+    if mask is not None:
+        bump = torch.where(mask, bump, 0.0)
+    clearance = (bump.sum(-2) * (1.0 + 0.99**t)).sum(-1)
 
     goal = scene.goal[:, None]  # (B, 1, 2)
     clf = -clf_penalty(clf_residual(path[:, :, :-1], controls, goal, config.clf_rate))

@@ -161,3 +161,22 @@ def test_cost_cbf_term_matches_the_control_library() -> None:
     velocity = scene.obstacle_velocities[:, None, :, None].expand(1, 1, 2, H, 2)
     expected = -cbf_penalty(cbf_residual(start, controls, obstacles, velocity, 0.5))
     torch.testing.assert_close(term, expected, rtol=1e-4, atol=1e-4)
+
+
+def test_cost_ignores_empty_pedestrian_slots() -> None:
+    """An empty slot (masked path) costs exactly what leaving it out (all-present path) costs."""
+    gen = torch.Generator().manual_seed(4)
+    obstacles, velocities = torch.randn(1, 3, 2, generator=gen), torch.randn(1, 3, 2, generator=gen)
+    common = dict(
+        position=torch.zeros(1, 2), velocity=torch.ones(1, 2), goal=torch.full((1, 2), 4.0), radius_m=0.5, dt_s=DT
+    )
+    with_empty = NavScene(
+        obstacles=obstacles, obstacle_velocities=velocities, obstacle_mask=torch.tensor([[True, False, True]]), **common
+    )
+    without = NavScene(
+        obstacles=obstacles[:, [0, 2]], obstacle_velocities=velocities[:, [0, 2]],
+        obstacle_mask=torch.ones(1, 2, dtype=torch.bool), **common,
+    )  # fmt: skip
+    controls = torch.randn(1, 16, H, 2, generator=gen)
+    config = NavCostConfig()
+    torch.testing.assert_close(nav_cost(controls, with_empty, config), nav_cost(controls, without, config))
