@@ -25,7 +25,10 @@ def bench(
     task: Annotated[
         str, typer.Option("--task", help="Planning problem timed: maze2d, nav or loco (hopper, random weights).")
     ] = "maze2d",
-    data: Annotated[Path | None, typer.Option("--data", help="nav: eth-ucy-windows artifact (UCY scenes).")] = None,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="nav: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
+    ] = None,
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
@@ -55,9 +58,11 @@ def bench(
     if train:
         with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes)) as advance:
             summary = lib.bench_training(
-                preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, progress=advance
-            )
+                preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, data=data,
+                progress=advance,
+            )  # fmt: skip
         config = {"mode": "train", "preset": preset, "family": model, "warmup": warmup, "overrides": overrides or []}
+        config["data"] = str(data) if data else "generated maze2d"
         write_bench(out, config, summary)
     else:
         names, sizes = _split(planners), _split(batch, int)

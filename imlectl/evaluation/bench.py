@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.config import resolve_preset
+from imlectl.config import RunConfig, resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
@@ -245,27 +245,23 @@ def bench_training(
     warmup: int,
     seed: int,
     overrides: list[str] | None = None,
+    data: Path | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Training steps/s of a preset on freshly generated Maze2D data, per precision (timed through the real loop).
+    """Training steps/s of a preset, per precision, timed through the real loop.
 
-    `overrides` are `section.key=value` changes to the preset, as `imlectl train --set`.
+    The data: a windows artifact `data` (D4RL-format or eth-ucy-windows, as `imlectl train --data`), or else
+    freshly generated Maze2D data of the preset's maze. `overrides` are `section.key=value` changes to the
+    preset, as `imlectl train --set`.
     """
-    from imlectl.datasets.maze2d.generate import generate_maze2d
-    from imlectl.datasets.windows import WindowSet, build_windows
-    from imlectl.training.data import WindowTensors
     from imlectl.training.families import build_objective
     from imlectl.training.loop import LoopCallbacks, run_loop
+    from imlectl.training.run import training_data
 
     if steps <= 0 or warmup < 0:
         raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
     base = resolve_preset(preset, overrides)
-    maze = base.task.name.removeprefix("maze2d-")
-    built = build_windows(generate_maze2d(maze, 20_000, seed), f"maze2d-{maze}-v1", base.task.horizon, stride=1)
-    windows = WindowSet(
-        built["rows"], built["starts"], base.task.horizon, built["observation_dim"], built["normalizer"], "bench"
-    )
-    data = WindowTensors.from_windows(windows)
+    tensors, facts = training_data(Path(data), base, family) if data is not None else _generated_maze2d(base, seed)
     results = []
     for precision in precisions:
         total = warmup + steps
@@ -273,13 +269,10 @@ def bench_training(
             preset,
             [*(overrides or []), f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"],
         )
-        info = CheckpointInfo(
-            config, family, "bench", windows.observation_dim, windows.transition_dim, windows.condition_dim,
-            windows.normalizer, 0, seed, "",
-        )  # fmt: skip
+        info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256="")
         torch.manual_seed(seed)
         model = build_model(info)
-        objective = build_objective(family, model, data, config)
+        objective = build_objective(family, model, tensors, config)
         stamps: list[float] = []
 
         def tick(_: int, stamps: list[float] = stamps) -> None:
@@ -303,3 +296,24 @@ def bench_training(
             }
         )
     return results
+
+
+def _generated_maze2d(config: RunConfig, seed: int) -> tuple[Any, dict[str, Any]]:
+    """20,000 steps of the preset's maze from D4RL's generator, as resident windows and checkpoint facts."""
+    from imlectl.datasets.maze2d.generate import generate_maze2d
+    from imlectl.datasets.windows import WindowSet, build_windows
+    from imlectl.training.data import WindowTensors
+
+    maze = config.task.name.removeprefix("maze2d-")
+    built = build_windows(generate_maze2d(maze, 20_000, seed), f"maze2d-{maze}-v1", config.task.horizon, stride=1)
+    windows = WindowSet(
+        built["rows"], built["starts"], config.task.horizon, built["observation_dim"], built["normalizer"], "bench"
+    )
+    facts = {
+        "env": "bench",
+        "observation_dim": windows.observation_dim,
+        "transition_dim": windows.transition_dim,
+        "condition_dim": windows.condition_dim,
+        "normalizer": windows.normalizer,
+    }
+    return WindowTensors.from_windows(windows), facts

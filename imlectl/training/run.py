@@ -49,10 +49,7 @@ def train_model(
 
     `on_start(first_step)` is called once the data is loaded, before the first step.
     """
-    if read_manifest(data).kind == NAV_WINDOWS_KIND:
-        tensors, facts = _navigation_data(data, config, family, weights)
-    else:
-        tensors, facts = _d4rl_data(data, config, weights)
+    tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
     info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])
     state = _resume_state(out, info) if resume else _refuse_existing(out)
@@ -69,6 +66,15 @@ def train_model(
         on_start(state.step if state else 0)
     final = run_loop(model, objective, config.train, generator, LoopCallbacks(save, progress), state)
     return replace(info, step=final.step)
+
+
+def training_data(
+    data: Path, config: RunConfig, family: str, weights: Path | None = None
+) -> tuple[WindowTensors | NavWindowTensors, dict[str, Any]]:
+    """Resident tensors of a windows artifact and the checkpoint facts it implies, by the artifact's kind."""
+    if read_manifest(data).kind == NAV_WINDOWS_KIND:
+        return _navigation_data(data, config, family, weights)
+    return _d4rl_data(data, config, weights)
 
 
 def _d4rl_data(data: Path, config: RunConfig, weights: Path | None) -> tuple[WindowTensors, dict[str, Any]]:

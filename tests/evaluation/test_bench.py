@@ -79,6 +79,19 @@ def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path)
         bench_planning("loco", cases[:1], checkpoint=tiny_run, repeats=1, warmup=0, seed=0)
 
 
+def test_training_bench_on_given_windows(tmp_path_factory, shared_data: Path, umaze_windows: Path) -> None:
+    from nav_helpers import small_windows
+
+    tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", "imle.select_size=8", "train.batch_size=4"]
+    [nav] = bench_training(
+        "nav-h20", "imle", ["fp32"], steps=2, warmup=1, seed=0, overrides=tiny,
+        data=small_windows(tmp_path_factory, shared_data),
+    )  # fmt: skip
+    assert nav["preset"] == "nav-h20" and nav["steps"] == 2 and nav["steps_per_s"] > 0
+    with pytest.raises(ConfigError, match="horizon 32, preset maze2d-umaze needs 128"):
+        bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, data=umaze_windows)
+
+
 def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, shared_data: Path) -> None:
     from nav_helpers import small_windows, tiny_nav_run
 
