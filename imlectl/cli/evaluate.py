@@ -37,6 +37,10 @@ def evaluate(
     rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
     batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
+    cost: Annotated[
+        list[str] | None,
+        typer.Option("--cost", help="ucy: a cost weight, e.g. --cost clearance_weight=50 (repeatable)."),
+    ] = None,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -53,10 +57,12 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, progress=advance,
+                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, cost=cost, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
+    if cost:
+        raise ConfigError(f"--cost sets the navigation cost; --task {task} has none (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:

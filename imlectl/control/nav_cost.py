@@ -53,6 +53,21 @@ class NavCostConfig:
             raise ConfigError(f"cost.previous_discount must be in [0, 1], got {self.previous_discount}")
 
 
+def cost_config(overrides: list[str] | None = None) -> NavCostConfig:
+    """NavCostConfig with `name=value` overrides (`imlectl eval --cost`); ConfigError naming the valid keys."""
+    valid = [f.name for f in fields(NavCostConfig)]
+    values: dict[str, float] = {}
+    for item in overrides or []:
+        key, sep, raw = item.partition("=")
+        if not sep or key.strip() not in valid:
+            raise ConfigError(f"--cost {item!r}: expected name=value with name in {', '.join(valid)}")
+        try:
+            values[key.strip()] = float(raw)
+        except ValueError:
+            raise ConfigError(f"--cost {item!r}: {raw!r} is not a number") from None
+    return NavCostConfig(**values)
+
+
 @dataclass(frozen=True)
 class NavScene:
     """What the cost knows about B planning problems, as float32 tensors (world metres)."""

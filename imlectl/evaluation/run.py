@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -89,18 +90,26 @@ def evaluate_ucy(
     rate_hz: float | None = None,
     batch: int | None = None,
     dtype: str = "fp32",
+    cost: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B)."""
+    """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
+
+    `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
+    """
+    from imlectl.control.nav_cost import cost_config
     from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
 
     check_planner(planner)
     torch.manual_seed(seed)
     built = build_planner(planner, checkpoint, dtype=dtype)
+    if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
+        built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, closed_loop=closed_loop, rate_hz=rate_hz,
         batch=batch, progress=progress,
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
+    results.config["cost"] = asdict(built.cost)
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)

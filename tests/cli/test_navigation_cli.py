@@ -55,3 +55,21 @@ def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, c
     assert "--rate must be > 0" in _error(capsys, "eval", "--planner", "mppi", *common, "--closed-loop",
                                           "--rate", "0", "--out", str(tmp_path / "x"))  # fmt: skip
     assert "needs --data" in _error(capsys, "eval", "--planner", "mppi", "--task", "ucy", "--out", str(tmp_path / "x"))
+
+
+def test_cost_weights_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    common = ["eval", "--planner", "mppi", "--task", "ucy", "--data", str(windows), "--scenes", "2", "--threads", "1"]
+    _ok(*common, "--out", str(tmp_path / "default"))
+    _ok(*common, "--cost", "clearance_weight=0", "--cost", "cbf_weight=0", "--out", str(tmp_path / "blind"))
+    default, blind = (read_manifest(tmp_path / n, "evaluation").config for n in ("default", "blind"))
+    assert default["cost"]["clearance_weight"] == 100.0 and default["cost"]["cbf_weight"] == 1.0
+    assert blind["cost"]["clearance_weight"] == 0.0 and blind["cost"]["cbf_weight"] == 0.0
+    assert blind["cost"]["goal_weight"] == default["cost"]["goal_weight"]
+    # without the safety terms MPPI heads for the goal: its paths change
+    assert blind["summary"]["goal_error_m"] != default["summary"]["goal_error_m"]
+    capsys.readouterr()
+    assert "clearance_weight" in _error(capsys, *common, "--cost", "clearance=1", "--out", str(tmp_path / "x"))
+    assert "not a number" in _error(capsys, *common, "--cost", "cbf_weight=high", "--out", str(tmp_path / "x"))
+    maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--cost", "cbf_weight=1", "--out", str(tmp_path)]
+    assert "--task ucy" in _error(capsys, *maze)
