@@ -44,7 +44,6 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
 BENCH_TASKS = ("maze2d", "nav", "loco")
-GRAPH_PLANNERS = FROZEN_GRAPH_PLANNERS  # planners timed once per --graph value
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ def bench_cases(planners: list[str], batches: list[int], dtypes: list[str], grap
     """Every planner x batch x dtype x graph; planners without a frozen graph get one case, labelled "eager"."""
     cases = []
     for planner in planners:
-        own = graphs if planner in GRAPH_PLANNERS else ["eager"]
+        own = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]
         cases += [BenchCase(planner, b, d, g) for b in batches for d in dtypes for g in own]
     return cases
 
@@ -88,7 +87,7 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 
 
 def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int) -> Planner:
-    graph = case.graph if case.planner in GRAPH_PLANNERS else "frozen"
+    graph = case.graph if case.planner in FROZEN_GRAPH_PLANNERS else "frozen"
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco runs random weights (no locomotion training yet), drop --checkpoint")
@@ -206,7 +205,7 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     by_key = {(s["planner"], s["batch"], s["dtype"], s["graph"]): s["median_ms"] for s in summary}
     first_graph = next((g for p, g in zip(rows["planner"], rows["graph"], strict=True) if p == reference), None)
     for s in summary:
-        graph = s["graph"] if s["planner"] in GRAPH_PLANNERS else first_graph
+        graph = s["graph"] if s["planner"] in FROZEN_GRAPH_PLANNERS else first_graph
         ref = by_key.get((reference, s["batch"], s["dtype"], graph))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
     return summary

@@ -308,6 +308,12 @@ def build_flow_sampler(config: FlowConfig) -> FlowEulerSampler:
 Sampler = DDPMSampler | DDIMSampler | FlowEulerSampler
 
 
+def sampling_timesteps(sampler: Sampler) -> torch.Tensor:
+    """The sampler's timesteps in sampling order; it must have had set_timesteps() called."""
+    assert sampler.timesteps is not None, "call sampler.set_timesteps() first"
+    return sampler.timesteps
+
+
 def sampler_step(
     sampler: Sampler,
     output: torch.Tensor,

@@ -39,7 +39,7 @@ from imlectl.control.clf import CLF_RATE, clf_penalty, clf_residual
 from imlectl.control.nav_cost import NavScene
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step
+from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step, sampling_timesteps
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene
 
@@ -117,16 +117,6 @@ class GuidedNavSampling:
         super().__init__(model, info, num_candidates, *args, frozen=False, **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
-    def _timesteps(self) -> torch.Tensor:
-        """The sampler's timesteps, in sampling order."""
-        assert self.sampler.timesteps is not None, "call sampler.set_timesteps() first"
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return sampler_step(self.sampler, output, index, t, x, generator)
-
     def guide(self, x: torch.Tensor, scene: NavScene) -> torch.Tensor:
         """`guidance.iterations` CBF/CLF steps from normalised samples x (B K, H, 2); a new tensor."""
         config = self.guidance
@@ -153,9 +143,9 @@ class GuidedNavSampling:
         scene = cost_scene(ctx)
         x = torch.randn((cond.shape[0], self.horizon, 2), generator=generator)
         guide_s = 0.0
-        for index, t in enumerate(self._timesteps()):
+        for index, t in enumerate(sampling_timesteps(self.sampler)):
             output = self.model(x.to(weight.dtype), t, cond).float()
-            x = self._step(output, index, t, x, generator)
+            x = sampler_step(self.sampler, output, index, t, x, generator)
             if self.guidance.iterations:
                 begin = time.perf_counter()
                 x = self.guide(x, scene)

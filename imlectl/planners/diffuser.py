@@ -29,7 +29,14 @@ from torch import nn
 
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import endpoint_inpainting
-from imlectl.models.samplers import DDIMSampler, DDPMSampler, Sampler, build_diffusion_sampler, sampler_step
+from imlectl.models.samplers import (
+    DDIMSampler,
+    DDPMSampler,
+    Sampler,
+    build_diffusion_sampler,
+    sampler_step,
+    sampling_timesteps,
+)
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 
 Guide = Callable[[torch.Tensor], torch.Tensor]  # normalised trajectories (N, H, D) -> costs (N,)
@@ -67,16 +74,6 @@ class SamplingPlanner:
     def reset(self) -> None:  # noqa: B027 (the protocol's reset; sampling planners keep no state)
         """Stateless: nothing to reset."""
 
-    def _timesteps(self) -> torch.Tensor:
-        """The sampler's timesteps, in sampling order."""
-        assert self.sampler.timesteps is not None, "call sampler.set_timesteps() first"
-        return self.sampler.timesteps
-
-    def _step(
-        self, output: torch.Tensor, index: int, t: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None
-    ) -> torch.Tensor:
-        return sampler_step(self.sampler, output, index, t, x, generator)
-
     def follow_guide(self, x: torch.Tensor) -> torch.Tensor:
         """`guide_steps` gradient steps down the guide's cost from x (N, H, D); x itself is left as it is."""
         if self.guide is None:
@@ -103,13 +100,13 @@ class SamplingPlanner:
         apply = known.apply if self.inpaint else (lambda x: x)
         x = apply(torch.randn((cond.shape[0], horizon, dim), generator=generator, device=device))
         guide_s = 0.0
-        for index, t in enumerate(self._timesteps()):
+        for index, t in enumerate(sampling_timesteps(self.sampler)):
             output = self.model(x.to(dtype), t, cond.to(dtype)).float()
             if self.guide is not None:
                 guided = time.perf_counter()
                 x = self.follow_guide(x)
                 guide_s += time.perf_counter() - guided
-            x = apply(self._step(output, index, t, x, generator))
+            x = apply(sampler_step(self.sampler, output, index, t, x, generator))
         batch = ctx.observation.shape[0]
         candidates = self._normalizer.unnormalize(x.float().cpu()).view(batch, k, horizon, dim).numpy()
         generated = time.perf_counter()
