@@ -67,7 +67,13 @@ class MPPIResult:
 
 
 def rollout_states(dynamics: Dynamics, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """States x_1..x_T of every sample: state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx)."""
+    """States x_1..x_T of every sample: state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx).
+
+    Dynamics with a closed-form `rollout(state, actions)` (SingleIntegrator) use it instead of T steps.
+    """
+    closed_form = getattr(dynamics, "rollout", None)
+    if closed_form is not None:
+        return closed_form(state, actions)
     x = state[..., None, :].expand(*actions.shape[:-2], state.shape[-1])
     out = []
     for t in range(actions.shape[-2]):
@@ -115,13 +121,23 @@ def mppi_update(
     return result
 
 
-def single_integrator(dt: float) -> Dynamics:
-    """p' = u: x_{t+1} = x_t + dt u_t, with nx = nu = 2."""
+class SingleIntegrator:
+    """p' = u: x_{t+1} = x_t + dt u_t, with nx = nu = 2; a Dynamics with a closed-form rollout."""
 
-    def step(state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return state + dt * action
+    def __init__(self, dt: float):
+        self.dt = dt
 
-    return step
+    def __call__(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return state + self.dt * action
+
+    def rollout(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """x_1..x_T = x_0 + dt cumsum(u): state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx)."""
+        return torch.cumsum(actions, dim=-2).mul_(self.dt).add_(state[..., None, None, :])
+
+
+def single_integrator(dt: float) -> SingleIntegrator:
+    """The single integrator at time step `dt` (s)."""
+    return SingleIntegrator(dt)
 
 
 def nav_cost_fn(scene: NavScene, config: NavCostConfig) -> Cost:

@@ -87,3 +87,13 @@ def test_bad_config() -> None:
         MPPIConfig(temperature=0.0)
     with pytest.raises(ConfigError):
         MPPIConfig(num_samples=0)
+
+
+def test_closed_form_single_integrator_rollout_equals_stepping() -> None:
+    dynamics = single_integrator(DT)
+    state, actions = torch.randn(3, 2), torch.randn(3, 5, HORIZON, 2)
+    stepped, x = [], state[:, None].expand(3, 5, 2)
+    for t in range(HORIZON):
+        x = dynamics(x, actions[:, :, t])
+        stepped.append(x)
+    assert torch.allclose(rollout_states(dynamics, state, actions), torch.stack(stepped, dim=-2), atol=1e-5)
