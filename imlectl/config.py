@@ -13,9 +13,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from importlib import resources
 from itertools import pairwise
-from typing import Any, get_type_hints
+from typing import Any, Final, get_type_hints
 
 from imlectl.errors import ConfigError
+
+LAYOUTS: Final = ("channels-first", "channels-last")  # memory layouts a TemporalUNet runs in
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,8 @@ class TrainConfig:
     grad_clip: float = 1.0  # max global gradient norm; 0 disables
     ema_decay: float = 0.995  # EMA of the weights, used for planning
     precision: str = "fp32"  # "fp32" or "bf16" (CPU autocast; AMX makes it faster)
+    layout: str = "channels-first"  # the U-Net's memory layout, or "channels-last" (imlectl/models/unet.py)
+    compile: bool = False  # torch.compile the U-Net: about 2 minutes of compilation, then faster steps
     log_every: int = 50  # steps between training-log rows
     checkpoint_every: int = 500  # steps between checkpoints; a multiple of imle.inner_steps
 
@@ -82,6 +86,8 @@ class TrainConfig:
             raise ConfigError(f"train.ema_decay must be in [0, 1), got {self.ema_decay}")
         if self.precision not in ("fp32", "bf16"):
             raise ConfigError(f"train.precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.layout not in LAYOUTS:
+            raise ConfigError(f"train.layout must be one of {', '.join(LAYOUTS)}; got {self.layout!r}")
         if self.warmup_steps < 0 or self.grad_clip < 0:
             raise ConfigError("train.warmup_steps and train.grad_clip must be >= 0")
 

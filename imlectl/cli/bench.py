@@ -35,6 +35,9 @@ def bench(
     graph: Annotated[
         str, typer.Option("--graph", help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager.")
     ] = "frozen",
+    layout: Annotated[
+        str, typer.Option("--layout", help="Comma-separated network memory layouts: channels-first, channels-last.")
+    ] = "channels-first",
     reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Trained run (default: random weights).")
@@ -66,7 +69,7 @@ def bench(
         write_bench(out, config, summary)
     else:
         names, sizes = _split(planners), _split(batch, int)
-        cases = lib.bench_cases(names, sizes, dtypes, _split(graph))
+        cases = lib.bench_cases(names, sizes, dtypes, _split(graph), _split(layout))
         with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats) as advance:
             rows = lib.bench_planning(
                 task,

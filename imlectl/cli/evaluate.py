@@ -37,6 +37,9 @@ def evaluate(
     rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
     batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
+    layout: Annotated[
+        str, typer.Option("--layout", help="Network memory layout: channels-first or channels-last.")
+    ] = "channels-first",
     cost: Annotated[
         list[str] | None,
         typer.Option("--cost", help="ucy: a cost weight, e.g. --cost clearance_weight=50 (repeatable)."),
@@ -57,7 +60,8 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, cost=cost, progress=advance,
+                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, layout=layout, cost=cost,
+                progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
@@ -68,7 +72,8 @@ def evaluate(
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, dtype=dtype, progress=advance,
+            multi_task=multi_task, num_candidates=candidates, dtype=dtype, layout=layout,
+            progress=advance,
         )  # fmt: skip
     console.print(
         f"[green]{task}[/green] {planner}: score {summary['score_mean']:.1f} ± {summary['score_se']:.1f} "

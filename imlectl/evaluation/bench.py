@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.config import RunConfig, resolve_preset
+from imlectl.config import LAYOUTS, RunConfig, resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
@@ -29,6 +29,7 @@ from imlectl.planners.base import PlanContext, Planner
 from imlectl.planners.registry import (
     CHECKPOINT_FREE_PLANNERS,
     FROZEN_GRAPH_PLANNERS,
+    ONNX_PLANNERS,
     PLANNERS,
     build_planner,
     check_planner,
@@ -43,6 +44,7 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
     ("maze2d", "cfm"): "cfm-maze2d-umaze",
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
+_CASE_COLUMNS = ("planner", "batch", "dtype", "graph", "layout")  # what tells benchmark cases apart
 BENCH_TASKS = ("maze2d", "nav", "loco")
 
 
@@ -52,14 +54,32 @@ class BenchCase:
     batch: int  # candidates per plan (K)
     dtype: str  # "fp32" | "bf16"
     graph: str = "frozen"  # how an IMLE planner runs its network: "frozen" or "eager" (others: always eager)
+    layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
 
 
-def bench_cases(planners: list[str], batches: list[int], dtypes: list[str], graphs: list[str]) -> list[BenchCase]:
-    """Every planner x batch x dtype x graph; planners without a frozen graph get one case, labelled "eager"."""
+def bench_cases(
+    planners: list[str],
+    batches: list[int],
+    dtypes: list[str],
+    graphs: list[str],
+    layouts: list[str] | tuple[str, ...] = ("channels-first",),
+) -> list[BenchCase]:
+    """Every planner x batch x dtype x graph x layout.
+
+    Planners without a frozen graph get one graph case, labelled "eager"; planners without a torch network
+    (straight, mppi, imle-onnx) one layout case, "channels-first".
+    """
+    for layout in layouts:
+        if layout not in LAYOUTS:
+            raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
     cases = []
     for planner in planners:
-        own = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]
-        cases += [BenchCase(planner, b, d, g) for b in batches for d in dtypes for g in own]
+        own_graphs = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]
+        no_network = planner in CHECKPOINT_FREE_PLANNERS or planner in ONNX_PLANNERS
+        own_layouts = ["channels-first"] if no_network else layouts
+        cases += [
+            BenchCase(planner, b, d, g, lay) for b in batches for d in dtypes for g in own_graphs for lay in own_layouts
+        ]
     return cases
 
 
@@ -91,13 +111,13 @@ def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: in
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco runs random weights (no locomotion training yet), drop --checkpoint")
-        return loco_planner(case.planner, case.batch, case.dtype, graph, seed)
+        return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout)
     if case.planner in CHECKPOINT_FREE_PLANNERS:
         return build_planner(case.planner, None, case.batch, case.dtype, graph)
     if task == "nav" and checkpoint is None:
         raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
-    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph)
+    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph, layout=case.layout)
 
 
 def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:
@@ -149,7 +169,7 @@ def bench_planning(
         contexts = hopper_contexts(repeats, seed)
     else:
         contexts = nav_contexts(data, repeats)
-    rows: dict[str, list] = {k: [] for k in ("planner", "batch", "dtype", "graph", "repeat", "generate_ms")}
+    rows: dict[str, list] = {k: [] for k in (*_CASE_COLUMNS, "repeat", "generate_ms")}
     rows |= {"refine_ms": []}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
     with torch.no_grad():  # not inference_mode: guided planners take gradients inside (torch.enable_grad)
@@ -161,7 +181,7 @@ def bench_planning(
                 start = time.perf_counter()
                 plan = planner.plan(ctx, generator=torch.Generator().manual_seed(seed + repeat))
                 wall = (time.perf_counter() - start) * 1e3
-                for key in ("planner", "batch", "dtype", "graph"):
+                for key in _CASE_COLUMNS:
                     rows[key].append(getattr(case, key))
                 rows["repeat"].append(repeat)
                 rows["generate_ms"].append(plan.timings.generate_ms)
@@ -178,22 +198,23 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype.
 
     An IMLE planner's row refers to the reference with the same graph; any other planner's (always eager) to the
-    reference with the first graph timed (`frozen`, the default: what a user runs).
+    reference with the first graph timed (`frozen`, the default: what a user runs). Likewise for the layout:
+    the reference's row with the same layout, or else the first layout it was timed in.
     """
-    columns = ("planner", "batch", "dtype", "graph")
-    keys = sorted(set(zip(*(rows[c] for c in columns), strict=True)))
-    planner, batch = np.array(rows["planner"]), np.array(rows["batch"])
-    dtype, graph = np.array(rows["dtype"]), np.array(rows["graph"])
+    keys = sorted(set(zip(*(rows[c] for c in _CASE_COLUMNS), strict=True)))
+    columns = {c: np.array(rows[c]) for c in _CASE_COLUMNS}
     summary = []
-    for name, size, kind, how in keys:
-        mask = (planner == name) & (batch == size) & (dtype == kind) & (graph == how)
+    for key in keys:
+        mask = np.logical_and.reduce([columns[c] == v for c, v in zip(_CASE_COLUMNS, key, strict=True)])
         wall = np.array(rows["wall_ms"])[mask]
+        name, size, kind, how, layout = key
         summary.append(
             {
                 "planner": name,
                 "batch": int(size),
                 "dtype": kind,
                 "graph": how,
+                "layout": layout,
                 "median_ms": float(np.median(wall)),
                 "p95_ms": float(np.percentile(wall, 95)),
                 "generate_ms": float(np.median(np.array(rows["generate_ms"])[mask])),
@@ -202,11 +223,15 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
                 "plans_per_s": float(1e3 / np.median(wall)),
             }
         )
-    by_key = {(s["planner"], s["batch"], s["dtype"], s["graph"]): s["median_ms"] for s in summary}
-    first_graph = next((g for p, g in zip(rows["planner"], rows["graph"], strict=True) if p == reference), None)
+    by_key = {tuple(s[c] for c in _CASE_COLUMNS): s["median_ms"] for s in summary}
+    cases = zip(rows["planner"], rows["graph"], rows["layout"], strict=True)
+    timed = [(graph, layout) for planner, graph, layout in cases if planner == reference]
+    first_graph, first_layout = timed[0] if timed else (None, None)
+    ref_layouts = {lay for _, lay in timed}
     for s in summary:
         graph = s["graph"] if s["planner"] in FROZEN_GRAPH_PLANNERS else first_graph
-        ref = by_key.get((reference, s["batch"], s["dtype"], graph))
+        layout = s["layout"] if s["layout"] in ref_layouts else first_layout
+        ref = by_key.get((reference, s["batch"], s["dtype"], graph, layout))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
     return summary
 
@@ -255,7 +280,7 @@ def bench_training(
     """
     from imlectl.training.families import build_objective
     from imlectl.training.loop import LoopCallbacks, run_loop
-    from imlectl.training.run import training_data
+    from imlectl.training.run import configure_network, training_data
 
     if steps <= 0 or warmup < 0:
         raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
@@ -271,6 +296,7 @@ def bench_training(
         info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256="")
         torch.manual_seed(seed)
         model = build_model(info)
+        configure_network(model, config.train)
         objective = build_objective(family, model, tensors, config)
         stamps: list[float] = []
 

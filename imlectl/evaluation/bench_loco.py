@@ -16,6 +16,7 @@ from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model
+from imlectl.models.unet import set_layout
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import PlanContext
 from imlectl.planners.locomotion import LocomotionDiffuserPlanner, LocomotionIMLEPlanner
@@ -26,9 +27,9 @@ LOCO_PRESETS = {"imle": ("loco-hopper", "imle"), "diffuser": ("diffuser-loco-hop
 
 
 def loco_planner(
-    name: str, num_candidates: int, dtype: str, graph: str, seed: int
+    name: str, num_candidates: int, dtype: str, graph: str, seed: int, layout: str = "channels-first"
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
-    """Planner `name` (imle or diffuser) around random-weight hopper networks."""
+    """Planner `name` (imle or diffuser) around random-weight hopper networks in memory layout `layout`."""
     if name not in LOCO_PRESETS:
         raise ConfigError(f"no locomotion planner {name!r}; bench --task loco knows: {', '.join(LOCO_PRESETS)}")
     if dtype not in DTYPES or graph not in GRAPHS:
@@ -44,6 +45,7 @@ def loco_planner(
     torch.manual_seed(seed)
     model = build_model(info).eval().to(DTYPES[dtype])
     value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval().to(DTYPES[dtype])
+    set_layout(model, layout)
     if name == "imle":
         return LocomotionIMLEPlanner(model, value, info, num_candidates, frozen=graph == "frozen")
     return LocomotionDiffuserPlanner(model, value, info, num_candidates)

@@ -40,7 +40,11 @@ def plot_planning_summary(summary: list[dict[str, Any]], out: Path, title: str) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [f"{s['planner']} · K={s['batch']} · {s['dtype']} · {s.get('graph', 'eager')}" for s in summary]
+    labels = [
+        f"{s['planner']} · K={s['batch']} · {s['dtype']} · {s.get('graph', 'eager')}"
+        + (" · channels-last" if s.get("layout") == "channels-last" else "")
+        for s in summary
+    ]
     medians = [s["median_ms"] for s in summary]
     fig, ax = plt.subplots(figsize=(7, 0.45 * len(summary) + 1.2))
     ax.barh(labels, medians, color="tab:blue")

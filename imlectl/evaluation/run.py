@@ -41,6 +41,7 @@ def evaluate(
     multi_task: bool = False,
     num_candidates: int | None = None,
     dtype: str = "fp32",
+    layout: str = "channels-first",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
@@ -59,7 +60,7 @@ def evaluate(
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, num_candidates, dtype)
+    built = build_planner(planner, checkpoint, num_candidates, dtype, layout=layout)
     maze = task.removeprefix("maze2d-")
     results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
@@ -72,6 +73,7 @@ def evaluate(
         "multi_task": multi_task,
         "num_candidates": built.num_candidates,
         "dtype": dtype,
+        "layout": layout,
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
@@ -90,6 +92,7 @@ def evaluate_ucy(
     rate_hz: float | None = None,
     batch: int | None = None,
     dtype: str = "fp32",
+    layout: str = "channels-first",
     cost: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
@@ -102,7 +105,7 @@ def evaluate_ucy(
 
     check_planner(planner)
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, dtype=dtype)
+    built = build_planner(planner, checkpoint, dtype=dtype, layout=layout)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     results = evaluate_navigation(
@@ -111,5 +114,6 @@ def evaluate_ucy(
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
+    results.config["layout"] = layout
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)

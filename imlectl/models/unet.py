@@ -6,15 +6,32 @@ plus a 1x1 residual convolution; stride-2 convolutions down, transposed convolut
 Deviations: no diffusion time embedding (the IMLE generator has none; the diffusion family adds one
 through the condition); FiLM is applied as `gamma(c) * x + beta(c)` with gamma initialised at 1; Mish is
 computed in closed form (imlectl/models/activations.py), the same function at a fraction of the cost.
+
+Memory layout: with `channels_last` set (`set_layout`), the network runs on (B, C, 1, H) tensors in
+channels-last memory, the Conv1d weights applied as (1, k) Conv2d kernels. oneDNN's convolutions are
+several times faster in that layout at large batches and in bfloat16 (docs/benchmarks.md), and slower at
+batch 1 and in float32 at wide layers, so it is a run-time choice (training, planners), not part of the
+weights.
 """
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from imlectl.config import UNetConfig
+from imlectl.config import LAYOUTS, UNetConfig
+from imlectl.errors import ConfigError
 from imlectl.models.activations import Mish
+
+
+def set_layout(model: nn.Module, layout: str) -> None:
+    """Run every TemporalUNet inside `model` in `layout`, one of LAYOUTS (channels-first, channels-last)."""
+    if layout not in LAYOUTS:
+        raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+    for module in model.modules():
+        if isinstance(module, TemporalUNet):
+            module.channels_last = layout == "channels-last"
 
 
 class FiLMResidualBlock(nn.Module):
@@ -37,10 +54,21 @@ class FiLMResidualBlock(nn.Module):
         self.act = Mish()
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        gamma1, beta1, gamma2, beta2 = self.film(cond).unsqueeze(-1).chunk(4, dim=1)
-        h = self.act(gamma1 * self.norm1(self.conv1(x)) + beta1)
-        h = self.act(gamma2 * self.norm2(self.conv2(h)) + beta2)
-        return h + self.residual(x)
+        film = self.film(cond)
+        gamma1, beta1, gamma2, beta2 = film.view(*film.shape, *(1,) * (x.dim() - 2)).chunk(4, dim=1)
+        h = self.act(torch.addcmul(beta1, gamma1, self.norm1(conv(self.conv1, x))))
+        h = self.act(torch.addcmul(beta2, gamma2, self.norm2(conv(self.conv2, h))))
+        return h + (x if isinstance(self.residual, nn.Identity) else conv(self.residual, x))
+
+
+def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
+    """The 1-D (transposed) convolution `module` on x (B, C, H), or on x (B, C, 1, H) as a (1, k) 2-D one."""
+    if x.dim() == 3:
+        return module(x)
+    weight, stride, padding = module.weight.unsqueeze(2), (1, module.stride[0]), (0, module.padding[0])
+    if isinstance(module, nn.ConvTranspose1d):
+        return F.conv_transpose2d(x, weight, module.bias, stride, padding)
+    return F.conv2d(x, weight, module.bias, stride, padding)
 
 
 class TemporalUNet(nn.Module):
@@ -49,6 +77,7 @@ class TemporalUNet(nn.Module):
     def __init__(self, config: UNetConfig, in_channels: int, out_dim: int, cond_in: int):
         super().__init__()
         c = config
+        self.channels_last = False  # memory layout (module docstring); not saved with the weights
         self.cond_encoder = nn.Sequential(
             nn.Linear(cond_in, c.cond_dim), Mish(), nn.Linear(c.cond_dim, c.cond_dim), Mish()
         )
@@ -75,13 +104,17 @@ class TemporalUNet(nn.Module):
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         emb = self.cond_encoder(cond)
+        if self.channels_last:
+            x = x.unsqueeze(2).contiguous(memory_format=torch.channels_last)
         skips = []
         for block1, block2, downsample in self.down:
             x = block2(block1(x, emb), emb)
             skips.append(x)
-            x = downsample(x)
+            x = x if isinstance(downsample, nn.Identity) else conv(downsample, x)
         x = self.mid2(self.mid1(x, emb), emb)
         for block1, block2, upsample in self.up:
             x = torch.cat([x, skips.pop()], dim=1)
-            x = upsample(block2(block1(x, emb), emb))
-        return self.head(x).transpose(1, 2)
+            x = conv(upsample, block2(block1(x, emb), emb))
+        head_conv, head_norm, head_act, head_out = self.head
+        x = conv(head_out, head_act(head_norm(conv(head_conv, x))))
+        return x.flatten(1, -2).transpose(1, 2)  # (B, D_out, [1,] H) -> (B, H, D_out)

@@ -13,9 +13,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from imlectl.config import LAYOUTS
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import load_model
+from imlectl.models.unet import set_layout
 from imlectl.planners.base import Planner
 from imlectl.planners.cfm import CFMPlanner
 from imlectl.planners.cfm_nav import CFMMPPIPlanner, CFMNavPlanner
@@ -72,7 +74,12 @@ DTYPES: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
 def build_planner(
-    name: str, checkpoint: Path | None, num_candidates: int | None = None, dtype: str = "fp32", graph: str = "frozen"
+    name: str,
+    checkpoint: Path | None,
+    num_candidates: int | None = None,
+    dtype: str = "fp32",
+    graph: str = "frozen",
+    layout: str = "channels-first",
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
@@ -80,10 +87,11 @@ def build_planner(
     inputs to the weights' dtype and their outputs back to float32. A `.onnx` checkpoint (from
     `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
     CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one. `graph` "eager"
-    runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do).
+    runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do). `layout`
+    is the network's memory layout (imlectl/models/unet.py; channels-last pays at large batches and in bf16).
     """
     if name in CHECKPOINT_FREE_PLANNERS:
-        _check_options(name, num_candidates, dtype, graph)
+        _check_options(name, num_candidates, dtype, graph, layout)
         return PLANNERS[name][1](None, None, num_candidates)
     if checkpoint is None:
         check_planner(name)
@@ -93,12 +101,12 @@ def build_planner(
         check_planner(name)
         if name not in ONNX_PLANNERS:
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {' or '.join(ONNX_PLANNERS)}")
-        _check_options(name, num_candidates, dtype, graph)
+        _check_options(name, num_candidates, dtype, graph, layout)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
-    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph)
+    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph, layout=layout)
 
 
 def wrap_model(
@@ -109,19 +117,27 @@ def wrap_model(
     dtype: str = "fp32",
     source: str = "model",
     graph: str = "frozen",
+    layout: str = "channels-first",
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     check_planner(name)
     families, factory = PLANNERS[name]
-    _check_options(name, num_candidates, dtype, graph)
+    _check_options(name, num_candidates, dtype, graph, layout)
     model = model.to(DTYPES[dtype])
+    set_layout(model, layout)
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
     options = {"frozen": graph == "frozen"} if name in FROZEN_GRAPH_PLANNERS else {}
     return factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
-def _check_options(name: str, num_candidates: int | None, dtype: str, graph: str = "frozen") -> None:
+def _check_options(
+    name: str, num_candidates: int | None, dtype: str, graph: str = "frozen", layout: str = "channels-first"
+) -> None:
+    if layout not in LAYOUTS:
+        raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+    if name in ONNX_PLANNERS and layout != "channels-first":
+        raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
     if graph not in GRAPHS:
         raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     if num_candidates is not None and num_candidates <= 0:

@@ -8,10 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torch import nn
 
 from imlectl.artifacts import input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
-from imlectl.config import RunConfig
+from imlectl.config import RunConfig, TrainConfig
 from imlectl.datasets.windows import load_windows
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import (
@@ -22,6 +23,7 @@ from imlectl.models.checkpoint import (
     save_checkpoint,
 )
 from imlectl.models.registry import build_model
+from imlectl.models.unet import TemporalUNet, set_layout
 from imlectl.training.data import WindowTensors
 from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
@@ -56,6 +58,7 @@ def train_model(
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     model = build_model(info)
+    configure_network(model, config.train)
     objective = build_objective(family, model, tensors, config)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
 
@@ -66,6 +69,17 @@ def train_model(
         on_start(state.step if state else 0)
     final = run_loop(model, objective, config.train, generator, LoopCallbacks(save, progress), state)
     return replace(info, step=final.step)
+
+
+def configure_network(model: nn.Module, config: TrainConfig) -> None:
+    """Set the U-Net's memory layout and compile it in place, as `train.layout` / `train.compile` ask.
+
+    `nn.Module.compile` keeps the parameter names, so checkpoints are the same as an uncompiled run's.
+    """
+    set_layout(model, config.layout)
+    for module in model.modules():
+        if config.compile and isinstance(module, TemporalUNet):
+            module.compile(dynamic=False)  # one graph per shape: selection and step batches
 
 
 def training_data(

@@ -28,12 +28,35 @@ def test_bench_cases_time_both_graphs_of_the_imle_planners_only() -> None:
         "batch": [1] * 6,
         "dtype": ["fp32"] * 6,
         "graph": ["frozen", "eager", "eager"] * 2,
+        "layout": ["channels-first"] * 6,
         "wall_ms": [2.0, 4.0, 100.0, 2.0, 4.0, 100.0],
     }
     rows |= {k: [0.0] * 6 for k in ("generate_ms", "refine_ms", "select_ms")}
     ratios = {(s["planner"], s["graph"]): s["ratio_to_imle"] for s in summarize_planning(rows, "imle")}
     # each IMLE graph against itself; a planner without graphs against the reference's first (default) one
     assert ratios == {("imle", "frozen"): 1.0, ("imle", "eager"): 1.0, ("diffuser", "eager"): 50.0}
+
+
+def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> None:
+    cases = bench_cases(["imle", "mppi"], [8], ["fp32"], ["frozen"], ["channels-first", "channels-last"])
+    assert [(c.planner, c.layout) for c in cases] == [
+        ("imle", "channels-first"),
+        ("imle", "channels-last"),
+        ("mppi", "channels-first"),  # no network: one layout
+    ]
+    rows = {
+        "planner": ["imle", "imle", "mppi"],
+        "batch": [8] * 3,
+        "dtype": ["fp32"] * 3,
+        "graph": ["frozen", "frozen", "eager"],
+        "layout": ["channels-first", "channels-last", "channels-first"],
+        "wall_ms": [4.0, 2.0, 8.0],
+    }
+    rows |= {k: [0.0] * 3 for k in ("generate_ms", "refine_ms", "select_ms")}
+    ratios = {(s["planner"], s["layout"]): s["ratio_to_imle"] for s in summarize_planning(rows, "imle")}
+    assert ratios == {("imle", "channels-first"): 1.0, ("imle", "channels-last"): 1.0, ("mppi", "channels-first"): 2.0}
+    with pytest.raises(ConfigError, match="unknown layout 'nhwc'"):
+        bench_cases(["imle"], [1], ["fp32"], ["frozen"], ["nhwc"])
 
 
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:

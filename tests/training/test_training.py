@@ -67,3 +67,16 @@ def test_learning_rate_warms_up_linearly() -> None:
     assert learning_rate(0, config) == pytest.approx(config.lr / 5)
     assert learning_rate(4, config) == pytest.approx(config.lr)
     assert learning_rate(100, config) == config.lr
+
+
+def test_channels_last_compiled_training_matches_the_plain_run(
+    tiny_run: Path, umaze_windows: Path, tmp_path: Path
+) -> None:
+    run = tmp_path / "fast"
+    train_model(umaze_windows, run, tiny_config("train.layout=channels-last", "train.compile=true"), seed=0)
+    fast, plain = _weights(run), _weights(tiny_run)
+    assert fast.keys() == plain.keys()  # nn.Module.compile keeps the parameter names: the same checkpoint format
+    assert all(fast[k].shape == plain[k].shape for k in plain)
+    fast_loss = pq.read_table(run / "train_log.parquet").column("loss").to_pylist()
+    plain_loss = pq.read_table(tiny_run / "train_log.parquet").column("loss").to_pylist()
+    assert fast_loss == pytest.approx(plain_loss, rel=1e-3)  # same function, same latents: rounding differs only
