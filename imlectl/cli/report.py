@@ -12,11 +12,12 @@ from imlectl.cli.console import console
 
 def report(
     inputs: Annotated[
-        list[Path], typer.Option("--in", help="Evaluation or plan-benchmark artifact(s); repeat --in for several.")
+        list[Path],
+        typer.Option("--in", help="Evaluation, plan-benchmark or training-run artifact(s); repeat --in for several."),
     ],
     out: Annotated[Path, typer.Option("--out", help="Report folder to write.")],
 ) -> None:
-    """Write report.md: score tables, plots of planned and executed paths, and the per-plan latency split."""
+    """Write report.md: score tables, plots of planned and executed paths, the per-plan latency split, loss curves."""
     from imlectl.reports.markdown import write_report
 
     path = write_report(inputs, out)

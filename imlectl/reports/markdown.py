@@ -9,15 +9,18 @@ from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
 from imlectl.evaluation.bench_results import BENCH_KIND
 from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
 from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation
+from imlectl.models.checkpoint import CHECKPOINT_KIND
 from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes
 from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 from imlectl.reports.references import MAZE2D_PUBLISHED
+from imlectl.reports.training import plot_training_curves, training_table
 
 REPORT_KIND = "report"
 REPORT_SCHEMA_VERSION = 1
 LATENCY_PNG = "latency_split.png"
+TRAINING_PNG = "training_loss.png"
 
 
 def score_table(evaluations: list[Evaluation]) -> str:
@@ -96,13 +99,14 @@ def _latency_sections(rows: list[LatencyRow], folder: Path) -> list[str]:
 
 
 def write_report(inputs: list[Path], out: Path) -> Path:
-    """Read the evaluations (Maze2D and UCY navigation) and plan benchmarks, then write `report.md` and PNGs,
-    atomically. Benchmarks only feed the latency split."""
-    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND)) for path in inputs}
+    """Read the evaluations (Maze2D and UCY navigation), plan benchmarks and training runs, then write
+    `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section."""
+    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND)) for path in inputs}
+    runs = [path for path, m in kinds.items() if m.kind == CHECKPOINT_KIND]
     tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
     navigation = [path for path in inputs if path in tasks and tasks[path] == NAVIGATION_TASK]
     evaluations = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
-    timings = latency_rows(inputs)
+    timings = latency_rows([path for path in inputs if path not in runs])
     with atomic_directory(Path(out)) as tmp:
         sections = ["# imlectl report", ""]
         if evaluations:
@@ -111,6 +115,9 @@ def write_report(inputs: list[Path], out: Path) -> Path:
             sections += _navigation_sections(navigation, tmp)
         if timings:
             sections += _latency_sections(timings, tmp)
+        if runs:
+            plot_training_curves(runs, tmp / TRAINING_PNG)
+            sections += ["## Training", "", training_table(runs), "", f"![training loss]({TRAINING_PNG})", ""]
         (tmp / "report.md").write_text("\n".join(sections))
         config = {"evaluations": [str(p) for p in inputs]}
         write_manifest(
