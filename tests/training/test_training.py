@@ -9,7 +9,7 @@ from imlectl.artifacts import file_sha256, read_manifest
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.training.loop import learning_rate
-from imlectl.training.run import train_model
+from imlectl.training.run import cpp_compiler, train_model
 
 
 def _weights(run: Path) -> dict:
@@ -69,6 +69,7 @@ def test_learning_rate_warms_up_linearly() -> None:
     assert learning_rate(100, config) == config.lr
 
 
+@pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
 def test_channels_last_compiled_training_matches_the_plain_run(
     tiny_run: Path, umaze_windows: Path, tmp_path: Path
 ) -> None:
@@ -80,3 +81,13 @@ def test_channels_last_compiled_training_matches_the_plain_run(
     fast_loss = pq.read_table(run / "train_log.parquet").column("loss").to_pylist()
     plain_loss = pq.read_table(tiny_run / "train_log.parquet").column("loss").to_pylist()
     assert fast_loss == pytest.approx(plain_loss, rel=1e-3)  # same function, same latents: rounding differs only
+
+
+def test_compile_without_a_compiler_is_one_clear_error(
+    umaze_windows: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("CXX", "")
+    monkeypatch.setenv("PATH", str(tmp_path))  # no g++ or clang++ on it
+    with pytest.raises(ConfigError, match="train.compile needs a C\\+\\+ compiler"):
+        train_model(umaze_windows, tmp_path / "r", tiny_config("train.compile=true"), seed=0)
+    assert not (tmp_path / "r").exists()
