@@ -22,5 +22,5 @@ imlectl train --preset maze2d-umaze --data "$work/umaze-h128" --out "$work/umaze
   --seed 0 --set train.precision=bf16 --resume
 imlectl eval --planner imle --task maze2d-umaze --checkpoint "$work/umaze-run" --episodes 20 --seed 0 \
   --out "$work/umaze-eval"
-imlectl report --in "$work/umaze-eval" --out "$work/report"
+imlectl report --in "$work/umaze-eval" --in "$work/umaze-run" --out "$work/report"
 echo "quickstart: open $work/report/report.md"
