@@ -16,6 +16,6 @@ imlectl train --preset maze2d-umaze --data "$work/windows" --out "$work/run" --s
   --threads "$threads" --set train.checkpoint_every=100 --set train.log_every=20
 imlectl eval --planner imle --task maze2d-umaze --checkpoint "$work/run" --episodes 5 --seed 0 \
   --threads "$threads" --out "$work/eval"
-imlectl report --in "$work/eval" --out "$work/report"
+imlectl report --in "$work/eval" --in "$work/run" --out "$work/report"
 test -s "$work/report/report.md"
 echo "smoke: all stages wrote their artifacts under $work"

@@ -28,5 +28,7 @@ def test_smoke_pipeline(tmp_path: Path) -> None:
         "report": "report",
     }
     assert read_manifest(tmp_path / "run").config["step"] == 200
-    assert "| maze2d-umaze | single-task | imle | 200 | 5 |" in (tmp_path / "report" / "report.md").read_text()
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| maze2d-umaze | single-task | imle | 200 | 5 |" in report
+    assert "| run | imle | maze2d-umaze | fp32 · channels-first | 0 | 200 |" in report  # the training section
     assert list((tmp_path / "report").glob("*.png"))
