@@ -33,7 +33,10 @@ def bench(
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
     graph: Annotated[
-        str, typer.Option("--graph", help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager.")
+        str,
+        typer.Option(
+            "--graph", help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager, compiled (inductor)."
+        ),
     ] = "frozen",
     layout: Annotated[
         str, typer.Option("--layout", help="Comma-separated network memory layouts: channels-first, channels-last.")

@@ -37,6 +37,9 @@ def evaluate(
     rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
     batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
+    graph: Annotated[
+        str, typer.Option("--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.")
+    ] = "frozen",
     layout: Annotated[
         str, typer.Option("--layout", help="Network memory layout: channels-first or channels-last.")
     ] = "channels-first",
@@ -60,7 +63,7 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, layout=layout, cost=cost,
+                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout, cost=cost,
                 progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
@@ -72,7 +75,7 @@ def evaluate(
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, dtype=dtype, layout=layout,
+            multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
             progress=advance,
         )  # fmt: skip
     console.print(

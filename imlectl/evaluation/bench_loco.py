@@ -47,7 +47,7 @@ def loco_planner(
     value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval().to(DTYPES[dtype])
     set_layout(model, layout)
     if name == "imle":
-        return LocomotionIMLEPlanner(model, value, info, num_candidates, frozen=graph == "frozen")
+        return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=graph)
     return LocomotionDiffuserPlanner(model, value, info, num_candidates)
 
 

@@ -41,6 +41,7 @@ def evaluate(
     multi_task: bool = False,
     num_candidates: int | None = None,
     dtype: str = "fp32",
+    graph: str = "frozen",
     layout: str = "channels-first",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
@@ -60,7 +61,7 @@ def evaluate(
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, num_candidates, dtype, layout=layout)
+    built = build_planner(planner, checkpoint, num_candidates, dtype, graph, layout)
     maze = task.removeprefix("maze2d-")
     results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
@@ -73,6 +74,7 @@ def evaluate(
         "multi_task": multi_task,
         "num_candidates": built.num_candidates,
         "dtype": dtype,
+        "graph": graph,
         "layout": layout,
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
     }
@@ -92,6 +94,7 @@ def evaluate_ucy(
     rate_hz: float | None = None,
     batch: int | None = None,
     dtype: str = "fp32",
+    graph: str = "frozen",
     layout: str = "channels-first",
     cost: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
@@ -105,7 +108,7 @@ def evaluate_ucy(
 
     check_planner(planner)
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, dtype=dtype, layout=layout)
+    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     results = evaluate_navigation(
@@ -114,6 +117,7 @@ def evaluate_ucy(
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
+    results.config["graph"] = graph
     results.config["layout"] = layout
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)

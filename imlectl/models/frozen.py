@@ -11,16 +11,64 @@ it will need `torch.export` instead.
 
 The weights are copied into the graph when it is traced: a frozen forward does not see later changes to
 the module (planners wrap trained, fixed networks).
+
+`CompiledForward` is the third way (`graph="compiled"`): `torch.compile` with inductor's weight freezing,
+one graph per input signature, fusing the GroupNorm / FiLM / Mish chains into generated C++ loops. It pays
+in the channels-last layout at batch 64, most in bf16 (docs/benchmarks.md), costs 20-60 s of compilation per
+signature on first use, and needs a C++ compiler.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import warnings
+from collections.abc import Callable
 
 import torch
 from torch import nn
 
+from imlectl.errors import ConfigError
+
 Signature = tuple[tuple[tuple[int, ...], torch.dtype], ...]
+GRAPHS = ("frozen", "eager", "compiled")  # how a planner runs its network (network_forward)
+
+
+def network_forward(module: nn.Module, graph: str) -> Callable[..., torch.Tensor]:
+    """`module`'s inference forward as a frozen TorchScript graph, the eager module, or compiled by inductor."""
+    if graph == "frozen":
+        return FrozenForward(module)
+    if graph == "compiled":
+        return CompiledForward(module)
+    if graph == "eager":
+        return module.eval()
+    raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
+
+
+def cpp_compiler() -> str | None:
+    """The C++ compiler torch.compile's CPU backend would use ($CXX, else g++ or clang++ on PATH), or None."""
+    return os.environ.get("CXX") or shutil.which("g++") or shutil.which("clang++")
+
+
+def require_cpp_compiler(what: str) -> None:
+    """ConfigError naming `what` when torch.compile would find no C++ compiler."""
+    if cpp_compiler() is None:
+        raise ConfigError(
+            f"{what} needs a C++ compiler for torch.compile's CPU code (g++ or clang++ on PATH, or $CXX); "
+            "install one or choose another setting"
+        )
+
+
+class CompiledForward:
+    """Calls `module(*inputs)` through `torch.compile` (inductor, weights frozen in), a graph per signature."""
+
+    def __init__(self, module: nn.Module):
+        require_cpp_compiler('graph "compiled"')
+        self.module = module.eval().requires_grad_(False)
+        self._compiled = torch.compile(self.module, dynamic=False, options={"freezing": True})
+
+    def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self._compiled(*inputs)
 
 
 class FrozenForward:

@@ -114,7 +114,7 @@ class GuidedNavSampling:
         **kwargs: Any,
     ):
         # the sampler loop calls the eager network itself; the IMLE base's frozen forward is not used
-        super().__init__(model, info, num_candidates, *args, frozen=False, **kwargs)  # type: ignore[call-arg]
+        super().__init__(model, info, num_candidates, *args, graph="eager", **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
     def guide(self, x: torch.Tensor, scene: NavScene) -> torch.Tensor:

@@ -3,7 +3,7 @@
 Paper: imle_gmpc.tex section IV-D. For goal-conditioned Maze2D the condition is (start, goal) and the
 cost of a candidate is how far its first and last observations are from the start and the goal; with one
 candidate (the paper's Maze2D setting) selection is trivial. The network runs as a frozen graph
-(imlectl/models/frozen.py; `frozen=False` runs the eager module).
+(imlectl/models/frozen.py; `graph` "eager" runs the module itself, "compiled" torch.compile's graph).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import FrozenForward
+from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 
@@ -24,9 +24,9 @@ class IMLEPlanner:
 
     name = "imle"
 
-    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, frozen: bool = True):
+    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, graph: str = "frozen"):
         self.model = model.eval()
-        self._forward = FrozenForward(model) if frozen else model
+        self._forward = network_forward(model, graph)
         self.info = info
         self.num_candidates = num_candidates
         obs = info.observation_dim

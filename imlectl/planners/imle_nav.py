@@ -23,7 +23,7 @@ from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import FrozenForward
+from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.mppi import MPPIConfig, mppi_update, nav_cost_fn, single_integrator
@@ -57,10 +57,10 @@ class NavIMLEPlanner:
         info: CheckpointInfo,
         num_candidates: int,
         cost: NavCostConfig | None = None,
-        frozen: bool = True,
+        graph: str = "frozen",
     ):
         self.model = model.eval()
-        self._forward = FrozenForward(model) if frozen else model  # imlectl/models/frozen.py
+        self._forward = network_forward(model, graph)  # imlectl/models/frozen.py
         self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon
@@ -119,9 +119,9 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         num_candidates: int,
         cost: NavCostConfig | None = None,
         mppi: MPPIConfig | None = None,
-        frozen: bool = True,
+        graph: str = "frozen",
     ):
-        super().__init__(model, info, num_candidates, cost, frozen)
+        super().__init__(model, info, num_candidates, cost, graph)
         self.mppi = mppi or MPPIConfig(
             num_samples=PERTURBATIONS, temperature=0.5, noise_sigma=PROPOSAL_NOISE_MPS, max_action_norm=MAX_SPEED_MPS
         )

@@ -25,7 +25,7 @@ import torch
 from imlectl.config import ValueConfig
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import Inpainting, TemporalDenoiser
-from imlectl.models.frozen import FrozenForward
+from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
 from imlectl.models.value import ValueFunction
@@ -60,14 +60,14 @@ class LocomotionIMLEPlanner:
         value: ValueFunction,
         info: CheckpointInfo,
         num_candidates: int,
-        frozen: bool = True,
+        graph: str = "frozen",
     ):
         self.model = model.eval()
         self.value = value.eval()
         self.info = info
         self.num_candidates = num_candidates
-        self._forward = FrozenForward(model) if frozen else model
-        self._value = FrozenForward(value) if frozen else value
+        self._forward = network_forward(model, graph)
+        self._value = network_forward(value, graph)
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
 
     def reset(self) -> None:

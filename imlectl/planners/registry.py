@@ -16,6 +16,7 @@ from torch import nn
 from imlectl.config import LAYOUTS
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.frozen import GRAPHS
 from imlectl.models.registry import load_model
 from imlectl.models.unet import set_layout
 from imlectl.planners.base import Planner
@@ -29,11 +30,11 @@ from imlectl.planners.mppi import MPPIPlanner
 from imlectl.planners.straight import StraightPlanner
 
 
-def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int, frozen: bool = True) -> Planner:
+def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int, graph: str = "frozen") -> Planner:
     """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
     if info.navigation is not None:
-        return NavIMLEPlanner(model, info, num_candidates, frozen=frozen)
-    return IMLEPlanner(model, info, num_candidates, frozen=frozen)
+        return NavIMLEPlanner(model, info, num_candidates, graph=graph)
+    return IMLEPlanner(model, info, num_candidates, graph=graph)
 
 
 def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
@@ -61,7 +62,6 @@ CHECKPOINT_FREE_PLANNERS = ("straight", "mppi")
 ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
 # planners whose network runs as a frozen graph (imlectl/models/frozen.py) unless built with graph "eager"
 FROZEN_GRAPH_PLANNERS = ("imle", "imle-mppi")
-GRAPHS = ("frozen", "eager")
 
 
 def check_planner(name: str) -> None:
@@ -127,7 +127,7 @@ def wrap_model(
     set_layout(model, layout)
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
-    options = {"frozen": graph == "frozen"} if name in FROZEN_GRAPH_PLANNERS else {}
+    options = {"graph": graph} if name in FROZEN_GRAPH_PLANNERS else {}
     return factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import shutil
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -24,6 +22,7 @@ from imlectl.models.checkpoint import (
     read_checkpoint_info,
     save_checkpoint,
 )
+from imlectl.models.frozen import require_cpp_compiler
 from imlectl.models.registry import build_model
 from imlectl.models.unet import TemporalUNet, set_layout
 from imlectl.training.data import WindowTensors
@@ -79,19 +78,11 @@ def configure_network(model: nn.Module, config: TrainConfig) -> None:
     `nn.Module.compile` keeps the parameter names, so checkpoints are the same as an uncompiled run's.
     """
     set_layout(model, config.layout)
-    if config.compile and cpp_compiler() is None:
-        raise ConfigError(
-            "train.compile needs a C++ compiler for torch.compile's CPU code (g++ or clang++ on PATH, or $CXX); "
-            "install one or set train.compile=false"
-        )
+    if config.compile:
+        require_cpp_compiler("train.compile")
     for module in model.modules():
         if config.compile and isinstance(module, TemporalUNet):
             module.compile(dynamic=False)  # one graph per shape: selection and step batches
-
-
-def cpp_compiler() -> str | None:
-    """The C++ compiler torch.compile's CPU backend would use ($CXX, else g++ or clang++ on PATH), or None."""
-    return os.environ.get("CXX") or shutil.which("g++") or shutil.which("clang++")
 
 
 def training_data(

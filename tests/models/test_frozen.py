@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from imlectl.errors import ConfigError
-from imlectl.models.frozen import FrozenForward
+from imlectl.models.frozen import FrozenForward, cpp_compiler
 from imlectl.models.registry import load_model
 from imlectl.planners.base import PlanContext
 from imlectl.planners.registry import build_planner
@@ -35,6 +35,24 @@ def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str
     ]
     tolerance = 1e-5 if dtype == "fp32" else 2e-2
     np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=tolerance)
+
+
+@pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
+@pytest.mark.parametrize("layout", ["channels-first", "channels-last"])
+def test_compiled_planner_gives_the_eager_plan(tiny_run: Path, layout: str) -> None:
+    ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
+    plans = [
+        build_planner("imle", tiny_run, 4, "fp32", graph, layout).plan(ctx, generator=torch.Generator().manual_seed(3))
+        for graph in ("compiled", "eager")
+    ]
+    np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=1e-5)
+
+
+def test_compiled_graph_without_a_compiler_is_one_clear_error(tiny_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CXX", "")
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(ConfigError, match='graph "compiled" needs a C\\+\\+ compiler'):
+        build_planner("imle", tiny_run, graph="compiled")
 
 
 def test_unknown_graph_is_one_clear_error(tiny_run: Path) -> None:

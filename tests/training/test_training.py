@@ -8,8 +8,9 @@ from safetensors.torch import load_file
 from imlectl.artifacts import file_sha256, read_manifest
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.models.frozen import cpp_compiler
 from imlectl.training.loop import learning_rate
-from imlectl.training.run import cpp_compiler, train_model
+from imlectl.training.run import train_model
 
 
 def _weights(run: Path) -> dict:
