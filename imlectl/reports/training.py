@@ -58,7 +58,7 @@ def plot_training_curves(paths: list[Path], out: Path) -> None:
         ax.plot(log["step"], log["loss"], lw=1.2, label=f"{Path(path).name} ({_settings(info)})")
     ax.set_yscale("log")
     ax.set_xlabel("step")
-    ax.set_ylabel(f"training loss (mean over each {TRAIN_LOG} row's window)")
+    ax.set_ylabel("training loss (log window mean)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
