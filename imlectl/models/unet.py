@@ -117,4 +117,6 @@ class TemporalUNet(nn.Module):
             x = conv(upsample, block2(block1(x, emb), emb))
         head_conv, head_norm, head_act, head_out = self.head
         x = conv(head_out, head_act(head_norm(conv(head_conv, x))))
-        return x.flatten(1, -2).transpose(1, 2)  # (B, D_out, [1,] H) -> (B, H, D_out)
+        if self.channels_last:
+            x = x.squeeze(2)  # (B, D_out, 1, H) -> (B, D_out, H)
+        return x.transpose(1, 2)
