@@ -90,3 +90,10 @@ def test_unknown_planner_and_task(capsys, tiny_run: Path, tmp_path: Path) -> Non
     args = ["--checkpoint", str(tiny_run), "--out", str(tmp_path / "ev")]
     _one_error_line(*_run(capsys, "eval", "--planner", "nope", "--task", "maze2d-umaze", *args), "known planners: imle")
     _one_error_line(*_run(capsys, "eval", "--planner", "imle", "--task", "x", *args), "known tasks: maze2d-umaze")
+
+
+def test_unknown_layout_and_graph(capsys, tiny_run: Path, tmp_path: Path) -> None:
+    args = ["--planner", "imle", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run), "--out", str(tmp_path / "e")]
+    _one_error_line(*_run(capsys, "eval", *args, "--layout", "nhwc"), "unknown layout 'nhwc'")
+    _one_error_line(*_run(capsys, "eval", *args, "--graph", "jit"), "unknown graph 'jit'")
+    assert not (tmp_path / "e").exists()

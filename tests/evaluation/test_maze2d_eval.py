@@ -66,3 +66,17 @@ def test_evaluation_artifact(tiny_run: Path, tmp_path: Path) -> None:
 def test_standard_error() -> None:
     mean, se = mean_and_stderr(np.array([1.0, 2.0, 3.0, 4.0]))
     assert mean == 2.5 and se == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / 2)
+
+
+def test_layout_and_graph_are_recorded_and_keep_the_scores(tiny_run: Path, tmp_path: Path) -> None:
+    runs = {}
+    for layout, graph in (("channels-first", "frozen"), ("channels-last", "eager")):
+        out = tmp_path / layout
+        evaluate(
+            task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=2, seed=0, out=out,
+            graph=graph, layout=layout,
+        )  # fmt: skip
+        ev = read_evaluation(out)
+        assert (ev.config["layout"], ev.config["graph"]) == (layout, graph)
+        runs[layout] = ev.episodes.column("score").to_pylist()
+    assert runs["channels-first"] == pytest.approx(runs["channels-last"], abs=1e-6)
