@@ -20,6 +20,12 @@ from imlectl.errors import ConfigError
 LAYOUTS: Final = ("channels-first", "channels-last")  # memory layouts a TemporalUNet runs in
 
 
+def check_layout(layout: str) -> None:
+    """ConfigError for a memory layout that is not one of LAYOUTS."""
+    if layout not in LAYOUTS:
+        raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     name: str  # task id, e.g. "maze2d-umaze"

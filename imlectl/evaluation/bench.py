@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.config import LAYOUTS, RunConfig, resolve_preset
+from imlectl.config import RunConfig, check_layout, resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
@@ -70,8 +70,7 @@ def bench_cases(
     (straight, mppi, imle-onnx) one layout case, "channels-first".
     """
     for layout in layouts:
-        if layout not in LAYOUTS:
-            raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+        check_layout(layout)
     cases = []
     for planner in planners:
         own_graphs = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]

@@ -20,15 +20,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from imlectl.config import LAYOUTS, UNetConfig
-from imlectl.errors import ConfigError
+from imlectl.config import UNetConfig, check_layout
 from imlectl.models.activations import Mish
 
 
 def set_layout(model: nn.Module, layout: str) -> None:
-    """Run every TemporalUNet inside `model` in `layout`, one of LAYOUTS (channels-first, channels-last)."""
-    if layout not in LAYOUTS:
-        raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+    """Run every TemporalUNet inside `model` in `layout`, one of config.LAYOUTS (channels-first, channels-last)."""
+    check_layout(layout)
     for module in model.modules():
         if isinstance(module, TemporalUNet):
             module.channels_last = layout == "channels-last"

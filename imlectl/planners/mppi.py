@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost
+from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, rollout
 from imlectl.errors import ConfigError
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.nav_base import (
@@ -132,7 +132,7 @@ class SingleIntegrator:
 
     def rollout(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """x_1..x_T = x_0 + dt cumsum(u): state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx)."""
-        return torch.cumsum(actions, dim=-2).mul_(self.dt).add_(state[..., None, None, :])
+        return rollout(state[..., None, :], actions, self.dt)
 
 
 def single_integrator(dt: float) -> SingleIntegrator:

@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from imlectl.config import LAYOUTS
+from imlectl.config import check_layout
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.frozen import GRAPHS
@@ -134,8 +134,7 @@ def wrap_model(
 def _check_options(
     name: str, num_candidates: int | None, dtype: str, graph: str = "frozen", layout: str = "channels-first"
 ) -> None:
-    if layout not in LAYOUTS:
-        raise ConfigError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+    check_layout(layout)
     if name in ONNX_PLANNERS and layout != "channels-first":
         raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
     if graph not in GRAPHS:

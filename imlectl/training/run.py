@@ -78,10 +78,11 @@ def configure_network(model: nn.Module, config: TrainConfig) -> None:
     `nn.Module.compile` keeps the parameter names, so checkpoints are the same as an uncompiled run's.
     """
     set_layout(model, config.layout)
-    if config.compile:
-        require_cpp_compiler("train.compile")
+    if not config.compile:
+        return
+    require_cpp_compiler("train.compile")
     for module in model.modules():
-        if config.compile and isinstance(module, TemporalUNet):
+        if isinstance(module, TemporalUNet):
             module.compile(dynamic=False)  # one graph per shape: selection and step batches
 
 
