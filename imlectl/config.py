@@ -17,7 +17,7 @@ from typing import Any, Final, get_type_hints
 
 from imlectl.errors import ConfigError
 
-LAYOUTS: Final = ("channels-first", "channels-last")  # memory layouts a TemporalUNet runs in
+LAYOUTS: Final = ("channels-first", "channels-last", "time-major")  # memory layouts (imlectl/models/unet.py)
 
 
 def check_layout(layout: str) -> None:
@@ -78,7 +78,7 @@ class TrainConfig:
     grad_clip: float = 1.0  # max global gradient norm; 0 disables
     ema_decay: float = 0.995  # EMA of the weights, used for planning
     precision: str = "fp32"  # "fp32" or "bf16" (CPU autocast; AMX makes it faster)
-    layout: str = "channels-first"  # the U-Net's memory layout, or "channels-last" (imlectl/models/unet.py)
+    layout: str = "channels-first"  # the U-Net's memory layout, one of LAYOUTS (imlectl/models/unet.py)
     compile: bool = False  # torch.compile the U-Net: about 2 minutes of compilation, then faster steps
     log_every: int = 50  # steps between training-log rows
     checkpoint_every: int = 500  # steps between checkpoints; a multiple of imle.inner_steps

@@ -39,7 +39,10 @@ def bench(
         ),
     ] = "frozen",
     layout: Annotated[
-        str, typer.Option("--layout", help="Comma-separated network memory layouts: channels-first, channels-last.")
+        str,
+        typer.Option(
+            "--layout", help="Comma-separated network memory layouts: channels-first, channels-last, time-major."
+        ),
     ] = "channels-first",
     reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
     checkpoint: Annotated[

@@ -41,7 +41,7 @@ def evaluate(
         str, typer.Option("--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.")
     ] = "frozen",
     layout: Annotated[
-        str, typer.Option("--layout", help="Network memory layout: channels-first or channels-last.")
+        str, typer.Option("--layout", help="Network memory layout: channels-first, channels-last or time-major.")
     ] = "channels-first",
     cost: Annotated[
         list[str] | None,

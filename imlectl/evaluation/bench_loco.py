@@ -46,6 +46,7 @@ def loco_planner(
     model = build_model(info).eval().to(DTYPES[dtype])
     value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval().to(DTYPES[dtype])
     set_layout(model, layout)
+    set_layout(value, layout)
     if name == "imle":
         return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=graph)
     return LocomotionDiffuserPlanner(model, value, info, num_candidates)

@@ -42,7 +42,7 @@ def plot_planning_summary(summary: list[dict[str, Any]], out: Path, title: str) 
 
     labels = [
         f"{s['planner']} · K={s['batch']} · {s['dtype']} · {s.get('graph', 'eager')}"
-        + (" · channels-last" if s.get("layout") == "channels-last" else "")
+        + (f" · {s['layout']}" if s.get("layout", "channels-first") != "channels-first" else "")
         for s in summary
     ]
     medians = [s["median_ms"] for s in summary]

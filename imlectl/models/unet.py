@@ -7,11 +7,12 @@ Deviations: no diffusion time embedding (the IMLE generator has none; the diffus
 through the condition); FiLM is applied as `gamma(c) * x + beta(c)` with gamma initialised at 1; Mish is
 computed in closed form (imlectl/models/activations.py), the same function at a fraction of the cost.
 
-Memory layout: with `channels_last` set (`set_layout`), the network runs on (B, C, 1, H) tensors in
-channels-last memory, the Conv1d weights applied as (1, k) Conv2d kernels. oneDNN's convolutions are
-several times faster in that layout at large batches and in bfloat16 (docs/benchmarks.md), and slower at
-batch 1 and in float32 at wide layers, so it is a run-time choice (training, planners), not part of the
-weights.
+Memory layout (`set_layout`, a run-time choice for training and planners, not part of the weights):
+"channels-first" runs on (B, C, H) tensors; "channels-last" on (B, C, 1, H) tensors in channels-last memory,
+the Conv1d weights applied as (1, k) Conv2d kernels (oneDNN's convolutions are several times faster in that
+layout at large batches and in bfloat16, slower at batch 1 and in float32 at wide layers); "time-major" on
+(B, H, C) tensors with every convolution one GEMM (imlectl/models/time_major.py; fastest for wide bfloat16
+networks under the compiled graph). docs/benchmarks.md has the measurements.
 """
 
 from __future__ import annotations
@@ -21,15 +22,19 @@ import torch.nn.functional as F
 from torch import nn
 
 from imlectl.config import UNetConfig, check_layout
+from imlectl.models import time_major
 from imlectl.models.activations import Mish
 
 
 def set_layout(model: nn.Module, layout: str) -> None:
-    """Run every TemporalUNet inside `model` in `layout`, one of config.LAYOUTS (channels-first, channels-last)."""
+    """Run every network inside `model` that has a `memory_layout` (TemporalUNet, ValueFunction) in `layout`.
+
+    `layout` is one of config.LAYOUTS: channels-first, channels-last, time-major (module docstring).
+    """
     check_layout(layout)
     for module in model.modules():
-        if isinstance(module, TemporalUNet):
-            module.channels_last = layout == "channels-last"
+        if hasattr(module, "memory_layout"):
+            module.memory_layout = layout
 
 
 class FiLMResidualBlock(nn.Module):
@@ -75,7 +80,7 @@ class TemporalUNet(nn.Module):
     def __init__(self, config: UNetConfig, in_channels: int, out_dim: int, cond_in: int):
         super().__init__()
         c = config
-        self.channels_last = False  # memory layout (module docstring); not saved with the weights
+        self.memory_layout = "channels-first"  # module docstring; not saved with the weights
         self.cond_encoder = nn.Sequential(
             nn.Linear(cond_in, c.cond_dim), Mish(), nn.Linear(c.cond_dim, c.cond_dim), Mish()
         )
@@ -101,8 +106,11 @@ class TemporalUNet(nn.Module):
         )
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        if self.memory_layout == "time-major":
+            return time_major.unet_forward(self, x, cond)
+        channels_last = self.memory_layout == "channels-last"
         emb = self.cond_encoder(cond)
-        if self.channels_last:
+        if channels_last:
             x = x.unsqueeze(2).contiguous(memory_format=torch.channels_last)
         skips = []
         for block1, block2, downsample in self.down:
@@ -115,6 +123,6 @@ class TemporalUNet(nn.Module):
             x = conv(upsample, block2(block1(x, emb), emb))
         head_conv, head_norm, head_act, head_out = self.head
         x = conv(head_out, head_act(head_norm(conv(head_conv, x))))
-        if self.channels_last:
+        if channels_last:
             x = x.squeeze(2)  # (B, D_out, 1, H) -> (B, D_out, H)
         return x.transpose(1, 2)

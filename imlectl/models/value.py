@@ -5,7 +5,7 @@ the channels and the length again, then an MLP of the flattened features and the
 Diffuser trains it on noisy trajectories x_t to regress the discounted return, so its gradient can guide
 sampling at every step t; the IMLE planner scores clean candidates with t = 0 (paper IV-D: score-ranked MPC).
 Deviation, as in the denoiser (imlectl/models/diffusion.py): the step embedding enters each residual block by
-FiLM rather than as an added bias.
+FiLM rather than as an added bias. Memory layouts as the U-Net's (`memory_layout`, imlectl/models/unet.py).
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ import torch
 from torch import nn
 
 from imlectl.config import UNetConfig, ValueConfig
+from imlectl.models import time_major
 from imlectl.models.activations import Mish
 from imlectl.models.diffusion import SinusoidalEmbedding
-from imlectl.models.unet import FiLMResidualBlock
+from imlectl.models.unet import FiLMResidualBlock, conv
 
 
 def _halved(length: int) -> int:
@@ -32,6 +33,7 @@ class ValueFunction(nn.Module):
         dim = config.base_dim
         self.horizon = horizon
         self.transition_dim = transition_dim
+        self.memory_layout = "channels-first"  # as TemporalUNet's; not saved with the weights
         self.time_embedding = SinusoidalEmbedding(dim)
         self.time_mlp = nn.Sequential(nn.Linear(dim, 4 * dim), Mish(), nn.Linear(4 * dim, dim))
         block = lambda i, o: FiLMResidualBlock(i, o, dim, unet.kernel_size, unet.groups)  # noqa: E731
@@ -52,9 +54,18 @@ class ValueFunction(nn.Module):
         t = torch.as_tensor(t, device=x.device)
         t = t.expand(x.shape[0]) if t.dim() == 0 else t
         emb = self.time_mlp(self.time_embedding(t).to(x.dtype))
+        features = (
+            time_major.value_features(self, x, emb) if self.memory_layout == "time-major" else self._trunk(x, emb)
+        )
+        return self.head(torch.cat([features, emb], dim=1)).squeeze(-1)
+
+    def _trunk(self, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
+        """The convolutional trunk in the channels-first or channels-last layout: x (B, H, D) -> (B, C * L)."""
         h = x.transpose(1, 2)
+        if self.memory_layout == "channels-last":
+            h = h.unsqueeze(2).contiguous(memory_format=torch.channels_last)
         for block1, block2, downsample in self.levels:
-            h = downsample(block2(block1(h, emb), emb))
+            h = conv(downsample, block2(block1(h, emb), emb))
         block1, down1, block2, down2 = self.mid
-        h = down2(block2(down1(block1(h, emb)), emb))
-        return self.head(torch.cat([h.flatten(1), emb], dim=1)).squeeze(-1)
+        h = conv(down2, block2(conv(down1, block1(h, emb)), emb))
+        return h.flatten(1)

@@ -119,8 +119,8 @@ def bench_latency_rows(path: Path) -> list[LatencyRow]:
         batch = int(s["batch"])
         frozen_too = any(r.get("graph") == "frozen" for r in table if r["planner"] == s["planner"])
         eager = s.get("graph") == "eager" and frozen_too
-        channels_last = s.get("layout") == "channels-last"
-        suffix = (" · eager" if eager else "") + (" · channels-last" if channels_last else "")
+        layout = s.get("layout", "channels-first")
+        suffix = (" · eager" if eager else "") + (f" · {layout}" if layout != "channels-first" else "")
         rows.append(
             LatencyRow(
                 row_label(s["planner"], task, batch, s["dtype"]) + suffix,

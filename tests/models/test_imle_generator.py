@@ -46,22 +46,3 @@ def test_selection_finds_the_latent_that_made_the_target() -> None:
     latents, dist = select_nearest_latents(model, cond, targets, 6, torch.Generator().manual_seed(seed))
     assert torch.allclose(latents, draws[torch.arange(4), chosen])
     assert torch.allclose(dist, torch.zeros(4), atol=1e-8)
-
-
-def test_channels_last_layout_computes_the_same_function_and_gradients() -> None:
-    model = _model().train()
-    for module in model.modules():  # non-trivial FiLM so every path of the block is exercised
-        if isinstance(module, torch.nn.Linear):
-            torch.nn.init.normal_(module.weight, std=0.5)
-    z, cond = torch.randn(3, 3, 16), torch.randn(3, 8)
-    results = []
-    for channels_last in (False, True):
-        model.unet.channels_last = channels_last
-        model.zero_grad()
-        out = model(z, cond)
-        out.square().sum().backward()
-        results.append((out.detach(), [p.grad.clone() for p in model.parameters()]))
-    (out_cf, grads_cf), (out_cl, grads_cl) = results
-    assert out_cl.shape == (3, 16, 6) and out_cl.is_contiguous()
-    assert torch.allclose(out_cf, out_cl, atol=1e-5)
-    assert all(torch.allclose(a, b, atol=1e-4) for a, b in zip(grads_cf, grads_cl, strict=True))

@@ -1,0 +1,112 @@
+"""The U-Net and value function forwards in the time-major layout: activations (B, H, C), convolutions as GEMMs.
+
+A Conv1d of kernel k, stride s and padding p over x (B, H, C) is one matrix product and a shifted sum:
+Z = x (B*H, C) @ W (C, k*C_out), then y[h] = b + sum_j Z[s*h + j - p, j] (Z is zero outside 0..H-1). A
+ConvTranspose1d with k - 2p = s (the U-Net's upsampling, k 4, s 2, p 1) is the same product scattered the other
+way: output phase r of y[s*m + r] sums the taps j = r + p (mod s) of Z[m + (r + p - j) / s]. The product is one
+large GEMM (MKL / oneDNN with AMX in bfloat16) instead of a direct convolution, with no im2col copy; the
+shifted sums, GroupNorm, FiLM and Mish are elementwise and fuse under torch.compile.
+
+Where it pays (docs/benchmarks.md): wide layers in bfloat16 under the compiled graph, e.g. the locomotion
+generator's 512-channel levels; at batch 1, in float32 and in training (the backward of the shifted sums)
+oneDNN's convolutions are as fast or faster, so this is a run-time layout choice, like channels-last. The
+weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from imlectl.models.activations import mish
+
+
+def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
+    """The (transposed) convolution `module` on x (B, H, C) -> (B, H_out, C_out), as a GEMM and a shifted sum."""
+    batch, length, channels = x.shape
+    (kernel,), (stride,), (padding,) = module.kernel_size, module.stride, module.padding
+    if module.dilation != (1,) or module.groups != 1:
+        raise ValueError("time-major convolutions support dilation 1 and groups 1 only")
+    rows = x.reshape(batch * length, channels)
+    if isinstance(module, nn.ConvTranspose1d):
+        return _transposed(module, rows, batch, length)
+    out = module.out_channels
+    weight = module.weight.permute(1, 2, 0)  # (C_in, k, C_out)
+    if kernel == 1 and stride == 1 and padding == 0:
+        y = torch.mm(rows, weight.reshape(channels, out)).view(batch, length, out)
+        return y if module.bias is None else y + module.bias
+    taps = torch.mm(rows, weight.reshape(channels, kernel * out)).view(batch, length, kernel, out)
+    taps = F.pad(taps, (0, 0, 0, 0, padding, padding))
+    steps = (length + 2 * padding - kernel) // stride + 1
+    span = (steps - 1) * stride + 1
+    y = sum(taps[:, j : j + span : stride, j] for j in range(kernel))
+    return y if module.bias is None else y + module.bias
+
+
+def _transposed(module: nn.ConvTranspose1d, rows: torch.Tensor, batch: int, length: int) -> torch.Tensor:
+    """ConvTranspose1d with kernel - 2 padding = stride: (B*H, C) rows -> (B, stride*H, C_out)."""
+    (kernel,), (stride,), (padding,) = module.kernel_size, module.stride, module.padding
+    if kernel - 2 * padding != stride or module.output_padding != (0,):
+        raise ValueError("time-major transposed convolutions need kernel - 2 * padding == stride")
+    out = module.out_channels
+    weight = module.weight.permute(0, 2, 1).reshape(rows.shape[1], kernel * out)  # (C_in, k * C_out)
+    taps = torch.mm(rows, weight).view(batch, length, kernel, out)
+    reach = (kernel + stride - 1) // stride  # furthest input offset a tap reaches, either side
+    taps = F.pad(taps, (0, 0, 0, 0, reach, reach))
+    phases = []
+    for phase in range(stride):
+        terms = []
+        for j in range(kernel):
+            offset, rest = divmod(phase + padding - j, stride)
+            if rest == 0:  # y[s m + phase] += Z[m + offset, j]
+                terms.append(taps[:, reach + offset : reach + offset + length, j])
+        phases.append(sum(terms))
+    y = torch.stack(phases, dim=2).view(batch, stride * length, out)
+    return y if module.bias is None else y + module.bias
+
+
+def group_norm(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
+    """`norm` on x (B, H, C): statistics over H and the channels of each group, in float32; x's dtype out."""
+    batch, length, channels = x.shape
+    groups = x.float().view(batch, length, norm.num_groups, channels // norm.num_groups)
+    var, mean = torch.var_mean(groups, dim=(1, 3), keepdim=True, correction=0)
+    y = ((groups - mean) * torch.rsqrt(var + norm.eps)).view(batch, length, channels)
+    if norm.affine:
+        y = y * norm.weight + norm.bias
+    return y.to(x.dtype)
+
+
+def residual_block(block: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) and cond (B, cond_dim) -> (B, H, C_out)."""
+    gamma1, beta1, gamma2, beta2 = block.film(cond)[:, None, :].chunk(4, dim=2)
+    h = mish(torch.addcmul(beta1, gamma1, group_norm(block.norm1, conv(block.conv1, x))))
+    h = mish(torch.addcmul(beta2, gamma2, group_norm(block.norm2, conv(block.conv2, h))))
+    return h + (x if isinstance(block.residual, nn.Identity) else conv(block.residual, x))
+
+
+def unet_forward(unet: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B, cond_in) -> (B, H, D_out)."""
+    emb = unet.cond_encoder(cond)
+    x = x.transpose(1, 2)
+    skips = []
+    for block1, block2, downsample in unet.down:
+        x = residual_block(block2, residual_block(block1, x, emb), emb)
+        skips.append(x)
+        x = x if isinstance(downsample, nn.Identity) else conv(downsample, x)
+    x = residual_block(unet.mid2, residual_block(unet.mid1, x, emb), emb)
+    for block1, block2, upsample in unet.up:
+        x = torch.cat([x, skips.pop()], dim=2)
+        x = conv(upsample, residual_block(block2, residual_block(block1, x, emb), emb))
+    head_conv, head_norm, head_act, head_out = unet.head
+    return conv(head_out, head_act(group_norm(head_norm, conv(head_conv, x))))
+
+
+def value_features(value: nn.Module, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
+    """ValueFunction's convolutional trunk in the time-major layout: x (B, H, D) -> (B, C * L), channel-major."""
+    h = x
+    for block1, block2, downsample in value.levels:
+        h = conv(downsample, residual_block(block2, residual_block(block1, h, emb), emb))
+    block1, down1, block2, down2 = value.mid
+    h = conv(down2, residual_block(block2, conv(down1, residual_block(block1, h, emb)), emb))
+    return h.transpose(1, 2).flatten(1)  # the head's weights expect ValueFunction's (C, L) order
