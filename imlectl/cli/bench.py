@@ -44,6 +44,9 @@ def bench(
             "--layout", help="Comma-separated network memory layouts: channels-first, channels-last, time-major."
         ),
     ] = "channels-first",
+    device: Annotated[
+        str, typer.Option("--device", help="Where the networks run: cpu, or cuda (imle and imle-mppi planners).")
+    ] = "cpu",
     reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Trained run (default: random weights).")
@@ -59,12 +62,15 @@ def bench(
     threads: Threads = 0,
 ) -> None:
     """Time planners in-process (warm-up, interleaved repetitions, median and p95), or training steps/s."""
+    from imlectl.devices import device_description, resolve_device
     from imlectl.evaluation import bench as lib
     from imlectl.evaluation.bench_results import write_bench
 
     set_threads(threads)
     dtypes = _split(dtype)
     if train:
+        if device != "cpu":
+            raise ConfigError("bench --train times training on the CPU; --device applies to planning benchmarks")
         with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes)) as advance:
             summary = lib.bench_training(
                 preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, data=data,
@@ -86,11 +92,13 @@ def bench(
                 seed=seed,
                 data=data,
                 progress=advance,
+                device=device,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
         lib.add_precision_errors(summary, task, checkpoint, seed)
         weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
         config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
+        config["device"] = device_description(resolve_device(device))
         write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
     _print(summary, out)
 

@@ -43,6 +43,9 @@ def evaluate(
     layout: Annotated[
         str, typer.Option("--layout", help="Network memory layout: channels-first, channels-last or time-major.")
     ] = "channels-first",
+    device: Annotated[
+        str, typer.Option("--device", help="Where the network runs: cpu, or cuda (imle and imle-mppi planners).")
+    ] = "cpu",
     cost: Annotated[
         list[str] | None,
         typer.Option("--cost", help="ucy: a cost weight, e.g. --cost clearance_weight=50 (repeatable)."),
@@ -63,8 +66,8 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout, cost=cost,
-                progress=advance,
+                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout,
+                device=device, cost=cost, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
@@ -75,7 +78,7 @@ def evaluate(
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
+            multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
             progress=advance,
         )  # fmt: skip
     console.print(

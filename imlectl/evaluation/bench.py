@@ -105,18 +105,18 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     return build_model(info).eval(), info
 
 
-def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int) -> Planner:
+def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str) -> Planner:
     graph = case.graph if case.planner in FROZEN_GRAPH_PLANNERS else "frozen"
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco runs random weights (no locomotion training yet), drop --checkpoint")
-        return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout)
+        return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout, device)
     if case.planner in CHECKPOINT_FREE_PLANNERS:
-        return build_planner(case.planner, None, case.batch, case.dtype, graph)
+        return build_planner(case.planner, None, case.batch, case.dtype, graph, device=device)
     if task == "nav" and checkpoint is None:
         raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
-    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph, layout=case.layout)
+    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph, layout=case.layout, device=device)
 
 
 def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:
@@ -145,9 +145,11 @@ def bench_planning(
     seed: int,
     data: Path | None = None,
     progress: Callable[[int], None] | None = None,
+    device: str = "cpu",
 ) -> dict[str, list]:
     """Time every case `repeats` times, interleaved; returns the per-plan table as columns.
 
+    The networks run on `device` (imlectl/devices.py; cuda for the IMLE planners only).
     maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
     the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
@@ -161,7 +163,7 @@ def bench_planning(
     for case in cases:
         if task != "loco":
             check_planner(case.planner)
-    planners = {case: _bench_planner(task, case, checkpoint, seed) for case in cases}
+    planners = {case: _bench_planner(task, case, checkpoint, seed, device) for case in cases}
     if task == "maze2d":
         contexts = maze2d_contexts(repeats, seed)
     elif task == "loco":

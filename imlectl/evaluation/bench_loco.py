@@ -13,6 +13,7 @@ import torch
 
 from imlectl.config import resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model
@@ -27,13 +28,25 @@ LOCO_PRESETS = {"imle": ("loco-hopper", "imle"), "diffuser": ("diffuser-loco-hop
 
 
 def loco_planner(
-    name: str, num_candidates: int, dtype: str, graph: str, seed: int, layout: str = "channels-first"
+    name: str,
+    num_candidates: int,
+    dtype: str,
+    graph: str,
+    seed: int,
+    layout: str = "channels-first",
+    device: str = "cpu",
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
-    """Planner `name` (imle or diffuser) around random-weight hopper networks in memory layout `layout`."""
+    """Planner `name` (imle or diffuser) around random-weight hopper networks in memory layout `layout`.
+
+    `device` cuda runs the imle planner's generator and value function on the GPU (Diffuser: CPU only).
+    """
     if name not in LOCO_PRESETS:
         raise ConfigError(f"no locomotion planner {name!r}; bench --task loco knows: {', '.join(LOCO_PRESETS)}")
     if dtype not in DTYPES or graph not in GRAPHS:
         raise ConfigError(f"unknown dtype {dtype!r} or graph {graph!r}")
+    target = resolve_device(device)
+    if device != "cpu" and name != "imle":
+        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {device} works for imle")
     preset, family = LOCO_PRESETS[name]
     config = resolve_preset(preset)
     obs, act = HOPPER_DIMS
@@ -43,8 +56,9 @@ def loco_planner(
         step=0, seed=seed, data_sha256="",
     )  # fmt: skip
     torch.manual_seed(seed)
-    model = build_model(info).eval().to(DTYPES[dtype])
-    value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval().to(DTYPES[dtype])
+    model = build_model(info).eval().to(device=target, dtype=DTYPES[dtype])
+    value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval()
+    value = value.to(device=target, dtype=DTYPES[dtype])
     set_layout(model, layout)
     set_layout(value, layout)
     if name == "imle":

@@ -10,6 +10,7 @@ from typing import Any
 import torch
 
 from imlectl.artifacts import input_record
+from imlectl.devices import device_description, resolve_device
 from imlectl.errors import ConfigError
 from imlectl.evaluation.maze2d import evaluate_maze2d
 from imlectl.evaluation.results import write_maze2d_evaluation
@@ -43,6 +44,7 @@ def evaluate(
     dtype: str = "fp32",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
@@ -61,7 +63,7 @@ def evaluate(
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, num_candidates, dtype, graph, layout)
+    built = build_planner(planner, checkpoint, num_candidates, dtype, graph, layout, device)
     maze = task.removeprefix("maze2d-")
     results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
     config = {
@@ -76,6 +78,7 @@ def evaluate(
         "dtype": dtype,
         "graph": graph,
         "layout": layout,
+        "device": device_description(resolve_device(device)),
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
@@ -96,6 +99,7 @@ def evaluate_ucy(
     dtype: str = "fp32",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
     cost: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
@@ -108,7 +112,7 @@ def evaluate_ucy(
 
     check_planner(planner)
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout)
+    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     results = evaluate_navigation(
@@ -119,5 +123,6 @@ def evaluate_ucy(
     results.config["cost"] = asdict(built.cost)
     results.config["graph"] = graph
     results.config["layout"] = layout
+    results.config["device"] = device_description(resolve_device(device))
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)

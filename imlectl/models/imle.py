@@ -37,10 +37,11 @@ class IMLEGenerator(nn.Module):
         return self.unet(z, cond)
 
     def sample_latents(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Standard-normal latents (count, latent_dim, H), drawn in float32 and cast to the weights' dtype."""
+        """Standard-normal latents (count, latent_dim, H), drawn in float32 on the CPU (so a seeded `generator`
+        gives the same latents on any device) and moved to the weights' device and dtype."""
         weight = next(self.parameters())
         shape = (count, self.latent_dim, self.horizon)
-        return torch.randn(shape, generator=generator, device=weight.device).to(weight.dtype)
+        return torch.randn(shape, generator=generator).to(device=weight.device, dtype=weight.dtype)
 
     def generate(
         self,
@@ -55,7 +56,7 @@ class IMLEGenerator(nn.Module):
         """
         batch = cond.shape[0]
         z = self.sample_latents(batch * num_samples, generator)
-        out = (forward or self)(z, cond.to(z.dtype).repeat_interleave(num_samples, dim=0))
+        out = (forward or self)(z, cond.to(device=z.device, dtype=z.dtype).repeat_interleave(num_samples, dim=0))
         return out.view(batch, num_samples, self.horizon, self.transition_dim)
 
 

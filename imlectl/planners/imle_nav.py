@@ -87,9 +87,9 @@ class NavIMLEPlanner:
         return torch.from_numpy(self._cond_norm.normalize(cond))
 
     def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
-        """World-frame candidate controls (B, K, H, 2), float32."""
+        """World-frame candidate controls (B, K, H, 2), float32, on the CPU (wherever the network runs)."""
         normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator, self._forward)
-        return self.info.normalizer.unnormalize(normalised.float())
+        return self.info.normalizer.unnormalize(normalised.float().cpu())
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:

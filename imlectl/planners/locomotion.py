@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from imlectl.config import ValueConfig
+from imlectl.devices import synchronize
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import Inpainting, TemporalDenoiser
 from imlectl.models.frozen import network_forward
@@ -78,10 +79,11 @@ class LocomotionIMLEPlanner:
         start = time.perf_counter()
         cond = torch.from_numpy(self._obs_norm.normalize(ctx.observation))
         normalised = self.model.generate(cond, self.num_candidates, generator, self._forward)  # (B, K, H, D)
+        synchronize(normalised.device)
         generated = time.perf_counter()
         flat = normalised.flatten(0, 1)
-        values = self._value(flat, torch.zeros(len(flat), dtype=flat.dtype))
-        candidates = self.info.normalizer.unnormalize(normalised.float()).numpy()
+        values = self._value(flat, torch.zeros(len(flat), dtype=flat.dtype, device=flat.device))
+        candidates = self.info.normalizer.unnormalize(normalised.float().cpu()).numpy()
         trajectory, costs = _ranked(values, candidates)
         done = time.perf_counter()
         timings = PlanTimings((generated - start) * 1e3, 0.0, (done - generated) * 1e3)

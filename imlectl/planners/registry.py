@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from imlectl.config import check_layout
+from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.frozen import GRAPHS
@@ -62,6 +63,7 @@ CHECKPOINT_FREE_PLANNERS = ("straight", "mppi")
 ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
 # planners whose network runs as a frozen graph (imlectl/models/frozen.py) unless built with graph "eager"
 FROZEN_GRAPH_PLANNERS = ("imle", "imle-mppi")
+DEVICE_PLANNERS = ("imle", "imle-mppi")  # planners whose network can run on another device (imlectl/devices.py)
 
 
 def check_planner(name: str) -> None:
@@ -80,6 +82,7 @@ def build_planner(
     dtype: str = "fp32",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
@@ -89,9 +92,10 @@ def build_planner(
     CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one. `graph` "eager"
     runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do). `layout`
     is the network's memory layout (imlectl/models/unet.py; channels-last pays at large batches and in bf16).
+    `device` "cuda" runs the network of a DEVICE_PLANNERS planner on the GPU (imlectl/devices.py).
     """
     if name in CHECKPOINT_FREE_PLANNERS:
-        _check_options(name, num_candidates, dtype, graph, layout)
+        _check_options(name, num_candidates, dtype, graph, layout, device)
         return PLANNERS[name][1](None, None, num_candidates)
     if checkpoint is None:
         check_planner(name)
@@ -101,12 +105,14 @@ def build_planner(
         check_planner(name)
         if name not in ONNX_PLANNERS:
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {' or '.join(ONNX_PLANNERS)}")
-        _check_options(name, num_candidates, dtype, graph, layout)
+        _check_options(name, num_candidates, dtype, graph, layout, device)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
-    return wrap_model(name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph, layout=layout)
+    return wrap_model(
+        name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph, layout=layout, device=device
+    )
 
 
 def wrap_model(
@@ -118,12 +124,13 @@ def wrap_model(
     source: str = "model",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     check_planner(name)
     families, factory = PLANNERS[name]
-    _check_options(name, num_candidates, dtype, graph, layout)
-    model = model.to(DTYPES[dtype])
+    _check_options(name, num_candidates, dtype, graph, layout, device)
+    model = model.to(device=resolve_device(device), dtype=DTYPES[dtype])
     set_layout(model, layout)
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
@@ -132,9 +139,19 @@ def wrap_model(
 
 
 def _check_options(
-    name: str, num_candidates: int | None, dtype: str, graph: str = "frozen", layout: str = "channels-first"
+    name: str,
+    num_candidates: int | None,
+    dtype: str,
+    graph: str = "frozen",
+    layout: str = "channels-first",
+    device: str = "cpu",
 ) -> None:
     check_layout(layout)
+    resolve_device(device)
+    if device != "cpu" and name not in DEVICE_PLANNERS:
+        raise ConfigError(
+            f"planner {name!r} runs on the CPU only; --device {device} works for {', '.join(DEVICE_PLANNERS)}"
+        )
     if name in ONNX_PLANNERS and layout != "channels-first":
         raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
     if graph not in GRAPHS:

@@ -97,3 +97,15 @@ def test_unknown_layout_and_graph(capsys, tiny_run: Path, tmp_path: Path) -> Non
     _one_error_line(*_run(capsys, "eval", *args, "--layout", "nhwc"), "unknown layout 'nhwc'")
     _one_error_line(*_run(capsys, "eval", *args, "--graph", "jit"), "unknown graph 'jit'")
     assert not (tmp_path / "e").exists()
+
+
+def test_unknown_or_unusable_device(capsys, monkeypatch, tiny_run: Path, tmp_path: Path) -> None:
+    args = ["--task", "maze2d-umaze", "--checkpoint", str(tiny_run), "--out", str(tmp_path / "e"), "--episodes", "1"]
+    _one_error_line(*_run(capsys, "eval", "--planner", "imle", *args, "--device", "gpu"), "unknown --device 'gpu'")
+    monkeypatch.setattr("torch.cuda.is_available", lambda: False)
+    _one_error_line(*_run(capsys, "eval", "--planner", "imle", *args, "--device", "cuda"), "sees no CUDA device")
+    monkeypatch.setattr("torch.cuda.is_available", lambda: True)  # past the check: the planner is the problem
+    _one_error_line(*_run(capsys, "eval", "--planner", "diffuser", *args, "--device", "cuda"), "runs on the CPU only")
+    bench = ["bench", "--train", "--device", "cuda", "--out", str(tmp_path / "b")]
+    _one_error_line(*_run(capsys, *bench), "bench --train times training on the CPU")
+    assert not (tmp_path / "e").exists() and not (tmp_path / "b").exists()

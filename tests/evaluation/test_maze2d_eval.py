@@ -77,6 +77,6 @@ def test_layout_and_graph_are_recorded_and_keep_the_scores(tiny_run: Path, tmp_p
             graph=graph, layout=layout,
         )  # fmt: skip
         ev = read_evaluation(out)
-        assert (ev.config["layout"], ev.config["graph"]) == (layout, graph)
+        assert (ev.config["layout"], ev.config["graph"], ev.config["device"]) == (layout, graph, "cpu")
         runs[layout] = ev.episodes.column("score").to_pylist()
     assert runs["channels-first"] == pytest.approx(runs["channels-last"], abs=1e-6)
