@@ -89,3 +89,24 @@ def test_diffuser_needs_ddpm() -> None:
     model, value, info = _networks("diffuser-loco-hopper", "diffusion", "diffusion.sampler=ddim")
     with pytest.raises(ValueError, match="DDPM"):
         LocomotionDiffuserPlanner(model, value, info, num_candidates=2)
+
+
+@pytest.mark.parametrize("layout", ["channels-last", "time-major"])
+def test_planners_plan_the_same_in_every_memory_layout(layout: str) -> None:
+    from imlectl.models.unet import set_layout
+
+    for preset, family, cls in (
+        ("loco-hopper", "imle", LocomotionIMLEPlanner),
+        ("diffuser-loco-hopper", "diffusion", LocomotionDiffuserPlanner),
+    ):
+        model, value, info = _networks(preset, family, "diffusion.num_train_steps=5")
+        plans = []
+        for chosen in ("channels-first", layout):
+            set_layout(model, chosen)
+            set_layout(value, chosen)
+            options = {"graph": "eager"} if cls is LocomotionIMLEPlanner else {}
+            planner = cls(model, value, info, num_candidates=3, **options)
+            plans.append(planner.plan(_context(), generator=torch.Generator().manual_seed(4)))
+        # float32 rounding differs between layouts; Diffuser's steps carry it along
+        np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=1e-3)
+        np.testing.assert_allclose(plans[0].costs, plans[1].costs, atol=1e-3)
