@@ -31,7 +31,9 @@ def bench(
     ] = None,
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
-    dtype: Annotated[str, typer.Option("--dtype", help="Comma-separated: fp32, bf16.")] = "fp32",
+    dtype: Annotated[
+        str, typer.Option("--dtype", help="Comma-separated: fp32, bf16, mixed (time-major layout only).")
+    ] = "fp32",
     graph: Annotated[
         str,
         typer.Option(
@@ -95,7 +97,7 @@ def bench(
                 device=device,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
-        lib.add_precision_errors(summary, task, checkpoint, seed)
+        lib.add_precision_errors(summary, task, checkpoint, seed, data)
         weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
         config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
         config["device"] = device_description(resolve_device(device))

@@ -36,7 +36,9 @@ def evaluate(
     ] = False,
     rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
     batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="Network precision: fp32 or bf16.")] = "fp32",
+    dtype: Annotated[
+        str, typer.Option("--dtype", help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major).")
+    ] = "fp32",
     graph: Annotated[
         str, typer.Option("--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.")
     ] = "frozen",

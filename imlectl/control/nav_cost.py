@@ -21,7 +21,7 @@ Shapes: B problems, K candidates, T steps, M obstacles.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import torch
 
@@ -81,10 +81,13 @@ class NavScene:
     radius_m: float  # safety radius r, set at inference
     dt_s: float  # seconds per step
     previous: torch.Tensor | None = None  # (B, T, 2) the previous plan's controls shifted to now, or None
+    # every slot holds a pedestrian, so the cost needs no mask; set here, outside any compiled cost graph
+    dense: bool = field(init=False)
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
             raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
+        object.__setattr__(self, "dense", bool(self.obstacle_mask.all()))
 
 
 def rollout(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:
@@ -116,7 +119,7 @@ def nav_cost_terms(controls: torch.Tensor, scene: NavScene, config: NavCostConfi
     dy = path[:, :, None, :, 1] - obstacles[..., 1]
     squared = torch.addcmul(dx * dx, dy, dy)
     # cost_scene drops slots empty in every problem, so for one problem (the planners' case) all are present
-    mask = None if bool(scene.obstacle_mask.all()) else scene.obstacle_mask[:, None, :, None]  # (B, 1, M, 1)
+    mask = None if scene.dense else scene.obstacle_mask[:, None, :, None]  # (B, 1, M, 1)
     obstacle_u = scene.obstacle_velocities[:, None, :, None]  # (B, 1, M, 1, 2)
     rel_ux = controls[:, :, None, :, 0] - obstacle_u[..., 0]  # (B, K, M, T)
     rel_uy = controls[:, :, None, :, 1] - obstacle_u[..., 1]

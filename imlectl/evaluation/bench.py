@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
 from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.planners.base import PlanContext, Planner
 from imlectl.planners.registry import (
@@ -52,7 +53,7 @@ BENCH_TASKS = ("maze2d", "nav", "loco")
 class BenchCase:
     planner: str
     batch: int  # candidates per plan (K)
-    dtype: str  # "fp32" | "bf16"
+    dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py)
     graph: str = "frozen"  # how an IMLE planner runs its network: "frozen" or "eager" (others: always eager)
     layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
 
@@ -67,17 +68,25 @@ def bench_cases(
     """Every planner x batch x dtype x graph x layout.
 
     Planners without a frozen graph get one graph case, labelled "eager"; planners without a torch network
-    (straight, mppi, imle-onnx) one layout case, "channels-first".
+    (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
+    layout: its cases in other layouts are left out (a ConfigError if that leaves none).
     """
     for layout in layouts:
         check_layout(layout)
+    if "mixed" in dtypes and "time-major" not in layouts:
+        check_precision("mixed", layouts[0])
     cases = []
     for planner in planners:
         own_graphs = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]
         no_network = planner in CHECKPOINT_FREE_PLANNERS or planner in ONNX_PLANNERS
         own_layouts = ["channels-first"] if no_network else layouts
         cases += [
-            BenchCase(planner, b, d, g, lay) for b in batches for d in dtypes for g in own_graphs for lay in own_layouts
+            BenchCase(planner, b, d, g, lay)
+            for b in batches
+            for d in dtypes
+            for g in own_graphs
+            for lay in own_layouts
+            if d != "mixed" or lay == "time-major"
         ]
     return cases
 
@@ -135,6 +144,15 @@ def maze2d_contexts(count: int, seed: int) -> list[PlanContext]:
     return [PlanContext(env.reset(rng)[None].astype(np.float32), goal) for _ in range(count)]
 
 
+def bench_contexts(task: str, count: int, seed: int, data: Path | None) -> list[PlanContext]:
+    """`count` planning problems of a bench task: umaze resets, Hopper-v5 states, or UCY scenes from `data`."""
+    if task == "maze2d":
+        return maze2d_contexts(count, seed)
+    if task == "loco":
+        return hopper_contexts(count, seed)
+    return nav_contexts(data, count)
+
+
 def bench_planning(
     task: str,
     cases: list[BenchCase],
@@ -164,12 +182,7 @@ def bench_planning(
         if task != "loco":
             check_planner(case.planner)
     planners = {case: _bench_planner(task, case, checkpoint, seed, device) for case in cases}
-    if task == "maze2d":
-        contexts = maze2d_contexts(repeats, seed)
-    elif task == "loco":
-        contexts = hopper_contexts(repeats, seed)
-    else:
-        contexts = nav_contexts(data, repeats)
+    contexts = bench_contexts(task, repeats, seed, data)
     rows: dict[str, list] = {k: [] for k in (*_CASE_COLUMNS, "repeat", "generate_ms")}
     rows |= {"refine_ms": []}
     rows |= {"select_ms": [], "total_ms": [], "wall_ms": []}
@@ -237,28 +250,38 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     return summary
 
 
-def add_precision_errors(summary: list[dict[str, Any]], task: str, checkpoint: Path | None, seed: int) -> None:
-    """Add `rel_error_vs_fp32` to each Maze2D summary row (0 for fp32 rows; NaN where not measured)."""
+PRECISION_PROBLEMS = 4  # problems the relative error of a low-precision case is measured on
+PRECISION_PLANNERS = ("imle", "imle-mppi")  # planners whose bench rows get it (one forward pass per plan)
+
+
+def add_precision_errors(
+    summary: list[dict[str, Any]], task: str, checkpoint: Path | None, seed: int, data: Path | None = None
+) -> None:
+    """Add `rel_error_vs_fp32` to each summary row: 0 for fp32, NaN for planners not in PRECISION_PLANNERS."""
     for row in summary:
-        if task != "maze2d":
-            row["rel_error_vs_fp32"] = float("nan")
+        if row["dtype"] == "fp32" or row["planner"] not in PRECISION_PLANNERS:
+            row["rel_error_vs_fp32"] = 0.0 if row["dtype"] == "fp32" else float("nan")
             continue
-        low = row["dtype"] == "bf16"
-        row["rel_error_vs_fp32"] = (
-            bf16_relative_error(task, row["planner"], row["batch"], checkpoint, seed) if low else 0.0
-        )
+        case = BenchCase(row["planner"], row["batch"], row["dtype"], "frozen", row["layout"])
+        row["rel_error_vs_fp32"] = precision_error(task, case, checkpoint, seed, data)
 
 
-def bf16_relative_error(task: str, planner: str, batch: int, checkpoint: Path | None, seed: int) -> float:
-    """||x_bf16 - x_fp32|| / ||x_fp32|| of the candidates for the same latents and problems."""
-    model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, planner, seed)
-    fp32 = wrap_model(planner, model, info, batch, "fp32")
-    ctx = maze2d_contexts(1, seed)[0]
-    reference = fp32.plan(ctx, generator=torch.Generator().manual_seed(seed)).candidates
-    copy, _ = load_model(checkpoint) if checkpoint else _random_weight_model(task, planner, seed)
-    bf16 = wrap_model(planner, copy, info, batch, "bf16")
-    low = bf16.plan(ctx, generator=torch.Generator().manual_seed(seed)).candidates
-    return float(np.linalg.norm(low - reference) / np.linalg.norm(reference))
+def precision_error(task: str, case: BenchCase, checkpoint: Path | None, seed: int, data: Path | None) -> float:
+    """Median over PRECISION_PROBLEMS problems of ||x - x_fp32|| / ||x_fp32||, x what the network of `case`
+    generated and x_fp32 the same planner's in float32, for the same latents (and MPPI noise).
+
+    x is the candidates (Maze2D, locomotion: the generator's trajectories), for navigation their controls:
+    the generator's output there, whose positions are integrated in world metres and would hide the error.
+    """
+    low = _bench_planner(task, case, checkpoint, seed, "cpu")
+    reference = _bench_planner(task, replace(case, dtype="fp32"), checkpoint, seed, "cpu")
+    generated = slice(2, 4) if task == "nav" else slice(None)  # nav candidates: [position, control] rows
+    errors = []
+    for index, ctx in enumerate(bench_contexts(task, PRECISION_PROBLEMS, seed, data)):
+        x = low.plan(ctx, generator=torch.Generator().manual_seed(seed + index)).candidates[..., generated]
+        x_ref = reference.plan(ctx, generator=torch.Generator().manual_seed(seed + index)).candidates[..., generated]
+        errors.append(np.linalg.norm(x - x_ref) / np.linalg.norm(x_ref))
+    return float(np.median(errors))
 
 
 def bench_training(

@@ -16,12 +16,13 @@ from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.precision import check_precision, set_precision
 from imlectl.models.registry import build_model
 from imlectl.models.unet import set_layout
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import PlanContext
 from imlectl.planners.locomotion import LocomotionDiffuserPlanner, LocomotionIMLEPlanner
-from imlectl.planners.registry import DTYPES, GRAPHS
+from imlectl.planners.registry import GRAPHS
 
 HOPPER_DIMS = (11, 3)  # observation, action (D4RL hopper, gymnasium Hopper-v5)
 LOCO_PRESETS = {"imle": ("loco-hopper", "imle"), "diffuser": ("diffuser-loco-hopper", "diffusion")}
@@ -42,8 +43,9 @@ def loco_planner(
     """
     if name not in LOCO_PRESETS:
         raise ConfigError(f"no locomotion planner {name!r}; bench --task loco knows: {', '.join(LOCO_PRESETS)}")
-    if dtype not in DTYPES or graph not in GRAPHS:
-        raise ConfigError(f"unknown dtype {dtype!r} or graph {graph!r}")
+    check_precision(dtype, layout)
+    if graph not in GRAPHS:
+        raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     target = resolve_device(device)
     if device != "cpu" and name != "imle":
         raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {device} works for imle")
@@ -56,9 +58,9 @@ def loco_planner(
         step=0, seed=seed, data_sha256="",
     )  # fmt: skip
     torch.manual_seed(seed)
-    model = build_model(info).eval().to(device=target, dtype=DTYPES[dtype])
+    model = set_precision(build_model(info).eval(), dtype, target)
     value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval()
-    value = value.to(device=target, dtype=DTYPES[dtype])
+    value = set_precision(value, dtype, target)
     set_layout(model, layout)
     set_layout(value, layout)
     if name == "imle":

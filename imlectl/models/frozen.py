@@ -59,6 +59,16 @@ def require_cpp_compiler(what: str) -> None:
         )
 
 
+def compiled_function(function: Callable[..., torch.Tensor]) -> Callable[..., torch.Tensor]:
+    """`function` through torch.compile (inductor): its elementwise chains fused into generated C++ loops.
+
+    For a planner's tensor code around the network, e.g. the navigation cost over MPPI's 2,048 samples.
+    Shapes that change between calls (the number of pedestrians) make one more, dynamic, graph.
+    """
+    require_cpp_compiler('graph "compiled"')
+    return torch.compile(function)
+
+
 class CompiledForward:
     """Calls `module(*inputs)` through `torch.compile` (inductor, weights frozen in), a graph per signature."""
 

@@ -10,7 +10,8 @@ shifted sums, GroupNorm, FiLM and Mish are elementwise and fuse under torch.comp
 Where it pays (docs/benchmarks.md): wide layers in bfloat16 under the compiled graph, e.g. the locomotion
 generator's 512-channel levels; at batch 1, in float32 and in training (the backward of the shifted sums)
 oneDNN's convolutions are as fast or faster, so this is a run-time layout choice, like channels-last. The
-weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently.
+weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently. The products of
+convolutions marked with a `gemm_dtype` (precision "mixed", imlectl/models/precision.py) run in that dtype.
 """
 
 from __future__ import annotations
@@ -34,14 +35,22 @@ def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tenso
     out = module.out_channels
     weight = module.weight.permute(1, 2, 0)  # (C_in, k, C_out)
     if kernel == 1 and stride == 1 and padding == 0:
-        y = torch.mm(rows, weight.reshape(channels, out)).view(batch, length, out)
+        y = _product(module, rows, weight.reshape(channels, out)).view(batch, length, out)
         return y if module.bias is None else y + module.bias
-    taps = torch.mm(rows, weight.reshape(channels, kernel * out)).view(batch, length, kernel, out)
+    taps = _product(module, rows, weight.reshape(channels, kernel * out)).view(batch, length, kernel, out)
     taps = F.pad(taps, (0, 0, 0, 0, padding, padding))
     steps = (length + 2 * padding - kernel) // stride + 1
     span = (steps - 1) * stride + 1
     y = sum(taps[:, j : j + span : stride, j] for j in range(kernel))
     return y if module.bias is None else y + module.bias
+
+
+def _product(module: nn.Module, rows: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """rows @ weight, in the module's `gemm_dtype` when imlectl/models/precision.py set one ("mixed")."""
+    low = getattr(module, "gemm_dtype", None)
+    if low is None or rows.dtype == low:
+        return torch.mm(rows, weight)
+    return torch.mm(rows.to(low), weight.to(low)).to(rows.dtype)
 
 
 def _transposed(module: nn.ConvTranspose1d, rows: torch.Tensor, batch: int, length: int) -> torch.Tensor:
@@ -51,7 +60,7 @@ def _transposed(module: nn.ConvTranspose1d, rows: torch.Tensor, batch: int, leng
         raise ValueError("time-major transposed convolutions need kernel - 2 * padding == stride")
     out = module.out_channels
     weight = module.weight.permute(0, 2, 1).reshape(rows.shape[1], kernel * out)  # (C_in, k * C_out)
-    taps = torch.mm(rows, weight).view(batch, length, kernel, out)
+    taps = _product(module, rows, weight).view(batch, length, kernel, out)
     reach = (kernel + stride - 1) // stride  # furthest input offset a tap reaches, either side
     taps = F.pad(taps, (0, 0, 0, 0, reach, reach))
     phases = []

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import torch
@@ -85,8 +85,8 @@ def _unit(grad: torch.Tensor) -> torch.Tensor:
 
 def _detached_scene(scene: NavScene) -> NavScene:
     """The scene's tensors as ordinary (non-inference) tensors, usable inside autograd."""
-    fields: dict[str, Any] = {k: v.clone() if isinstance(v, torch.Tensor) else v for k, v in vars(scene).items()}
-    return NavScene(**fields)
+    tensors = {f.name: getattr(scene, f.name) for f in fields(scene) if f.init}
+    return replace(scene, **{k: v.clone() for k, v in tensors.items() if isinstance(v, torch.Tensor)})
 
 
 class GuidedNavSampling:

@@ -23,7 +23,7 @@ from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import network_forward
+from imlectl.models.frozen import compiled_function, network_forward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.mppi import MPPIConfig, mppi_update, nav_cost_fn, single_integrator
@@ -61,6 +61,8 @@ class NavIMLEPlanner:
     ):
         self.model = model.eval()
         self._forward = network_forward(model, graph)  # imlectl/models/frozen.py
+        # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
+        self._cost = compiled_function(nav_cost) if graph == "compiled" else nav_cost
         self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon
@@ -97,7 +99,7 @@ class NavIMLEPlanner:
         controls = self.generate_controls(ctx, generator)
         generated = time.perf_counter()
         scene = cost_scene(ctx)
-        costs = nav_cost(controls, scene, self.cost)
+        costs = self._cost(controls, scene, self.cost)
         candidates = nav_trajectories(scene.position, controls, ctx.dt_s)
         best = costs.argmin(dim=1)
         trajectory = candidates[torch.arange(len(best)), best]
@@ -134,10 +136,15 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         scene = cost_scene(ctx)
         position = scene.position[:, None].expand(-1, proposals.shape[1], -1)  # (B, P, 2)
         result = mppi_update(
-            proposals, position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), self.mppi, generator
+            proposals,
+            position,
+            single_integrator(ctx.dt_s),
+            nav_cost_fn(scene, self.cost, self._cost),
+            self.mppi,
+            generator,
         )
         refined = time.perf_counter()
-        costs = nav_cost(result.actions, scene, self.cost)  # (B, P)
+        costs = self._cost(result.actions, scene, self.cost)  # (B, P)
         candidates = nav_trajectories(scene.position, result.actions, ctx.dt_s)
         best = costs.argmin(dim=1)
         trajectory = candidates[torch.arange(len(best)), best]

@@ -140,13 +140,16 @@ def single_integrator(dt: float) -> SingleIntegrator:
     return SingleIntegrator(dt)
 
 
-def nav_cost_fn(scene: NavScene, config: NavCostConfig) -> Cost:
-    """The navigation cost as an MPPI cost: actions (B, ..., K, T, 2) -> (B, ..., K) (states are recomputed)."""
+def nav_cost_fn(scene: NavScene, config: NavCostConfig, total: Callable[..., torch.Tensor] = nav_cost) -> Cost:
+    """The navigation cost as an MPPI cost: actions (B, ..., K, T, 2) -> (B, ..., K) (states are recomputed).
+
+    `total` computes it: nav_cost, or a compiled nav_cost (imlectl/models/frozen.py `compiled_function`).
+    """
 
     def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         batch = actions.shape[0]
         flat = actions.reshape(batch, -1, *actions.shape[-2:])
-        return nav_cost(flat, scene, config).view(actions.shape[:-2])
+        return total(flat, scene, config).view(actions.shape[:-2])
 
     return cost
 

@@ -18,6 +18,7 @@ from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.frozen import GRAPHS
+from imlectl.models.precision import check_precision, set_precision
 from imlectl.models.registry import load_model
 from imlectl.models.unet import set_layout
 from imlectl.planners.base import Planner
@@ -72,9 +73,6 @@ def check_planner(name: str) -> None:
         raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
 
 
-DTYPES: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
-
-
 def build_planner(
     name: str,
     checkpoint: Path | None,
@@ -87,7 +85,8 @@ def build_planner(
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
     `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
-    inputs to the weights' dtype and their outputs back to float32. A `.onnx` checkpoint (from
+    inputs to the weights' dtype and their outputs back to float32. "mixed" keeps float32 and multiplies the
+    wide convolutions in bfloat16 (imlectl/models/precision.py; time-major layout only). A `.onnx` checkpoint (from
     `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
     CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one. `graph` "eager"
     runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do). `layout`
@@ -130,7 +129,7 @@ def wrap_model(
     check_planner(name)
     families, factory = PLANNERS[name]
     _check_options(name, num_candidates, dtype, graph, layout, device)
-    model = model.to(device=resolve_device(device), dtype=DTYPES[dtype])
+    model = set_precision(model, dtype, resolve_device(device))
     set_layout(model, layout)
     if info.family not in families:
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
@@ -158,7 +157,6 @@ def _check_options(
         raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
-    if dtype not in DTYPES:
-        raise ConfigError(f"unknown dtype {dtype!r}; known: {', '.join(DTYPES)}")
+    check_precision(dtype, layout)
     if name in ONNX_PLANNERS and dtype != "fp32":
         raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {dtype} is not supported")

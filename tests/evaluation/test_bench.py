@@ -6,7 +6,14 @@ import pytest
 from imlectl.artifacts import read_manifest, read_table
 from imlectl.cli import main
 from imlectl.errors import ConfigError
-from imlectl.evaluation.bench import BenchCase, bench_cases, bench_planning, bench_training, summarize_planning
+from imlectl.evaluation.bench import (
+    BenchCase,
+    bench_cases,
+    bench_planning,
+    bench_training,
+    precision_error,
+    summarize_planning,
+)
 
 
 def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny_run: Path) -> None:
@@ -127,3 +134,13 @@ def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, 
         bench_planning(
             "nav", [BenchCase("imle", 4, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0, data=windows
         )
+
+
+def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_factory, shared_data: Path) -> None:
+    from nav_helpers import small_windows, tiny_nav_run
+
+    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    bf16 = precision_error("nav", BenchCase("imle", 8, "bf16"), run, 0, windows)
+    assert 1e-4 < bf16 < 0.2
+    # the tiny network has no layer of WIDE_CHANNELS inputs: "mixed" multiplies it all in float32, exactly
+    assert precision_error("nav", BenchCase("imle-mppi", 8, "mixed", "eager", "time-major"), run, 0, windows) == 0.0

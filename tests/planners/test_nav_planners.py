@@ -5,6 +5,8 @@ shapes, timings, selection by cost and the checks on the time grid do not depend
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -14,6 +16,7 @@ from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, nav_cost
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
@@ -89,7 +92,7 @@ def test_cost_prefers_going_around_the_pedestrian() -> None:
     costs = nav_cost(controls, scene, NavCostConfig())
     assert costs[0, 0] > costs[0, 1]
     # without the pedestrian, the straight line is the cheaper one
-    empty = NavScene(**{**vars(scene), "obstacle_mask": torch.zeros(1, 2, dtype=torch.bool)})
+    empty = dataclasses.replace(scene, obstacle_mask=torch.zeros(1, 2, dtype=torch.bool))
     assert nav_cost(controls, empty, NavCostConfig())[0, 0] < nav_cost(controls, empty, NavCostConfig())[0, 1]
 
 
@@ -180,3 +183,22 @@ def test_cost_ignores_empty_pedestrian_slots() -> None:
     controls = torch.randn(1, 16, H, 2, generator=gen)
     config = NavCostConfig()
     torch.testing.assert_close(nav_cost(controls, with_empty, config), nav_cost(controls, without, config))
+
+
+def test_compiled_cost_is_the_eager_cost() -> None:
+    """graph "compiled" runs the cost through torch.compile (imlectl/models/frozen.py): same values."""
+    compiled = compiled_function(nav_cost)
+    gen = torch.Generator().manual_seed(5)
+    common = dict(
+        position=torch.zeros(1, 2), velocity=torch.ones(1, 2), goal=torch.full((1, 2), 4.0), radius_m=0.5, dt_s=DT
+    )
+    for mask in (torch.tensor([[True, False, True]]), torch.ones(1, 3, dtype=torch.bool)):
+        scene = NavScene(
+            obstacles=torch.randn(1, 3, 2, generator=gen), obstacle_velocities=torch.randn(1, 3, 2, generator=gen),
+            obstacle_mask=mask, **common,
+        )  # fmt: skip
+        assert scene.dense == bool(mask.all())
+        controls = torch.randn(1, 32, H, 2, generator=gen)
+        torch.testing.assert_close(
+            compiled(controls, scene, NavCostConfig()), nav_cost(controls, scene, NavCostConfig())
+        )

@@ -1,0 +1,41 @@
+"""Network precisions of the planners (`--dtype`): fp32, bf16, and mixed.
+
+- "fp32": float32 weights and activations.
+- "bf16": the weights cast to bfloat16; inputs follow them (AMX makes the products fast on recent Xeons).
+- "mixed": float32 weights and activations, but the matrix products of the wide convolutions (at least
+  WIDE_CHANNELS input channels) in bfloat16 with float32 accumulation. On this machine's AMX a bfloat16 GEMM
+  of K >= 128 is 2.5-5x faster than float32, while narrow ones (K <= 32) are slower, bound by a fixed cost per
+  call; and the narrow layers, GroupNorm and the conditioning carry most of the bf16 rounding error of a
+  small network (docs/benchmarks.md: the navigation generator's candidates move 0.4 % in "mixed", 3 % in
+  "bf16"). The products are the time-major layout's (imlectl/models/time_major.py), so "mixed" needs it.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import torch
+from torch import nn
+
+from imlectl.errors import ConfigError
+
+PRECISIONS: Final[dict[str, torch.dtype]] = {"fp32": torch.float32, "bf16": torch.bfloat16, "mixed": torch.float32}
+WIDE_CHANNELS: Final = 128  # "mixed": convolutions with at least this many input channels multiply in bfloat16
+
+
+def check_precision(precision: str, layout: str) -> None:
+    """ConfigError for an unknown precision, or "mixed" outside the time-major layout."""
+    if precision not in PRECISIONS:
+        raise ConfigError(f"unknown dtype {precision!r}; known: {', '.join(PRECISIONS)}")
+    if precision == "mixed" and layout != "time-major":
+        raise ConfigError(f"--dtype mixed runs in the time-major layout's GEMMs; use --layout time-major, not {layout}")
+
+
+def set_precision(model: nn.Module, precision: str, device: torch.device | str = "cpu") -> nn.Module:
+    """Move `model` to `device` in `precision`'s weight dtype and mark its wide convolutions for "mixed"."""
+    model = model.to(device=device, dtype=PRECISIONS[precision])
+    for module in model.modules():
+        if isinstance(module, nn.Conv1d | nn.ConvTranspose1d):
+            wide = precision == "mixed" and module.in_channels >= WIDE_CHANNELS
+            module.gemm_dtype = torch.bfloat16 if wide else None  # read by time_major.conv
+    return model
