@@ -257,6 +257,22 @@ def _check_planner(planner: Planner, scenes: NavScenes) -> None:
         )
 
 
+def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None:
+    """Untimed plans before the first scene: WARMUP_PLANS of scene 0, and for a planner with compiled graphs
+    (`compiled` true: their shapes follow the pedestrian count) one of the first scene with each other count,
+    so that no compilation falls inside a timed plan. Draws from its own stream: the scenes' draws are unchanged.
+    """
+    warm = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, WARMUP_STREAM]).generate_state(1)[0]))
+    for _ in range(WARMUP_PLANS):
+        planner.plan(scene_context(data, 0, radius), generator=warm)
+    if not getattr(planner, "compiled", False):
+        return
+    counts = data.neighbour_mask.sum(axis=1)  # pedestrians present at each scene's current step
+    for count in np.unique(counts):
+        first = int(np.flatnonzero(counts == count)[0])
+        planner.plan(scene_context(data, first, radius), generator=warm)
+
+
 def evaluate_navigation(
     planner: Planner,
     windows_path: Path,
@@ -287,9 +303,7 @@ def evaluate_navigation(
     data = load_eval_scenes(Path(windows_path), scenes)
     _check_planner(planner, data)
     planner.reset()
-    warm = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, WARMUP_STREAM]).generate_state(1)[0]))
-    for _ in range(WARMUP_PLANS):
-        planner.plan(scene_context(data, 0, radius), generator=warm)
+    warm_up(planner, data, radius, seed)
     results = []
     for i in range(len(data)):
         generator = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, i]).generate_state(1)[0]))

@@ -121,6 +121,7 @@ def evaluate_ucy(
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
+    results.config["dtype"] = dtype
     results.config["graph"] = graph
     results.config["layout"] = layout
     results.config["device"] = device_description(resolve_device(device))

@@ -62,7 +62,8 @@ class NavIMLEPlanner:
         self.model = model.eval()
         self._forward = network_forward(model, graph)  # imlectl/models/frozen.py
         # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
-        self._cost = compiled_function(nav_cost) if graph == "compiled" else nav_cost
+        self.compiled = graph == "compiled"  # graphs per pedestrian count (imlectl.evaluation.navigation.warm_up)
+        self._cost = compiled_function(nav_cost) if self.compiled else nav_cost
         self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon

@@ -37,6 +37,12 @@ def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, c
         _ok("eval", "--planner", planner, *checkpoint, *common, "--out", str(tmp_path / planner))
         summary = read_manifest(tmp_path / planner, "evaluation").config["summary"]
         assert summary["scenes"] == 3 and 0 <= summary["collision_rate_0p5m"] <= 1
+    fast = tmp_path / "fast"  # the fastest settings: compiled network and cost, time-major, mixed precision
+    _ok("eval", "--planner", "imle-mppi", "--checkpoint", str(run), *common, "--layout", "time-major",
+        "--graph", "compiled", "--dtype", "mixed", "--out", str(fast))  # fmt: skip
+    config = read_manifest(fast, "evaluation").config
+    assert (config["dtype"], config["graph"], config["layout"]) == ("mixed", "compiled", "time-major")
+    assert config["summary"]["plans"] == 3
     closed = tmp_path / "closed"
     _ok("eval", "--planner", "imle-mppi", "--checkpoint", str(run), *common[:4], "--scenes", "1",
         "--closed-loop", "--rate", "50", "--batch", "8", "--out", str(closed))  # fmt: skip
@@ -55,6 +61,8 @@ def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, c
     assert "--rate must be > 0" in _error(capsys, "eval", "--planner", "mppi", *common, "--closed-loop",
                                           "--rate", "0", "--out", str(tmp_path / "x"))  # fmt: skip
     assert "needs --data" in _error(capsys, "eval", "--planner", "mppi", "--task", "ucy", "--out", str(tmp_path / "x"))
+    assert "--layout time-major" in _error(capsys, "eval", "--planner", "imle", "--checkpoint", str(run), *common,
+                                           "--dtype", "mixed", "--out", str(tmp_path / "x"))  # fmt: skip
 
 
 def test_cost_weights_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:

@@ -12,9 +12,11 @@ from nav_helpers import small_windows, tiny_nav_run
 
 from imlectl.errors import ConfigError
 from imlectl.evaluation.navigation import (
+    WARMUP_PLANS,
     evaluate_navigation,
     load_eval_scenes,
     read_navigation_evaluation,
+    warm_up,
     write_navigation_evaluation,
 )
 from imlectl.planners.registry import build_planner
@@ -136,3 +138,30 @@ def test_bad_input(setup: tuple[Path, Path]) -> None:
     other.horizon, other.dt_s = 40, 0.2  # as a nav-h40 checkpoint would say
     with pytest.raises(ConfigError, match="trained for H 40"):
         evaluate_navigation(other, windows, scenes=1, radius=0.5, seed=0)
+
+
+class _CountsPedestrians:
+    """A real planner that records how many pedestrians each planned context holds."""
+
+    def __init__(self, planner, compiled: bool):
+        self.planner, self.compiled, self.seen = planner, compiled, []
+        self.name, self.navigation, self.num_candidates = planner.name, True, planner.num_candidates
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def plan(self, ctx, *, generator=None):
+        self.seen.append(int(ctx.neighbour_mask.sum()))
+        return self.planner.plan(ctx, generator=generator)
+
+
+def test_warm_up_covers_every_pedestrian_count_for_compiled_planners(setup: tuple[Path, Path]) -> None:
+    windows, _ = setup
+    data = load_eval_scenes(windows, 10)
+    counts = data.neighbour_mask.sum(axis=1)
+    compiled, plain = (_CountsPedestrians(build_planner("straight", None), flag) for flag in (True, False))
+    warm_up(compiled, data, 0.5, seed=0)
+    warm_up(plain, data, 0.5, seed=0)
+    assert len(np.unique(counts)) > 1  # the scenes do differ, so the test says something
+    assert sorted(set(compiled.seen)) == sorted(set(counts.tolist()))
+    assert plain.seen == [int(counts[0])] * WARMUP_PLANS
