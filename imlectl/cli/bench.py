@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Overrides, Seed, Threads, set_threads
+from imlectl.cli.options import Overrides, Seed, Threads, configure_compute
 from imlectl.errors import ConfigError
 
 
@@ -68,7 +68,7 @@ def bench(
     from imlectl.evaluation import bench as lib
     from imlectl.evaluation.bench_results import write_bench
 
-    set_threads(threads)
+    configure_compute(threads)
     dtypes = _split(dtype)
     if train:
         if device != "cpu":

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Seed, Threads, set_threads
+from imlectl.cli.options import Seed, Threads, configure_compute
 
 
 def evaluate(
@@ -59,7 +59,7 @@ def evaluate(
     from imlectl.errors import ConfigError
     from imlectl.evaluation import run
 
-    set_threads(threads)
+    configure_compute(threads)
     if task == run.NAVIGATION_TASK:
         if data is None:
             raise ConfigError(

@@ -14,12 +14,15 @@ Overrides = Annotated[
 ]
 
 
-def set_threads(threads: int) -> None:
-    """Apply --threads (imports torch)."""
+def configure_compute(threads: int) -> None:
+    """Apply --threads (imports torch) and keep freed memory in the process heap (imlectl/allocator.py)."""
     if threads < 0:
         from imlectl.errors import ConfigError
 
         raise ConfigError(f"--threads must be >= 0, got {threads}")
+    from imlectl.allocator import keep_freed_memory
+
+    keep_freed_memory()
     if threads:
         import torch
 

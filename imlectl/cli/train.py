@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Overrides, Seed, Threads, set_threads
+from imlectl.cli.options import Overrides, Seed, Threads, configure_compute
 
 
 def train(
@@ -27,7 +27,7 @@ def train(
     from imlectl.config import resolve_preset
     from imlectl.training.run import train_model
 
-    set_threads(threads)
+    configure_compute(threads)
     extra = [f"train.steps={steps}"] if steps is not None else []
     config = resolve_preset(preset, [*(overrides or []), *extra])
     with progress_bar(f"training {preset}", config.train.steps) as advance:
