@@ -4,8 +4,8 @@ not page-fault every call.
 torch's CPU tensors come from malloc. By default glibc hands large freed blocks back to the kernel (chunks above
 the mmap threshold are unmapped, and the heap's top is trimmed past the trim threshold), so a planner or a
 training step that frees and re-allocates multi-megabyte activations on every call touches fresh, zeroed pages
-on every call: for the locomotion generator, about 9,000 minor page faults per plan and a fifth of its time
-(docs/benchmarks.md). PyTorch's CPU performance guides recommend an allocator such as jemalloc or tcmalloc
+on every call: for the locomotion generator, about 2,000 minor page faults per forward pass and a fifth of
+its time (docs/benchmarks.md). PyTorch's CPU performance guides recommend an allocator such as jemalloc or tcmalloc
 for this; those need a system library and LD_PRELOAD, while glibc's own `mallopt` needs nothing: raise the
 mmap threshold to its maximum (32 MiB), and the trim threshold and top pad so that freed memory is reused.
 The cost is memory the process keeps once it has used it. `IMLECTL_ALLOCATOR=system` leaves glibc's defaults

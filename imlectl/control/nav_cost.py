@@ -21,7 +21,7 @@ Shapes: B problems, K candidates, T steps, M obstacles.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import torch
 
@@ -88,6 +88,20 @@ class NavScene:
         if not self.radius_m > 0:
             raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
         object.__setattr__(self, "dense", bool(self.obstacle_mask.all()))
+
+
+def padded_obstacles(scene: NavScene, minimum: int) -> NavScene:
+    """The scene with empty (masked) obstacle slots added until it has at least `minimum`; costs are unchanged."""
+    missing = minimum - scene.obstacles.shape[1]
+    if missing <= 0:
+        return scene
+    pad = lambda t, value: torch.cat([t, t.new_full((t.shape[0], missing, *t.shape[2:]), value)], dim=1)  # noqa: E731
+    return replace(
+        scene,
+        obstacles=pad(scene.obstacles, 0.0),
+        obstacle_velocities=pad(scene.obstacle_velocities, 0.0),
+        obstacle_mask=pad(scene.obstacle_mask, False),
+    )
 
 
 def rollout(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -259,18 +259,22 @@ def _check_planner(planner: Planner, scenes: NavScenes) -> None:
 
 def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None:
     """Untimed plans before the first scene: WARMUP_PLANS of scene 0, and for a planner with compiled graphs
-    (`compiled` true: their shapes follow the pedestrian count) one of the first scene with each other count,
-    so that no compilation falls inside a timed plan. Draws from its own stream: the scenes' draws are unchanged.
+    (`compiled` true) one plan through each graph it has: the busiest scene and that scene with one pedestrian
+    (fewer than two are padded with empty slots, another graph), each planned cold and then warm-started from
+    that plan as the closed loop does, so that no compilation falls inside a timed plan. Draws from its own
+    stream: the scenes' draws are unchanged.
     """
     warm = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, WARMUP_STREAM]).generate_state(1)[0]))
     for _ in range(WARMUP_PLANS):
         planner.plan(scene_context(data, 0, radius), generator=warm)
     if not getattr(planner, "compiled", False):
         return
-    counts = data.neighbour_mask.sum(axis=1)  # pedestrians present at each scene's current step
-    for count in np.unique(counts):
-        first = int(np.flatnonzero(counts == count)[0])
-        planner.plan(scene_context(data, first, radius), generator=warm)
+    busiest = scene_context(data, int(np.argmax(data.neighbour_mask.sum(axis=1))), radius)
+    alone = np.zeros_like(busiest.neighbour_mask)
+    alone[0, np.flatnonzero(busiest.neighbour_mask[0])[:1]] = True
+    for ctx in (busiest, replace(busiest, neighbour_mask=alone)):
+        cold = planner.plan(ctx, generator=warm)
+        planner.plan(replace(ctx, previous=cold, previous_shift_s=data.dt_s), generator=warm)
 
 
 def evaluate_navigation(

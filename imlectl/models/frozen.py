@@ -62,8 +62,9 @@ def require_cpp_compiler(what: str) -> None:
 def compiled_function(function: Callable[..., torch.Tensor]) -> Callable[..., torch.Tensor]:
     """`function` through torch.compile (inductor): its elementwise chains fused into generated C++ loops.
 
-    For a planner's tensor code around the network, e.g. the navigation cost over MPPI's 2,048 samples.
-    Shapes that change between calls (the number of pedestrians) make one more, dynamic, graph.
+    For a planner's tensor code around the network, e.g. the navigation cost over MPPI's 2,048 samples. Sizes
+    are static (the fastest code) except those the caller marks with `torch._dynamo.maybe_mark_dynamic`, which
+    one graph serves whatever their value (torch still specialises 0 and 1: callers pad those away).
     """
     require_cpp_compiler('graph "compiled"')
     return torch.compile(function)

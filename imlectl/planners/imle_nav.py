@@ -15,11 +15,12 @@ mean over every mode can average two ways around a pedestrian into a collision, 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
 
-from imlectl.control.nav_cost import NavCostConfig, nav_cost
+from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, padded_obstacles
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
@@ -31,6 +32,7 @@ from imlectl.planners.nav_base import MAX_SPEED_MPS, NavPlanContext, cost_scene,
 from imlectl.training.nav_data import NavLayout, nav_condition
 
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
+MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1
 PROPOSAL_NOISE_MPS = 0.3  # std of those perturbations (ours)
 
 
@@ -41,6 +43,20 @@ def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]
     norm = info.navigation["condition_normalizer"]
     layout = NavLayout.from_dict(info.navigation["layout"])
     return layout, LimitsNormalizer(np.asarray(norm["low"], np.float32), np.asarray(norm["high"], np.float32))
+
+
+def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:
+    """nav_cost through torch.compile: one graph for every number of candidates and pedestrians (scenes with
+    fewer than MIN_COMPILED_OBSTACLES get empty slots), and one more for scenes with a previous plan."""
+    compiled = compiled_function(nav_cost)
+
+    def cost(controls: torch.Tensor, scene: NavScene, config: NavCostConfig) -> torch.Tensor:
+        scene = padded_obstacles(scene, MIN_COMPILED_OBSTACLES)
+        for tensor in (scene.obstacles, scene.obstacle_velocities, scene.obstacle_mask, controls):
+            torch._dynamo.maybe_mark_dynamic(tensor, 1)  # pedestrians M, candidates K; the horizon stays static
+        return compiled(controls, scene, config)
+
+    return cost
 
 
 class NavIMLEPlanner:
@@ -62,8 +78,8 @@ class NavIMLEPlanner:
         self.model = model.eval()
         self._forward = network_forward(model, graph)  # imlectl/models/frozen.py
         # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
-        self.compiled = graph == "compiled"  # graphs per pedestrian count (imlectl.evaluation.navigation.warm_up)
-        self._cost = compiled_function(nav_cost) if self.compiled else nav_cost
+        self.compiled = graph == "compiled"  # warm up cold and warm-started (imlectl.evaluation.navigation.warm_up)
+        self._cost = compiled_nav_cost() if self.compiled else nav_cost
         self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon

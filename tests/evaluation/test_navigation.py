@@ -141,10 +141,10 @@ def test_bad_input(setup: tuple[Path, Path]) -> None:
 
 
 class _CountsPedestrians:
-    """A real planner that records how many pedestrians each planned context holds."""
+    """A real planner that records how many pedestrians each planned context holds, and its warm starts."""
 
     def __init__(self, planner, compiled: bool):
-        self.planner, self.compiled, self.seen = planner, compiled, []
+        self.planner, self.compiled, self.seen, self.warm_started = planner, compiled, [], 0
         self.name, self.navigation, self.num_candidates = planner.name, True, planner.num_candidates
 
     def reset(self) -> None:
@@ -152,16 +152,16 @@ class _CountsPedestrians:
 
     def plan(self, ctx, *, generator=None):
         self.seen.append(int(ctx.neighbour_mask.sum()))
+        self.warm_started += ctx.previous is not None
         return self.planner.plan(ctx, generator=generator)
 
 
-def test_warm_up_covers_every_pedestrian_count_for_compiled_planners(setup: tuple[Path, Path]) -> None:
+def test_compiled_planners_also_warm_up_warm_started(setup: tuple[Path, Path]) -> None:
     windows, _ = setup
     data = load_eval_scenes(windows, 10)
-    counts = data.neighbour_mask.sum(axis=1)
     compiled, plain = (_CountsPedestrians(build_planner("straight", None), flag) for flag in (True, False))
     warm_up(compiled, data, 0.5, seed=0)
     warm_up(plain, data, 0.5, seed=0)
-    assert len(np.unique(counts)) > 1  # the scenes do differ, so the test says something
-    assert sorted(set(compiled.seen)) == sorted(set(counts.tolist()))
-    assert plain.seen == [int(counts[0])] * WARMUP_PLANS
+    busiest = int(data.neighbour_mask.sum(axis=1).max())
+    assert compiled.seen == [int(data.neighbour_mask[0].sum())] * WARMUP_PLANS + [busiest, busiest, 1, 1]
+    assert compiled.warm_started == 2 and plain.warm_started == 0 and len(plain.seen) == WARMUP_PLANS

@@ -12,14 +12,13 @@ import pytest
 import torch
 
 from imlectl.config import resolve_preset
-from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, nav_cost_terms
+from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, nav_cost_terms, padded_obstacles
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.planners.base import Plan, PlanTimings
-from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost
 from imlectl.planners.mppi import MPPIConfig, MPPIPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene, shifted_controls
 from imlectl.planners.registry import build_planner
@@ -186,19 +185,26 @@ def test_cost_ignores_empty_pedestrian_slots() -> None:
 
 
 def test_compiled_cost_is_the_eager_cost() -> None:
-    """graph "compiled" runs the cost through torch.compile (imlectl/models/frozen.py): same values."""
-    compiled = compiled_function(nav_cost)
+    """graph "compiled" runs the cost through torch.compile (imlectl/models/frozen.py): same values, for masked,
+    dense and single-pedestrian scenes (padded with empty slots) and with a previous plan."""
+    compiled = compiled_nav_cost()
     gen = torch.Generator().manual_seed(5)
     common = dict(
         position=torch.zeros(1, 2), velocity=torch.ones(1, 2), goal=torch.full((1, 2), 4.0), radius_m=0.5, dt_s=DT
     )
-    for mask in (torch.tensor([[True, False, True]]), torch.ones(1, 3, dtype=torch.bool)):
+    masks = (
+        torch.tensor([[True, False, True]]),
+        torch.ones(1, 3, dtype=torch.bool),
+        torch.ones(1, 1, dtype=torch.bool),
+    )
+    for mask, previous in zip(masks, (None, None, torch.randn(1, H, 2, generator=gen)), strict=True):
+        count = mask.shape[1]
+        obstacles, velocities = torch.randn(2, 1, count, 2, generator=gen)
         scene = NavScene(
-            obstacles=torch.randn(1, 3, 2, generator=gen), obstacle_velocities=torch.randn(1, 3, 2, generator=gen),
-            obstacle_mask=mask, **common,
-        )  # fmt: skip
+            obstacles=obstacles, obstacle_velocities=velocities, obstacle_mask=mask, previous=previous, **common
+        )
         assert scene.dense == bool(mask.all())
         controls = torch.randn(1, 32, H, 2, generator=gen)
-        torch.testing.assert_close(
-            compiled(controls, scene, NavCostConfig()), nav_cost(controls, scene, NavCostConfig())
-        )
+        expected = nav_cost(controls, scene, NavCostConfig())
+        torch.testing.assert_close(nav_cost(controls, padded_obstacles(scene, 5), NavCostConfig()), expected)
+        torch.testing.assert_close(compiled(controls, scene, NavCostConfig()), expected)
