@@ -17,8 +17,10 @@ imlectl data download eth-ucy --from "$shared/eth_ucy" --out "$work/eth-ucy-raw"
 imlectl data prepare eth-ucy --raw "$work/eth-ucy-raw" --train eth,hotel --test univ,zara1,zara2 --horizon 20 \
   --dt 0.4 --augment 4 --seed 0 --out "$work/eth-ucy-h20"
 imlectl weights --in "$work/eth-ucy-h20" --scheme exp --out "$work/eth-ucy-h20-weights-exp"
+# the fast training settings (docs/benchmarks.md "Training speed": the same loss curve, 1.7x the steps/s)
 imlectl train --preset nav-h20 --data "$work/eth-ucy-h20" --weights "$work/eth-ucy-h20-weights-exp" \
-  --out "$work/nav-h20-run" --steps "$steps" --seed 0 --threads "$threads" --resume
+  --out "$work/nav-h20-run" --steps "$steps" --seed 0 --threads "$threads" --resume \
+  --set train.precision=bf16 --set train.layout=channels-last --set train.compile=true
 imlectl train --model diffusion --preset cobl-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cobl-nav-h20-run" \
   --steps "$steps" --seed 0 --threads "$threads" --resume
 imlectl train --model cfm --preset cfm-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cfm-nav-h20-run" \
@@ -31,20 +33,26 @@ checkpoint() {  # the run a planner plans with (none for straight and mppi)
     cfm-nav | cfm-mppi) echo "--checkpoint $work/cfm-nav-h20-run" ;;
   esac
 }
+speed() {  # the IMLE planners' fastest settings (docs/navigation.md "Speed settings"; same metrics as fp32)
+  case $1 in
+    imle | imle-mppi) echo "--layout time-major --graph compiled --dtype mixed" ;;
+  esac
+}
 evals=()
 for radius in 0.5 0.7; do
   for planner in straight mppi imle imle-mppi cobl cobl-mppi cfm-nav cfm-mppi; do
     out="$work/eval-$planner-r$radius"
     # shellcheck disable=SC2046
-    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") --data "$work/eth-ucy-h20" --scenes 500 \
-      --radius "$radius" --seed 0 --threads "$threads" --out "$out"
+    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") $(speed "$planner") \
+      --data "$work/eth-ucy-h20" --scenes 500 --radius "$radius" --seed 0 --threads "$threads" --out "$out"
     evals+=(--in "$out")
   done
   for planner in straight mppi imle imle-mppi; do  # MPC: replan at every data step on the latest observations
     out="$work/eval-$planner-r$radius-closed"
     # shellcheck disable=SC2046
-    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") --data "$work/eth-ucy-h20" --scenes 500 \
-      --radius "$radius" --closed-loop --rate 2.5 --seed 0 --threads "$threads" --out "$out"
+    imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") $(speed "$planner") \
+      --data "$work/eth-ucy-h20" --scenes 500 --radius "$radius" --closed-loop --rate 2.5 --seed 0 \
+      --threads "$threads" --out "$out"
     evals+=(--in "$out")
   done
 done
