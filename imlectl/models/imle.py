@@ -18,7 +18,10 @@ from imlectl.models.unet import TemporalUNet
 
 
 class IMLEGenerator(nn.Module):
-    """f_theta(z, c): latents (B, latent_dim, H) and conditions (B, C) -> normalised trajectories (B, H, D)."""
+    """f_theta(z, c): latents (B, latent_dim, H) and conditions (B_c, C) -> normalised trajectories (B, H, D).
+
+    B_c divides B: each condition serves B / B_c consecutive latents (one planning problem's candidates).
+    """
 
     def __init__(self, config: UNetConfig, horizon: int, transition_dim: int, condition_dim: int):
         super().__init__()
@@ -56,7 +59,7 @@ class IMLEGenerator(nn.Module):
         """
         batch = cond.shape[0]
         z = self.sample_latents(batch * num_samples, generator)
-        out = (forward or self)(z, cond.to(device=z.device, dtype=z.dtype).repeat_interleave(num_samples, dim=0))
+        out = (forward or self)(z, cond.to(device=z.device, dtype=z.dtype))  # each condition serves K samples
         return out.view(batch, num_samples, self.horizon, self.transition_dim)
 
 
@@ -74,7 +77,7 @@ def select_nearest_latents(
     """
     count = cond.shape[0]
     z = model.sample_latents(count * num_candidates, generator).view(count, num_candidates, model.latent_dim, -1)
-    out = model(z.flatten(0, 1), cond.repeat_interleave(num_candidates, dim=0))
+    out = model(z.flatten(0, 1), cond)  # each item's condition serves its K candidates (TemporalUNet)
     out = out.view(count, num_candidates, *target.shape[1:]).float()
     dist = (out - target.unsqueeze(1)).square().flatten(2).sum(-1)  # (S, K)
     best = dist.argmin(dim=1)

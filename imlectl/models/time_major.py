@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from imlectl.models.activations import mish
+from imlectl.models.conditioning import per_sample
 
 
 def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
@@ -87,15 +88,15 @@ def group_norm(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
 
 
 def residual_block(block: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-    """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) and cond (B, cond_dim) -> (B, H, C_out)."""
-    gamma1, beta1, gamma2, beta2 = block.film(cond)[:, None, :].chunk(4, dim=2)
+    """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) and cond (B_c, cond_dim) -> (B, H, C_out)."""
+    gamma1, beta1, gamma2, beta2 = per_sample(block.film(cond), x.shape[0])[:, None, :].chunk(4, dim=2)
     h = mish(torch.addcmul(beta1, gamma1, group_norm(block.norm1, conv(block.conv1, x))))
     h = mish(torch.addcmul(beta2, gamma2, group_norm(block.norm2, conv(block.conv2, h))))
     return h + (x if isinstance(block.residual, nn.Identity) else conv(block.residual, x))
 
 
 def unet_forward(unet: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-    """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B, cond_in) -> (B, H, D_out)."""
+    """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B_c, cond_in) -> (B, H, D_out)."""
     emb = unet.cond_encoder(cond)
     x = x.transpose(1, 2)
     skips = []

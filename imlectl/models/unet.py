@@ -24,6 +24,7 @@ from torch import nn
 from imlectl.config import UNetConfig, check_layout
 from imlectl.models import time_major
 from imlectl.models.activations import Mish
+from imlectl.models.conditioning import per_sample
 
 
 def set_layout(model: nn.Module, layout: str) -> None:
@@ -57,7 +58,7 @@ class FiLMResidualBlock(nn.Module):
         self.act = Mish()
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        film = self.film(cond)
+        film = per_sample(self.film(cond), x.shape[0])
         gamma1, beta1, gamma2, beta2 = film.view(*film.shape, *(1,) * (x.dim() - 2)).chunk(4, dim=1)
         h = self.act(torch.addcmul(beta1, gamma1, self.norm1(conv(self.conv1, x))))
         h = self.act(torch.addcmul(beta2, gamma2, self.norm2(conv(self.conv2, h))))
@@ -75,7 +76,10 @@ def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tenso
 
 
 class TemporalUNet(nn.Module):
-    """FiLM-conditioned temporal U-Net: input (B, C_in, H) and condition (B, cond_in) -> (B, H, D_out)."""
+    """FiLM-conditioned temporal U-Net: input (B, C_in, H) and condition (B_c, cond_in) -> (B, H, D_out).
+
+    B_c divides B; each condition row serves B / B_c consecutive inputs (`per_sample`), B_c = B as usual.
+    """
 
     def __init__(self, config: UNetConfig, in_channels: int, out_dim: int, cond_in: int):
         super().__init__()

@@ -16,6 +16,7 @@ from torch import nn
 from imlectl.config import UNetConfig, ValueConfig
 from imlectl.models import time_major
 from imlectl.models.activations import Mish
+from imlectl.models.conditioning import per_sample
 from imlectl.models.diffusion import SinusoidalEmbedding
 from imlectl.models.unet import FiLMResidualBlock, conv
 
@@ -26,7 +27,7 @@ def _halved(length: int) -> int:
 
 
 class ValueFunction(nn.Module):
-    """Trajectory x (B, H, D) and diffusion step t (B,) or a scalar -> value (B,)."""
+    """Trajectory x (B, H, D) and diffusion step t (B,) or a scalar (one step for all) -> value (B,)."""
 
     def __init__(self, config: ValueConfig, unet: UNetConfig, horizon: int, transition_dim: int):
         super().__init__()
@@ -52,12 +53,12 @@ class ValueFunction(nn.Module):
 
     def forward(self, x: torch.Tensor, t: torch.Tensor | float = 0.0) -> torch.Tensor:
         t = torch.as_tensor(t, device=x.device)
-        t = t.expand(x.shape[0]) if t.dim() == 0 else t
-        emb = self.time_mlp(self.time_embedding(t).to(x.dtype))
+        # one step for the whole batch (scoring candidates at t = 0): its embedding is computed once and shared
+        emb = self.time_mlp(self.time_embedding(t.reshape(-1)).to(x.dtype))  # (1 or B, dim)
         features = (
             time_major.value_features(self, x, emb) if self.memory_layout == "time-major" else self._trunk(x, emb)
         )
-        return self.head(torch.cat([features, emb], dim=1)).squeeze(-1)
+        return self.head(torch.cat([features, per_sample(emb, x.shape[0])], dim=1)).squeeze(-1)
 
     def _trunk(self, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
         """The convolutional trunk in the channels-first or channels-last layout: x (B, H, D) -> (B, C * L)."""

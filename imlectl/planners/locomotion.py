@@ -82,7 +82,7 @@ class LocomotionIMLEPlanner:
         synchronize(normalised.device)
         generated = time.perf_counter()
         flat = normalised.flatten(0, 1)
-        values = self._value(flat, torch.zeros(len(flat), dtype=flat.dtype, device=flat.device))
+        values = self._value(flat, torch.zeros((), dtype=flat.dtype, device=flat.device))  # t = 0 for all
         candidates = self.info.normalizer.unnormalize(normalised.float().cpu()).numpy()
         trajectory, costs = _ranked(values, candidates)
         done = time.perf_counter()

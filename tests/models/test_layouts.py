@@ -84,3 +84,19 @@ def test_time_major_group_norm_matches_torch() -> None:
     nn.init.normal_(norm.bias)
     x = 3.0 * torch.randn(2, 12, 10) + 1.0
     assert torch.allclose(time_major.group_norm(norm, x.transpose(1, 2)), norm(x).transpose(1, 2), atol=1e-5)
+
+
+@pytest.mark.parametrize("layout", ["channels-first", "channels-last", "time-major"])
+def test_a_shared_condition_is_the_repeated_condition(layout: str) -> None:
+    """B_c conditions for B = B_c K inputs (imlectl/models/conditioning.py): the same as each row repeated K times."""
+    torch.manual_seed(0)
+    model = _perturbed_film(IMLEGenerator(CONFIG, horizon=16, transition_dim=6, condition_dim=8)).eval()
+    value = _perturbed_film(ValueFunction(ValueConfig(base_dim=8, dim_mults=(1, 2, 4)), CONFIG, 16, 5)).eval()
+    set_layout(model, layout)
+    set_layout(value, layout)
+    z, cond, x = torch.randn(6, 3, 16), torch.randn(2, 8), torch.randn(6, 16, 5)
+    with torch.no_grad():
+        torch.testing.assert_close(model(z, cond), model(z, cond.repeat_interleave(3, dim=0)))
+        torch.testing.assert_close(value(x, torch.tensor(2)), value(x, torch.full((6,), 2)))
+        with pytest.raises(ValueError, match="4 condition rows do not divide a batch of 6"):
+            model(z, torch.randn(4, 8))
