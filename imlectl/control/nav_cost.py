@@ -95,7 +95,10 @@ def padded_obstacles(scene: NavScene, minimum: int) -> NavScene:
     missing = minimum - scene.obstacles.shape[1]
     if missing <= 0:
         return scene
-    pad = lambda t, value: torch.cat([t, t.new_full((t.shape[0], missing, *t.shape[2:]), value)], dim=1)  # noqa: E731
+
+    def pad(slots: torch.Tensor, value: float | bool) -> torch.Tensor:  # (B, M, ...) -> (B, minimum, ...)
+        return torch.cat([slots, slots.new_full((slots.shape[0], missing, *slots.shape[2:]), value)], dim=1)
+
     return replace(
         scene,
         obstacles=pad(scene.obstacles, 0.0),

@@ -6,7 +6,7 @@
   WIDE_CHANNELS input channels) in bfloat16 with float32 accumulation. On this machine's AMX a bfloat16 GEMM
   of K >= 128 is 2.5-5x faster than float32, while narrow ones (K <= 32) are slower, bound by a fixed cost per
   call; and the narrow layers, GroupNorm and the conditioning carry most of the bf16 rounding error of a
-  small network (docs/benchmarks.md: the navigation generator's candidates move 0.4 % in "mixed", 3 % in
+  small network (docs/benchmarks.md: the navigation generator's controls move 0.3 % in "mixed", 2.5 % in
   "bf16"). The products are the time-major layout's (imlectl/models/time_major.py), so "mixed" needs it.
 """
 

@@ -46,8 +46,9 @@ def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]
 
 
 def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:
-    """nav_cost through torch.compile: one graph for every number of candidates and pedestrians (scenes with
-    fewer than MIN_COMPILED_OBSTACLES get empty slots), and one more for scenes with a previous plan."""
+    """nav_cost through torch.compile, its graphs shared by every number of candidates and pedestrians (scenes
+    with fewer than MIN_COMPILED_OBSTACLES get empty slots): four in all, with or without empty slots and with
+    or without a previous plan (imlectl.evaluation.navigation.warm_up plans through each)."""
     compiled = compiled_function(nav_cost)
 
     def cost(controls: torch.Tensor, scene: NavScene, config: NavCostConfig) -> torch.Tensor:
