@@ -1,21 +1,20 @@
-"""A network's inference forward as frozen TorchScript graphs, one per input signature.
+"""A network's inference forward as a frozen TorchScript graph or an inductor-compiled one, per input signature.
 
 At the sizes a real-time planner runs (one Maze2D plan, 64 navigation proposals) the eager U-Net spends
-most of its time in Python module calls and op dispatch, not arithmetic. `torch.jit.trace` records the
-forward once per input signature (shapes and dtypes) and `torch.jit.freeze` inlines the weights as
-constants; the frozen graph runs the same ops without the Python between them (docs/benchmarks.md: about
-1.7x at batch 1). Tried and not taken: `torch.compile` (inductor), slower than the frozen graph at batch 1
-here and a minute of compilation per shape; `torch.jit.optimize_for_inference`, no faster than `freeze`.
-TorchScript is deprecated upstream (torch 2.13 warns); its warnings are silenced here, and a torch that drops
-it will need `torch.export` instead.
+most of its time in Python module calls and op dispatch, not arithmetic. `FrozenForward` (`graph="frozen"`):
+`torch.jit.trace` records the forward once per input signature (shapes and dtypes) and `torch.jit.freeze`
+inlines the weights as constants; the frozen graph runs the same ops without the Python between them
+(docs/benchmarks.md: about 1.7x at batch 1). `torch.jit.optimize_for_inference` was no faster than `freeze`.
+TorchScript is deprecated upstream (torch 2.13 warns); its warnings are silenced here.
 
-The weights are copied into the graph when it is traced: a frozen forward does not see later changes to
-the module (planners wrap trained, fixed networks).
+`CompiledForward` (`graph="compiled"`): `torch.compile` with the weights frozen in as constants, one graph
+per input signature, the GroupNorm / FiLM / Mish chains fused into generated C++ loops and the kernels called
+from a C++ wrapper. With the time-major layout it is the fastest setting at every batch size measured
+(docs/benchmarks.md), costs 20-60 s of compilation per signature on first use, and needs a C++ compiler.
 
-`CompiledForward` is the third way (`graph="compiled"`): `torch.compile` with inductor's weight freezing,
-one graph per input signature, fusing the GroupNorm / FiLM / Mish chains into generated C++ loops. It pays
-in the channels-last layout at batch 64, most in bf16 (docs/benchmarks.md), costs 20-60 s of compilation per
-signature on first use, and needs a C++ compiler.
+Either way the graph is built from the weights as they are then, for fixed networks (planners wrap trained
+ones): weights it transforms (permuted, cast, packed) are copies made once, the rest are shared, so build a
+new forward after changing the module's weights.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ import os
 import shutil
 import warnings
 from collections.abc import Callable
+from typing import Final
 
 import torch
 from torch import nn
@@ -32,6 +32,10 @@ from imlectl.errors import ConfigError
 
 Signature = tuple[tuple[tuple[int, ...], torch.dtype], ...]
 GRAPHS = ("frozen", "eager", "compiled")  # how a planner runs its network (network_forward)
+# inductor's settings for a network's inference graph: weights folded in as constants, and the calls between
+# the generated kernels made from C++ instead of a Python wrapper (docs/benchmarks.md: -0.2 ms at Maze2D K 1,
+# -0.9 ms a locomotion plan, for about 20 % more compilation)
+COMPILE_OPTIONS: Final = {"freezing": True, "cpp_wrapper": True}
 
 
 def network_forward(module: nn.Module, graph: str) -> Callable[..., torch.Tensor]:
@@ -71,15 +75,34 @@ def compiled_function(function: Callable[..., torch.Tensor]) -> Callable[..., to
 
 
 class CompiledForward:
-    """Calls `module(*inputs)` through `torch.compile` (inductor, weights frozen in), a graph per signature."""
+    """Calls `module(*inputs)` through `torch.compile` (inductor, weights frozen in), a graph per signature.
+
+    Inductor folds only the parameters dynamo hands it as constants, and dynamo does so only while
+    `torch._inductor.config.freezing` is set as it traces: `options={"freezing": True}` alone reaches inductor
+    too late, leaving the weights graph inputs and e.g. every time-major weight permutation recomputed per call.
+    So the call that compiles a signature runs with the setting on (the caller's no-grad or inference mode
+    is what lets inductor freeze). Later calls of a compiled signature skip dynamo's guards
+    (`skip_guard_eval_unsafe`: only the guards that tell this forward's graphs apart run; a new signature
+    takes the guarded path and compiles), about 0.2-0.5 ms a call (docs/benchmarks.md).
+    """
 
     def __init__(self, module: nn.Module):
         require_cpp_compiler('graph "compiled"')
         self.module = module.eval().requires_grad_(False)
-        self._compiled = torch.compile(self.module, dynamic=False, options={"freezing": True})
+        self._compiled = torch.compile(self.module, dynamic=False, options=COMPILE_OPTIONS)
+        self._signatures: set[Signature] = set()
 
     def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return self._compiled(*inputs)
+        key = tuple((tuple(t.shape), t.dtype) for t in inputs)
+        if key in self._signatures:
+            with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
+                return self._compiled(*inputs)
+        from torch._inductor import config as inductor_config  # imported by torch.compile's first call anyway
+
+        with inductor_config.patch(freezing=True):
+            out = self._compiled(*inputs)
+        self._signatures.add(key)
+        return out
 
 
 class FrozenForward:

@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from imlectl.errors import ConfigError
-from imlectl.models.frozen import FrozenForward, cpp_compiler
+from imlectl.models.frozen import CompiledForward, FrozenForward, cpp_compiler
 from imlectl.models.registry import load_model
+from imlectl.models.unet import set_layout
 from imlectl.planners.base import PlanContext
 from imlectl.planners.registry import build_planner
 
@@ -46,6 +47,27 @@ def test_compiled_planner_gives_the_eager_plan(tiny_run: Path, layout: str) -> N
         for graph in ("compiled", "eager")
     ]
     np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=1e-5)
+
+
+@pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_forward_freezes_the_weights_and_keeps_a_graph_per_signature(tiny_run: Path) -> None:
+    model, info = load_model(tiny_run)
+    set_layout(model, "time-major")  # its weight permutations are what freezing folds away
+    compiled = CompiledForward(model)
+    inputs = {
+        b: (torch.randn(b, model.latent_dim, model.horizon), torch.rand(b, info.condition_dim) * 2 - 1) for b in (2, 3)
+    }
+    with torch.inference_mode():
+        expected = {b: model(*x) for b, x in inputs.items()}
+        for batch in (2, 3, 2, 3):  # known signatures skip the guards: each must still find its own graph
+            torch.testing.assert_close(compiled(*inputs[batch]), expected[batch], atol=1e-5, rtol=1e-5)
+    with torch.no_grad():  # time-major GEMMs read these weights permuted: copies made once, when compiling
+        for module in model.modules():
+            if isinstance(module, torch.nn.Conv1d | torch.nn.ConvTranspose1d) and module.kernel_size[0] > 1:
+                module.weight.zero_()
+    with torch.inference_mode():
+        for batch in (2, 3):
+            torch.testing.assert_close(compiled(*inputs[batch]), expected[batch], atol=1e-5, rtol=1e-5)
 
 
 def test_compiled_graph_without_a_compiler_is_one_clear_error(tiny_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
