@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import types
 import warnings
 from collections.abc import Callable
 from typing import Final
@@ -82,27 +83,50 @@ class CompiledForward:
     too late, leaving the weights graph inputs and e.g. every time-major weight permutation recomputed per call.
     So the call that compiles a signature runs with the setting on (the caller's no-grad or inference mode
     is what lets inductor freeze). Later calls of a compiled signature skip dynamo's guards
-    (`skip_guard_eval_unsafe`: only the guards that tell this forward's graphs apart run; a new signature
-    takes the guarded path and compiles), about 0.2-0.5 ms a call (docs/benchmarks.md).
+    (`skip_guard_eval_unsafe`: only the guards that tell this forward's graphs apart run), about 0.2-0.5 ms a
+    call (docs/benchmarks.md). That is safe because each instance compiles its own code object, so its cache
+    holds its own module's graphs only, one per signature it has met (dynamo caches graphs per code object: two
+    networks of one class would otherwise share the cache of their `forward`).
     """
 
     def __init__(self, module: nn.Module):
         require_cpp_compiler('graph "compiled"')
         self.module = module.eval().requires_grad_(False)
-        self._compiled = torch.compile(self.module, dynamic=False, options=COMPILE_OPTIONS)
-        self._signatures: set[Signature] = set()
+        self._compiled = torch.compile(_own_code(self.module), dynamic=False, options=COMPILE_OPTIONS)
+        self._signatures: set[tuple] = set()
 
     def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
-        key = tuple((tuple(t.shape), t.dtype) for t in inputs)
+        key = _guarded_facts(inputs)
         if key in self._signatures:
-            with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
-                return self._compiled(*inputs)
+            try:
+                with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
+                    return self._compiled(*inputs)
+            except RuntimeError as error:  # a guard these facts do not cover failed; nothing ran yet
+                if "skip_guard_eval_unsafe" not in str(error):
+                    raise
         from torch._inductor import config as inductor_config  # imported by torch.compile's first call anyway
 
         with inductor_config.patch(freezing=True):
             out = self._compiled(*inputs)
         self._signatures.add(key)
         return out
+
+
+def _guarded_facts(inputs: tuple[torch.Tensor, ...]) -> tuple:
+    """What dynamo's guards check of a call, as far as a graph choice depends on it: each input's shape,
+    strides, dtype, device, autograd and inference flags, and the grad and inference modes."""
+    tensors = tuple((t.shape, t.stride(), t.dtype, t.device, t.requires_grad, t.is_inference()) for t in inputs)
+    return tensors, torch.is_grad_enabled(), torch.is_inference_mode_enabled()
+
+
+def _own_code(module: nn.Module) -> Callable[..., torch.Tensor]:
+    """A function calling `module` whose code object is its own, so dynamo's cache for it is too."""
+
+    def forward(*inputs: torch.Tensor) -> torch.Tensor:
+        return module(*inputs)
+
+    code = forward.__code__.replace(co_name=f"compiled_forward_{id(module):x}")
+    return types.FunctionType(code, forward.__globals__, code.co_name, forward.__defaults__, forward.__closure__)
 
 
 class FrozenForward:

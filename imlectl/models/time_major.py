@@ -7,8 +7,14 @@ way: output phase r of y[s*m + r] sums the taps j = r + p (mod s) of Z[m + (r + 
 large GEMM (MKL / oneDNN with AMX in bfloat16) instead of a direct convolution, with no im2col copy; the
 shifted sums, GroupNorm, FiLM and Mish are elementwise and fuse under torch.compile.
 
-Where it pays (docs/benchmarks.md): wide layers in bfloat16 under the compiled graph, e.g. the locomotion
-generator's 512-channel levels; at batch 1, in float32 and in training (the backward of the shifted sums)
+A residual block's first convolution and its 1x1 residual convolution read the same rows, so they are one
+GEMM with the weights side by side, and all FiLM layers of a network, which read the same condition, are one
+GEMM with theirs stacked: a compiled or frozen graph stacks the weights once (imlectl/models/frozen.py), which
+at batch 1 saves a third of the GEMM calls.
+
+Where it pays (docs/benchmarks.md): under the compiled graph, with its weights frozen in, at every batch size
+measured, most for wide layers in bfloat16 (the locomotion generator's 512-channel levels); eager or frozen
+the shifted sums are separate ops and it is slower, and in training (the backward of the shifted sums)
 oneDNN's convolutions are as fast or faster, so this is a run-time layout choice, like channels-last. The
 weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently. The products of
 convolutions marked with a `gemm_dtype` (precision "mixed", imlectl/models/precision.py) run in that dtype.
@@ -26,23 +32,45 @@ from imlectl.models.conditioning import per_sample
 
 def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
     """The (transposed) convolution `module` on x (B, H, C) -> (B, H_out, C_out), as a GEMM and a shifted sum."""
-    batch, length, channels = x.shape
-    (kernel,), (stride,), (padding,) = module.kernel_size, module.stride, module.padding
-    if module.dilation != (1,) or module.groups != 1:
-        raise ValueError("time-major convolutions support dilation 1 and groups 1 only")
+    batch, length, channels = _check(module, x)
     rows = x.reshape(batch * length, channels)
     if isinstance(module, nn.ConvTranspose1d):
         return _transposed(module, rows, batch, length)
-    out = module.out_channels
-    weight = module.weight.permute(1, 2, 0)  # (C_in, k, C_out)
+    taps = _product(module, rows, _taps_weight(module)).view(batch, length, module.kernel_size[0], -1)
+    return _shifted_sum(module, taps)
+
+
+def conv_and_residual(module: nn.Conv1d, residual: nn.Conv1d, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`module` (stride 1) and the 1x1 convolution `residual` on the same x (B, H, C), from one GEMM."""
+    batch, length, channels = _check(module, x)
+    weight = torch.cat([_taps_weight(module), _taps_weight(residual)], dim=1)  # (C_in, (k + 1) C_out)
+    taps = _product(module, x.reshape(batch * length, channels), weight).view(batch, length, -1, module.out_channels)
+    skip = taps[:, :, -1]
+    return _shifted_sum(module, taps[:, :, :-1]), skip if residual.bias is None else skip + residual.bias
+
+
+def _check(module: nn.Module, x: torch.Tensor) -> torch.Size:
+    if module.dilation != (1,) or module.groups != 1:
+        raise ValueError("time-major convolutions support dilation 1 and groups 1 only")
+    return x.shape
+
+
+def _taps_weight(module: nn.Conv1d) -> torch.Tensor:
+    """The Conv1d weight (C_out, C_in, k) as the GEMM operand (C_in, k * C_out)."""
+    return module.weight.permute(1, 2, 0).reshape(module.in_channels, -1)
+
+
+def _shifted_sum(module: nn.Conv1d, taps: torch.Tensor) -> torch.Tensor:
+    """y[h] = b + sum_j taps[s*h + j - p, j] (zero outside 0..H-1) for taps (B, H, k, C_out) -> (B, H_out, C_out)."""
+    (kernel,), (stride,), (padding,) = module.kernel_size, module.stride, module.padding
+    length = taps.shape[1]
     if kernel == 1 and stride == 1 and padding == 0:
-        y = _product(module, rows, weight.reshape(channels, out)).view(batch, length, out)
-        return y if module.bias is None else y + module.bias
-    taps = _product(module, rows, weight.reshape(channels, kernel * out)).view(batch, length, kernel, out)
-    taps = F.pad(taps, (0, 0, 0, 0, padding, padding))
-    steps = (length + 2 * padding - kernel) // stride + 1
-    span = (steps - 1) * stride + 1
-    y = sum(taps[:, j : j + span : stride, j] for j in range(kernel))
+        y = taps[:, :, 0]
+    else:
+        taps = F.pad(taps, (0, 0, 0, 0, padding, padding))
+        steps = (length + 2 * padding - kernel) // stride + 1
+        span = (steps - 1) * stride + 1
+        y = sum(taps[:, j : j + span : stride, j] for j in range(kernel))
     return y if module.bias is None else y + module.bias
 
 
@@ -87,36 +115,54 @@ def group_norm(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
     return y.to(x.dtype)
 
 
-def residual_block(block: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-    """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) and cond (B_c, cond_dim) -> (B, H, C_out)."""
-    gamma1, beta1, gamma2, beta2 = per_sample(block.film(cond), x.shape[0])[:, None, :].chunk(4, dim=2)
-    h = mish(torch.addcmul(beta1, gamma1, group_norm(block.norm1, conv(block.conv1, x))))
+def films(blocks: list[nn.Module], cond: torch.Tensor) -> list[torch.Tensor]:
+    """Every FiLMResidualBlock's FiLM rows from one GEMM: cond (B_c, cond_dim) -> [(B_c, 4 C_out) per block].
+
+    The blocks share their condition, so their FiLM layers are one Linear with the weights stacked; a frozen
+    or compiled graph stacks them once (docs/benchmarks.md: 20 small GEMMs fewer in a Maze2D forward).
+    """
+    weight = torch.cat([block.film.weight for block in blocks])
+    bias = torch.cat([block.film.bias for block in blocks])
+    return torch.addmm(bias, cond, weight.t()).split([block.film.out_features for block in blocks], dim=1)
+
+
+def residual_block(block: nn.Module, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+    """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) with its FiLM rows (B_c, 4 C_out)."""
+    gamma1, beta1, gamma2, beta2 = per_sample(film, x.shape[0])[:, None, :].chunk(4, dim=2)
+    if isinstance(block.residual, nn.Identity):
+        h, skip = conv(block.conv1, x), x
+    else:
+        h, skip = conv_and_residual(block.conv1, block.residual, x)
+    h = mish(torch.addcmul(beta1, gamma1, group_norm(block.norm1, h)))
     h = mish(torch.addcmul(beta2, gamma2, group_norm(block.norm2, conv(block.conv2, h))))
-    return h + (x if isinstance(block.residual, nn.Identity) else conv(block.residual, x))
+    return h + skip
 
 
 def unet_forward(unet: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
     """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B_c, cond_in) -> (B, H, D_out)."""
-    emb = unet.cond_encoder(cond)
+    down = [block for level in unet.down for block in level[:2]]
+    up = [block for level in unet.up for block in level[:2]]
+    film = iter(films([*down, unet.mid1, unet.mid2, *up], unet.cond_encoder(cond)))
     x = x.transpose(1, 2)
     skips = []
     for block1, block2, downsample in unet.down:
-        x = residual_block(block2, residual_block(block1, x, emb), emb)
+        x = residual_block(block2, residual_block(block1, x, next(film)), next(film))
         skips.append(x)
         x = x if isinstance(downsample, nn.Identity) else conv(downsample, x)
-    x = residual_block(unet.mid2, residual_block(unet.mid1, x, emb), emb)
+    x = residual_block(unet.mid2, residual_block(unet.mid1, x, next(film)), next(film))
     for block1, block2, upsample in unet.up:
         x = torch.cat([x, skips.pop()], dim=2)
-        x = conv(upsample, residual_block(block2, residual_block(block1, x, emb), emb))
+        x = conv(upsample, residual_block(block2, residual_block(block1, x, next(film)), next(film)))
     head_conv, head_norm, head_act, head_out = unet.head
     return conv(head_out, head_act(group_norm(head_norm, conv(head_conv, x))))
 
 
 def value_features(value: nn.Module, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
     """ValueFunction's convolutional trunk in the time-major layout: x (B, H, D) -> (B, C * L), channel-major."""
-    h = x
-    for block1, block2, downsample in value.levels:
-        h = conv(downsample, residual_block(block2, residual_block(block1, h, emb), emb))
     block1, down1, block2, down2 = value.mid
-    h = conv(down2, residual_block(block2, conv(down1, residual_block(block1, h, emb)), emb))
+    film = iter(films([*(block for level in value.levels for block in level[:2]), block1, block2], emb))
+    h = x
+    for level1, level2, downsample in value.levels:
+        h = conv(downsample, residual_block(level2, residual_block(level1, h, next(film)), next(film)))
+    h = conv(down2, residual_block(block2, conv(down1, residual_block(block1, h, next(film))), next(film)))
     return h.transpose(1, 2).flatten(1)  # the head's weights expect ValueFunction's (C, L) order

@@ -11,8 +11,8 @@ Memory layout (`set_layout`, a run-time choice for training and planners, not pa
 "channels-first" runs on (B, C, H) tensors; "channels-last" on (B, C, 1, H) tensors in channels-last memory,
 the Conv1d weights applied as (1, k) Conv2d kernels (oneDNN's convolutions are several times faster in that
 layout at large batches and in bfloat16, slower at batch 1 and in float32 at wide layers); "time-major" on
-(B, H, C) tensors with every convolution one GEMM (imlectl/models/time_major.py; fastest for wide bfloat16
-networks under the compiled graph). docs/benchmarks.md has the measurements.
+(B, H, C) tensors with every convolution one GEMM (imlectl/models/time_major.py; the fastest layout under the
+compiled graph, from batch 1 to 64). docs/benchmarks.md has the measurements.
 """
 
 from __future__ import annotations

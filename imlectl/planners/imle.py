@@ -43,7 +43,7 @@ class IMLEPlanner:
         start = time.perf_counter()
         cond = np.concatenate([self._obs_norm.normalize(ctx.observation), self._obs_norm.normalize(ctx.goal)], 1)
         normalised = self.model.generate(torch.from_numpy(cond), self.num_candidates, generator, self._forward)
-        candidates = self._normalizer.unnormalize(normalised.float().cpu()).numpy()
+        candidates = self._normalizer.unnormalize(normalised.float().cpu().numpy())
         generated = time.perf_counter()
         obs = self.info.observation_dim
         first_gap = np.linalg.norm(candidates[:, :, 0, :obs] - ctx.observation[:, None], axis=-1)

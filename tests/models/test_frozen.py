@@ -61,6 +61,11 @@ def test_compiled_forward_freezes_the_weights_and_keeps_a_graph_per_signature(ti
         expected = {b: model(*x) for b, x in inputs.items()}
         for batch in (2, 3, 2, 3):  # known signatures skip the guards: each must still find its own graph
             torch.testing.assert_close(compiled(*inputs[batch]), expected[batch], atol=1e-5, rtol=1e-5)
+        z, cond = inputs[2]
+        strided = z.transpose(0, 2).contiguous().transpose(0, 2)  # same shape and values, other strides
+        torch.testing.assert_close(compiled(strided, cond), expected[2], atol=1e-5, rtol=1e-5)
+    with torch.no_grad():  # another mode than the inference mode it compiled under
+        torch.testing.assert_close(compiled(*inputs[3]), expected[3], atol=1e-5, rtol=1e-5)
     with torch.no_grad():  # time-major GEMMs read these weights permuted: copies made once, when compiling
         for module in model.modules():
             if isinstance(module, torch.nn.Conv1d | torch.nn.ConvTranspose1d) and module.kernel_size[0] > 1:
