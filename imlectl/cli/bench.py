@@ -55,6 +55,14 @@ def bench(
     ] = None,
     repeats: Annotated[int, typer.Option("--repeats", help="Timed plans per case.")] = 100,
     warmup: Annotated[int, typer.Option("--warmup", help="Untimed plans (or steps) per case first.")] = 10,
+    burst: Annotated[
+        int,
+        typer.Option(
+            "--burst",
+            help="Plans of a case in a row per round, the last one timed: 1 times each plan right after the other "
+            "cases' (caches cold), N > 1 as a robot running one planner sees it (caches warm).",
+        ),
+    ] = 1,
     train: Annotated[bool, typer.Option("--train", help="Time training steps of --preset instead.")] = False,
     preset: Annotated[str, typer.Option("--preset", help="Preset for --train.")] = "maze2d-umaze",
     model: Annotated[str, typer.Option("--model", help="Model family for --train.")] = "imle",
@@ -95,11 +103,19 @@ def bench(
                 data=data,
                 progress=advance,
                 device=device,
+                burst=burst,
             )
         summary = lib.summarize_planning(rows, reference or names[0])
         lib.add_precision_errors(summary, task, checkpoint, seed, data)
         weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
-        config = {"mode": "plan", "task": task, "repeats": repeats, "warmup": warmup, "weights": weights}
+        config = {
+            "mode": "plan",
+            "task": task,
+            "repeats": repeats,
+            "warmup": warmup,
+            "burst": burst,
+            "weights": weights,
+        }
         config["device"] = device_description(resolve_device(device))
         write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
     _print(summary, out)

@@ -164,8 +164,13 @@ def bench_planning(
     data: Path | None = None,
     progress: Callable[[int], None] | None = None,
     device: str = "cpu",
+    burst: int = 1,
 ) -> dict[str, list]:
     """Time every case `repeats` times, interleaved; returns the per-plan table as columns.
+
+    Each round plans every case `burst` times in a row and times the last plan: with 1, each timed plan follows
+    the other cases' plans, whose data has evicted its weights from the caches (a large Diffuser plan leaves a
+    small IMLE one cold); with more, the timed plan follows its own, as on a robot running one planner.
 
     The networks run on `device` (imlectl/devices.py; cuda for the IMLE planners only).
     maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
@@ -174,8 +179,8 @@ def bench_planning(
     """
     if task not in BENCH_TASKS:
         raise ConfigError(f"unknown bench --task {task!r}; known: {', '.join(BENCH_TASKS)}")
-    if repeats <= 0 or warmup < 0:
-        raise ConfigError(f"--repeats must be > 0 and --warmup >= 0, got {repeats} and {warmup}")
+    if repeats <= 0 or warmup < 0 or burst <= 0:
+        raise ConfigError(f"--repeats and --burst must be > 0 and --warmup >= 0, got {repeats}, {burst} and {warmup}")
     if task == "nav" and data is None:
         raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
     for case in cases:
@@ -192,6 +197,8 @@ def bench_planning(
                 planner.plan(contexts[index % len(contexts)])
         for repeat, ctx in enumerate(contexts):
             for case, planner in planners.items():
+                for _ in range(burst - 1):
+                    planner.plan(ctx, generator=torch.Generator().manual_seed(seed + repeat))
                 start = time.perf_counter()
                 plan = planner.plan(ctx, generator=torch.Generator().manual_seed(seed + repeat))
                 wall = (time.perf_counter() - start) * 1e3

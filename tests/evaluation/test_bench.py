@@ -27,6 +27,22 @@ def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny
     assert summary[0]["median_ms"] == pytest.approx(np.median(rows["wall_ms"][0::2]))
 
 
+def test_burst_plans_each_case_in_a_row_and_times_the_last(tiny_run: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from imlectl.planners.imle import IMLEPlanner
+
+    calls: list[int] = []
+    original = IMLEPlanner.plan
+    monkeypatch.setattr(
+        IMLEPlanner, "plan", lambda self, ctx, **kw: calls.append(self.num_candidates) or original(self, ctx, **kw)
+    )
+    cases = [BenchCase("imle", 1, "fp32"), BenchCase("imle", 2, "fp32")]
+    rows = bench_planning("maze2d", cases, checkpoint=tiny_run, repeats=2, warmup=0, seed=0, burst=3)
+    assert calls == [1, 1, 1, 2, 2, 2] * 2  # per round: three plans of each case in a row
+    assert rows["batch"] == [1, 2, 1, 2]  # one timed plan per case and round
+    with pytest.raises(ConfigError, match="--burst must be > 0"):
+        bench_planning("maze2d", cases, checkpoint=tiny_run, repeats=1, warmup=0, seed=0, burst=0)
+
+
 def test_bench_cases_time_both_graphs_of_the_imle_planners_only() -> None:
     cases = bench_cases(["imle", "diffuser"], [1], ["fp32"], ["frozen", "eager"])
     assert [(c.planner, c.graph) for c in cases] == [("imle", "frozen"), ("imle", "eager"), ("diffuser", "eager")]
