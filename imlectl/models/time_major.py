@@ -119,7 +119,7 @@ def films(blocks: list[nn.Module], cond: torch.Tensor) -> list[torch.Tensor]:
     """Every FiLMResidualBlock's FiLM rows from one GEMM: cond (B_c, cond_dim) -> [(B_c, 4 C_out) per block].
 
     The blocks share their condition, so their FiLM layers are one Linear with the weights stacked; a frozen
-    or compiled graph stacks them once (docs/benchmarks.md: 20 small GEMMs fewer in a Maze2D forward).
+    or compiled graph stacks them once (docs/benchmarks.md: 19 small GEMMs fewer in a Maze2D forward).
     """
     weight = torch.cat([block.film.weight for block in blocks])
     bias = torch.cat([block.film.bias for block in blocks])
