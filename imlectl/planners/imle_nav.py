@@ -34,6 +34,7 @@ from imlectl.training.nav_data import NavLayout, nav_condition
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
 MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1
 PROPOSAL_NOISE_MPS = 0.3  # std of those perturbations (ours)
+PROPOSAL_NOISE_KNOTS = 6  # drawn at 6 knots over the horizon, linear in between: smooth proposals stay smooth (ours)
 
 
 def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]:
@@ -143,7 +144,11 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
     ):
         super().__init__(model, info, num_candidates, cost, graph)
         self.mppi = mppi or MPPIConfig(
-            num_samples=PERTURBATIONS, temperature=0.5, noise_sigma=PROPOSAL_NOISE_MPS, max_action_norm=MAX_SPEED_MPS
+            num_samples=PERTURBATIONS,
+            temperature=0.5,
+            noise_sigma=PROPOSAL_NOISE_MPS,
+            max_action_norm=MAX_SPEED_MPS,
+            noise_knots=PROPOSAL_NOISE_KNOTS,
         )
 
     @torch.inference_mode()

@@ -6,6 +6,8 @@ The controller is shaped by callables, as in pytorch_mppi's `MPPI(dynamics, runn
 dim, nu action dim; `...` any leading batch dims (B problems, or B x P proposals in imle-mppi).
 One update: perturb the nominal action sequence with Gaussian noise (K samples, the nominal itself kept as
 sample 0), roll out, weight by `softmax(-(c - min c) / lambda)`, and return the weighted mean of the samples.
+The noise is independent per step, or (`noise_knots` n >= 2) drawn at n evenly spaced knots and linearly
+interpolated in between: low-frequency perturbations, which keep a smooth nominal smooth (imle-mppi).
 
 Deviations from pytorch_mppi: no hidden state (the nominal comes in, the result goes out; the warm start of
 the `mppi` planner is `PlanContext.previous`, shifted, or else the straight line to the goal), batched over
@@ -19,6 +21,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import torch
@@ -47,12 +50,15 @@ class MPPIConfig:
     iterations: int = 1  # updates per call, each re-centred on the last result (pytorch_mppi: 1 per command)
     max_action_norm: float | None = None  # actions are scaled back to this norm (None: unbounded)
     keep_nominal: bool = True  # sample 0 is the unperturbed nominal
+    noise_knots: int = 0  # 0: independent noise per step; n >= 2: n knots, linear in between (module docstring)
 
     def __post_init__(self) -> None:
         if self.num_samples <= 0 or self.iterations <= 0:
             raise ConfigError(f"mppi.num_samples and mppi.iterations must be > 0, got {self.num_samples}")
         if not self.temperature > 0 or self.noise_sigma < 0:
             raise ConfigError(f"mppi.temperature must be > 0 and noise_sigma >= 0, got {self.temperature}")
+        if self.noise_knots < 0 or self.noise_knots == 1:
+            raise ConfigError(f"mppi.noise_knots must be 0 (per-step noise) or at least 2, got {self.noise_knots}")
 
 
 @dataclass(frozen=True)
@@ -82,6 +88,28 @@ def rollout_states(dynamics: Dynamics, state: torch.Tensor, actions: torch.Tenso
     return torch.stack(out, dim=-2)
 
 
+@cache
+def _interpolation(steps: int, knots: int) -> torch.Tensor:
+    """(steps, knots) weights of linear interpolation between knots at steps 0 and steps - 1, evenly spaced."""
+    where = torch.linspace(0, knots - 1, steps, dtype=torch.float64)
+    left = where.floor().clamp(max=knots - 2).long()
+    frac = where - left
+    weights = torch.zeros(steps, knots, dtype=torch.float64)
+    weights[torch.arange(steps), left] = 1 - frac
+    weights[torch.arange(steps), left + 1] = frac
+    return weights
+
+
+def perturbation_noise(
+    shape: tuple[int, ...], knots: int, generator: torch.Generator | None, dtype: torch.dtype
+) -> torch.Tensor:
+    """Standard normal noise of `shape` (..., T, nu): independent per step (knots 0), or linear between knots."""
+    if not knots:
+        return torch.randn(shape, generator=generator, dtype=dtype)
+    coarse = torch.randn((*shape[:-2], knots, shape[-1]), generator=generator, dtype=dtype)
+    return _interpolation(shape[-2], knots).to(dtype) @ coarse
+
+
 def mppi_weights(costs: torch.Tensor, temperature: float) -> torch.Tensor:
     """softmax(-(c - min c) / lambda) over the last dim: (..., K) -> (..., K)."""
     return torch.softmax(-(costs - costs.amin(-1, keepdim=True)) / temperature, dim=-1)
@@ -107,7 +135,7 @@ def mppi_update(
     result = None
     for _ in range(config.iterations):
         shape = (*nominal.shape[:-2], config.num_samples, *nominal.shape[-2:])
-        noise = config.noise_sigma * torch.randn(shape, generator=generator, dtype=nominal.dtype)
+        noise = config.noise_sigma * perturbation_noise(shape, config.noise_knots, generator, nominal.dtype)
         if config.keep_nominal:
             noise[..., 0, :, :] = 0.0
         samples = bound_norm(nominal[..., None, :, :] + noise, config.max_action_norm)

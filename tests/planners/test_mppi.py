@@ -9,7 +9,14 @@ import pytest
 import torch
 
 from imlectl.errors import ConfigError
-from imlectl.planners.mppi import MPPIConfig, mppi_update, mppi_weights, rollout_states, single_integrator
+from imlectl.planners.mppi import (
+    MPPIConfig,
+    mppi_update,
+    mppi_weights,
+    perturbation_noise,
+    rollout_states,
+    single_integrator,
+)
 
 DT = 0.5
 HORIZON = 10
@@ -87,6 +94,28 @@ def test_bad_config() -> None:
         MPPIConfig(temperature=0.0)
     with pytest.raises(ConfigError):
         MPPIConfig(num_samples=0)
+    with pytest.raises(ConfigError, match="noise_knots"):
+        MPPIConfig(noise_knots=1)
+
+
+def test_knot_noise_is_linear_between_its_knots() -> None:
+    generator = torch.Generator().manual_seed(0)
+    noise = perturbation_noise((5, 7, 21, 2), 6, generator, torch.float32)  # knots at steps 0, 4, 8, 12, 16, 20
+    coarse = torch.randn((5, 7, 6, 2), generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(noise[..., ::4, :], coarse)
+    second_difference = noise[..., 2:, :] - 2 * noise[..., 1:-1, :] + noise[..., :-2, :]
+    between = [t for t in range(1, 20) if t % 4]  # the kinks are at the inner knots only
+    assert second_difference[..., [t - 1 for t in between], :].abs().max() < 1e-5
+    assert second_difference[..., 3, :].abs().max() > 1e-2  # step 4, a knot
+
+
+def test_knot_noise_keeps_a_smooth_nominal_smoother_than_white_noise() -> None:
+    white, knots = _run(_make(noise_sigma=0.3)), _run(_make(noise_sigma=0.3, noise_knots=4))
+
+    def jerk(samples: torch.Tensor) -> float:
+        return float((samples[..., 2:, :] - 2 * samples[..., 1:-1, :] + samples[..., :-2, :]).norm(dim=-1).mean())
+
+    assert jerk(knots.samples) < 0.25 * jerk(white.samples)
 
 
 def test_closed_form_single_integrator_rollout_equals_stepping() -> None:
