@@ -52,6 +52,14 @@ def evaluate(
         list[str] | None,
         typer.Option("--cost", help="ucy: a cost weight, e.g. --cost clearance_weight=50 (repeatable)."),
     ] = None,
+    mppi: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--mppi",
+            help="ucy, planners that refine with MPPI: a setting, e.g. --mppi noise_knots=0 (repeatable; "
+            "num_samples, temperature, noise_sigma, noise_knots, iterations, max_action_norm).",
+        ),
+    ] = None,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -69,12 +77,13 @@ def evaluate(
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout,
-                device=device, cost=cost, progress=advance,
+                device=device, cost=cost, mppi=mppi, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
-    if cost:
-        raise ConfigError(f"--cost sets the navigation cost; --task {task} has none (use --task ucy)")
+    if cost or mppi:
+        flag = "--cost" if cost else "--mppi"
+        raise ConfigError(f"{flag} sets navigation planning; --task {task} has none (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
     with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:

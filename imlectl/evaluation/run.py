@@ -101,11 +101,13 @@ def evaluate_ucy(
     layout: str = "channels-first",
     device: str = "cpu",
     cost: list[str] | None = None,
+    mppi: list[str] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
     `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
+    `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
     """
     from imlectl.control.nav_cost import cost_config
     from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
@@ -115,15 +117,30 @@ def evaluate_ucy(
     built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
+    if mppi:
+        _set_mppi(built, planner, mppi)
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, closed_loop=closed_loop, rate_hz=rate_hz,
         batch=batch, progress=progress,
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
+    if hasattr(built, "mppi"):
+        results.config["mppi"] = asdict(built.mppi)
     results.config["dtype"] = dtype
     results.config["graph"] = graph
     results.config["layout"] = layout
     results.config["device"] = device_description(resolve_device(device))
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)
+
+
+def _set_mppi(built: Any, planner: str, overrides: list[str]) -> None:
+    """Apply `--mppi name=value` overrides to a planner's MPPIConfig; ConfigError for a planner without one."""
+    from imlectl.planners.mppi import mppi_config
+
+    if not hasattr(built, "mppi"):
+        raise ConfigError(f"--mppi sets MPPI's refinement; --planner {planner} has none")
+    if planner == "mppi" and any(item.partition("=")[0].strip() == "num_samples" for item in overrides):
+        raise ConfigError("--mppi num_samples: the mppi planner's samples per plan are --batch")
+    built.mppi = mppi_config(built.mppi, overrides)

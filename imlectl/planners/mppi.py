@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from functools import cache
+from typing import Final
 
 import numpy as np
 import torch
@@ -59,6 +60,27 @@ class MPPIConfig:
             raise ConfigError(f"mppi.temperature must be > 0 and noise_sigma >= 0, got {self.temperature}")
         if self.noise_knots < 0 or self.noise_knots == 1:
             raise ConfigError(f"mppi.noise_knots must be 0 (per-step noise) or at least 2, got {self.noise_knots}")
+
+
+MPPI_SETTINGS: Final[tuple[str, ...]] = (
+    "num_samples", "temperature", "noise_sigma", "noise_knots", "iterations", "max_action_norm",
+)  # fmt: skip
+
+
+def mppi_config(base: MPPIConfig, overrides: list[str]) -> MPPIConfig:
+    """`base` with `name=value` overrides (`imlectl eval --mppi`); ConfigError naming the valid names."""
+    kinds = {f.name: f.type for f in fields(MPPIConfig)}
+    values: dict[str, float | int] = {}
+    for item in overrides:
+        key, sep, raw = (part.strip() for part in item.partition("="))
+        if not sep or key not in MPPI_SETTINGS:
+            raise ConfigError(f"--mppi {item!r}: expected name=value with name in {', '.join(MPPI_SETTINGS)}")
+        integer = kinds[key] == "int"
+        try:
+            values[key] = int(raw) if integer else float(raw)
+        except ValueError:
+            raise ConfigError(f"--mppi {item!r}: {raw!r} is not {'an integer' if integer else 'a number'}") from None
+    return replace(base, **values)
 
 
 @dataclass(frozen=True)
@@ -197,7 +219,7 @@ class MPPIPlanner:
         base = config or MPPIConfig(max_action_norm=MAX_SPEED_MPS)
         if num_candidates is not None:
             base = MPPIConfig(**{**vars(base), "num_samples": num_candidates})
-        self.config = base
+        self.mppi = base
         self.cost = cost or NavCostConfig()
         self.num_candidates = base.num_samples
 
@@ -214,7 +236,7 @@ class MPPIPlanner:
         nominal_t = torch.as_tensor(np.ascontiguousarray(nominal), dtype=torch.float32)
         scene = cost_scene(ctx)
         generated = time.perf_counter()
-        config = MPPIConfig(**{**vars(self.config), "num_samples": self.num_candidates})
+        config = replace(self.mppi, num_samples=self.num_candidates)
         result = mppi_update(
             nominal_t, scene.position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), config, generator
         )

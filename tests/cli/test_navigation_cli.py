@@ -81,3 +81,22 @@ def test_cost_weights_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path
     assert "not a number" in _error(capsys, *common, "--cost", "cbf_weight=high", "--out", str(tmp_path / "x"))
     maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--cost", "cbf_weight=1", "--out", str(tmp_path)]
     assert "--task ucy" in _error(capsys, *maze)
+
+
+def test_mppi_settings_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    common = ["--task", "ucy", "--data", str(windows), "--scenes", "2", "--threads", "1"]
+    mppi = ["eval", "--planner", "mppi", *common]
+    _ok(*mppi, "--out", str(tmp_path / "white"))
+    _ok(*mppi, "--mppi", "noise_knots=4", "--mppi", "noise_sigma=0.3", "--out", str(tmp_path / "knots"))
+    white, knots = (read_manifest(tmp_path / n, "evaluation").config for n in ("white", "knots"))
+    assert white["mppi"]["noise_knots"] == 0 and white["mppi"]["noise_sigma"] == 0.5
+    assert knots["mppi"]["noise_knots"] == 4 and knots["mppi"]["noise_sigma"] == 0.3
+    assert knots["summary"]["jerk_mps3"] < white["summary"]["jerk_mps3"]  # low-frequency noise: smoother plans
+    capsys.readouterr()
+    out = ["--out", str(tmp_path / "x")]
+    assert "noise_knots" in _error(capsys, *mppi, "--mppi", "knots=4", *out)
+    assert "not an integer" in _error(capsys, *mppi, "--mppi", "noise_knots=2.5", *out)
+    assert "at least 2" in _error(capsys, *mppi, "--mppi", "noise_knots=1", *out)
+    assert "--batch" in _error(capsys, *mppi, "--mppi", "num_samples=8", *out)
+    assert "has none" in _error(capsys, "eval", "--planner", "straight", *common, "--mppi", "iterations=2", *out)
