@@ -43,6 +43,9 @@ def prepare(
     dt: Annotated[float | None, typer.Option("--dt", help="Seconds per step [preset].")] = None,
     history: Annotated[int | None, typer.Option("--history", help="Past steps [preset].")] = None,
     augment: Annotated[int, typer.Option("--augment", help="Augmented copies per train window.")] = 0,
+    smooth_prob: Annotated[
+        float, typer.Option("--smooth-prob", help="Probability that an augmented copy's ego path is smoothed.")
+    ] = 0.5,
     eval_scenes: Annotated[int, typer.Option("--eval-scenes", help="Size of the seeded evaluation set.")] = 500,
     start_clearance: Annotated[
         float, typer.Option("--eval-start-clearance", help="Eval windows start this far (m) from every neighbour.")
@@ -66,6 +69,7 @@ def prepare(
         dt_s=dt,
         history=history,
         augment=augment,
+        smooth_prob=smooth_prob,
         eval_scenes=eval_scenes,
         eval_start_clearance_m=start_clearance,
         neighbour_radius_m=radius,

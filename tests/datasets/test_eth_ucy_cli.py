@@ -110,4 +110,16 @@ def test_bad_prepare_input(raw: Path, eth_ucy: Path, tmp_path: Path, capsys: pyt
     assert "crowds_zara01.txt line 5154" in err and "4 tab-separated numbers" in err
     err = _fail(capsys, [*base, "--raw", str(tmp_path / "nowhere")])
     assert "no such folder" in err
+    err = _fail(capsys, [*base, "--raw", str(raw), "--smooth-prob", "1.5"])
+    assert "--smooth-prob must be in [0, 1]" in err
     assert not (tmp_path / "w").exists()
+
+
+def test_smooth_prob_sets_the_share_of_smoothed_copies(raw: Path, tmp_path: Path) -> None:
+    for prob, expected in ((1.0, True), (0.0, False)):
+        _prepare(raw, tmp_path / str(prob), "--augment", "2", "--smooth-prob", str(prob))
+        index = read_table(tmp_path / str(prob) / "index.parquet").to_pandas()
+        copies = index[index.augmented]
+        assert len(copies) > 0 and (copies.smoothed == expected).all()
+        assert not index[~index.augmented].smoothed.any()  # originals stay as recorded
+        assert read_manifest(tmp_path / str(prob)).config["smooth_prob"] == prob

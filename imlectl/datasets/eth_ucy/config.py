@@ -68,7 +68,7 @@ class PrepareConfig:
         if self.augment < 0 or self.translate_m < 0:
             raise ConfigError(f"--augment and translate_m must be >= 0, got {self.augment}, {self.translate_m}")
         if not 0 <= self.smooth_prob <= 1:
-            raise ConfigError(f"smooth_prob must be in [0, 1], got {self.smooth_prob}")
+            raise ConfigError(f"--smooth-prob must be in [0, 1], got {self.smooth_prob}")
         if self.smooth_window % 2 == 0 or self.smooth_polyorder >= self.smooth_window:
             raise ConfigError(f"smooth_window must be odd and > smooth_polyorder, got {self.smooth_window}")
         ratio = RAW_DT_S / self.dt_s
