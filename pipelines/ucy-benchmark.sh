@@ -15,7 +15,7 @@ shared=${SHARED:-${IMLECTL_SHARED_DATA:-../shared/data}}
 
 imlectl data download eth-ucy --from "$shared/eth_ucy" --out "$work/eth-ucy-raw"
 imlectl data prepare eth-ucy --raw "$work/eth-ucy-raw" --train eth,hotel --test univ,zara1,zara2 --horizon 20 \
-  --dt 0.4 --augment 4 --seed 0 --out "$work/eth-ucy-h20"
+  --dt 0.4 --augment 4 --smooth-prob 0.5 --seed 0 --out "$work/eth-ucy-h20"  # the data of the tables
 imlectl weights --in "$work/eth-ucy-h20" --scheme exp --out "$work/eth-ucy-h20-weights-exp"
 # the fast training settings (docs/benchmarks.md "Training speed": the same loss curve, 1.7x the steps/s)
 imlectl train --preset nav-h20 --data "$work/eth-ucy-h20" --weights "$work/eth-ucy-h20-weights-exp" \

@@ -45,7 +45,7 @@ def prepare(
     augment: Annotated[int, typer.Option("--augment", help="Augmented copies per train window.")] = 0,
     smooth_prob: Annotated[
         float, typer.Option("--smooth-prob", help="Probability that an augmented copy's ego path is smoothed.")
-    ] = 0.5,
+    ] = 1.0,
     eval_scenes: Annotated[int, typer.Option("--eval-scenes", help="Size of the seeded evaluation set.")] = 500,
     start_clearance: Annotated[
         float, typer.Option("--eval-start-clearance", help="Eval windows start this far (m) from every neighbour.")

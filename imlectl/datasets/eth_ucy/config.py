@@ -50,7 +50,7 @@ class PrepareConfig:
     eval_start_clearance_m: float = 1.0  # eval windows start at least this far from every neighbour
     augment: int = 0  # augmented copies per train window (0: none)
     translate_m: float = 5.0  # augmentation: translation drawn uniformly in [-t, t]^2 metres
-    smooth_prob: float = 0.5  # augmentation: probability that a copy's ego path is smoothed
+    smooth_prob: float = 1.0  # augmentation: probability that a copy's ego path is smoothed (docs/datasets.md)
     smooth_window: int = 7  # Savitzky-Golay window in steps (odd)
     smooth_polyorder: int = 2  # Savitzky-Golay polynomial order
     safety_radius_m: float = SAFETY_RADIUS_M  # radius r of the CBF labels and the safety return
