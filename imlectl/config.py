@@ -293,6 +293,23 @@ def apply_override(record: dict[str, Any], item: str) -> None:
     record.setdefault(section, {})[field_name] = value
 
 
+def numeric_overrides(
+    flag: str, items: Sequence[str], valid: Sequence[str], integers: Sequence[str] = ()
+) -> dict[str, float | int]:
+    """`name=value` items of a repeatable CLI flag (`--cost`, `--mppi`) as numbers; ConfigError naming `valid`."""
+    values: dict[str, float | int] = {}
+    for item in items:
+        key, sep, raw = (part.strip() for part in item.partition("="))
+        if not sep or key not in valid:
+            raise ConfigError(f"{flag} {item!r}: expected name=value with name in {', '.join(valid)}")
+        integer = key in integers
+        try:
+            values[key] = int(raw) if integer else float(raw)
+        except ValueError:
+            raise ConfigError(f"{flag} {item!r}: {raw!r} is not {'an integer' if integer else 'a number'}") from None
+    return values
+
+
 def _build(record: dict[str, Any], source: str) -> RunConfig:
     parts = {}
     for section, cls in _SECTIONS.items():

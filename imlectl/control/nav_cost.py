@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import torch
 
+from imlectl.config import numeric_overrides
 from imlectl.control.cbf import CBF_ALPHA
 from imlectl.control.clf import CLF_RATE, clf_penalty, clf_residual
 from imlectl.errors import ConfigError
@@ -55,17 +56,7 @@ class NavCostConfig:
 
 def cost_config(overrides: list[str] | None = None) -> NavCostConfig:
     """NavCostConfig with `name=value` overrides (`imlectl eval --cost`); ConfigError naming the valid keys."""
-    valid = [f.name for f in fields(NavCostConfig)]
-    values: dict[str, float] = {}
-    for item in overrides or []:
-        key, sep, raw = item.partition("=")
-        if not sep or key.strip() not in valid:
-            raise ConfigError(f"--cost {item!r}: expected name=value with name in {', '.join(valid)}")
-        try:
-            values[key.strip()] = float(raw)
-        except ValueError:
-            raise ConfigError(f"--cost {item!r}: {raw!r} is not a number") from None
-    return NavCostConfig(**values)
+    return NavCostConfig(**numeric_overrides("--cost", overrides or [], [f.name for f in fields(NavCostConfig)]))
 
 
 @dataclass(frozen=True)

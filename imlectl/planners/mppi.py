@@ -27,6 +27,7 @@ from typing import Final
 import numpy as np
 import torch
 
+from imlectl.config import numeric_overrides
 from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, rollout
 from imlectl.errors import ConfigError
 from imlectl.planners.base import Plan, PlanTimings
@@ -69,18 +70,8 @@ MPPI_SETTINGS: Final[tuple[str, ...]] = (
 
 def mppi_config(base: MPPIConfig, overrides: list[str]) -> MPPIConfig:
     """`base` with `name=value` overrides (`imlectl eval --mppi`); ConfigError naming the valid names."""
-    kinds = {f.name: f.type for f in fields(MPPIConfig)}
-    values: dict[str, float | int] = {}
-    for item in overrides:
-        key, sep, raw = (part.strip() for part in item.partition("="))
-        if not sep or key not in MPPI_SETTINGS:
-            raise ConfigError(f"--mppi {item!r}: expected name=value with name in {', '.join(MPPI_SETTINGS)}")
-        integer = kinds[key] == "int"
-        try:
-            values[key] = int(raw) if integer else float(raw)
-        except ValueError:
-            raise ConfigError(f"--mppi {item!r}: {raw!r} is not {'an integer' if integer else 'a number'}") from None
-    return replace(base, **values)
+    integers = [f.name for f in fields(MPPIConfig) if f.type == "int"]
+    return replace(base, **numeric_overrides("--mppi", overrides, MPPI_SETTINGS, integers))
 
 
 @dataclass(frozen=True)
@@ -218,7 +209,7 @@ class MPPIPlanner:
     ):
         base = config or MPPIConfig(max_action_norm=MAX_SPEED_MPS)
         if num_candidates is not None:
-            base = MPPIConfig(**{**vars(base), "num_samples": num_candidates})
+            base = replace(base, num_samples=num_candidates)
         self.mppi = base
         self.cost = cost or NavCostConfig()
         self.num_candidates = base.num_samples
