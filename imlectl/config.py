@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from importlib import resources
 from itertools import pairwise
 from typing import Any, Final, get_type_hints
@@ -77,7 +77,7 @@ class TrainConfig:
     warmup_steps: int = 500  # linear learning-rate warm-up
     grad_clip: float = 1.0  # max global gradient norm; 0 disables
     ema_decay: float = 0.995  # EMA of the weights, used for planning
-    precision: str = "fp32"  # "fp32" or "bf16" (CPU autocast; AMX makes it faster)
+    precision: str = "fp32"  # "fp32", "bf16" (CPU autocast; AMX makes it faster) or "auto" (imlectl/cpu_features.py)
     layout: str = "channels-first"  # the U-Net's memory layout, one of LAYOUTS (imlectl/models/unet.py)
     compile: bool = False  # torch.compile the U-Net: about 2 minutes of compilation, then faster steps
     log_every: int = 50  # steps between training-log rows
@@ -90,8 +90,8 @@ class TrainConfig:
             raise ConfigError(f"train.lr must be > 0, got {self.lr}")
         if not 0 <= self.ema_decay < 1:
             raise ConfigError(f"train.ema_decay must be in [0, 1), got {self.ema_decay}")
-        if self.precision not in ("fp32", "bf16"):
-            raise ConfigError(f"train.precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.precision not in ("fp32", "bf16", "auto"):
+            raise ConfigError(f"train.precision must be 'fp32', 'bf16' or 'auto', got {self.precision!r}")
         if self.layout not in LAYOUTS:
             raise ConfigError(f"train.layout must be one of {', '.join(LAYOUTS)}; got {self.layout!r}")
         if self.warmup_steps < 0 or self.grad_clip < 0:
@@ -268,11 +268,19 @@ def load_preset(name: str) -> dict[str, Any]:
 
 
 def resolve_preset(name: str, overrides: list[str] | None = None) -> RunConfig:
-    """Load a preset, apply `section.key=value` overrides, validate, and return the RunConfig."""
+    """Load a preset, apply `section.key=value` overrides, validate, and return the RunConfig.
+
+    `train.precision=auto` becomes bf16 or fp32 here, by what this CPU runs fast, so the run records which.
+    """
     record = load_preset(name)
     for item in overrides or []:
         apply_override(record, item)
-    return _build(record, source=f"preset {name}")
+    config = _build(record, source=f"preset {name}")
+    if config.train.precision != "auto":
+        return config
+    from imlectl.cpu_features import auto_precision
+
+    return replace(config, train=replace(config.train, precision=auto_precision()))
 
 
 def apply_override(record: dict[str, Any], item: str) -> None:

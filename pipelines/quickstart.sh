@@ -17,9 +17,10 @@ fi
 
 imlectl data generate maze2d --maze umaze --seed 0 --out "$work/umaze-raw"
 imlectl data prepare d4rl --in "$work/umaze-raw" --horizon 128 --out "$work/umaze-h128"
-# bf16 autocast: about 2x faster on CPUs with AMX (docs/benchmarks.md); --resume continues a killed run.
+# precision auto: bf16 autocast where the CPU has bfloat16 kernels (about 2x faster with AMX), else fp32
+# (bf16 on an AVX2-only CPU is many times slower; docs/benchmarks.md); --resume continues a killed run.
 imlectl train --preset maze2d-umaze --data "$work/umaze-h128" --out "$work/umaze-run" --steps "$steps" \
-  --seed 0 --set train.precision=bf16 --resume
+  --seed 0 --set train.precision=auto --resume
 imlectl eval --planner imle --task maze2d-umaze --checkpoint "$work/umaze-run" --episodes 20 --seed 0 \
   --out "$work/umaze-eval"
 imlectl report --in "$work/umaze-eval" --in "$work/umaze-run" --out "$work/report"

@@ -17,10 +17,11 @@ imlectl data download eth-ucy --from "$shared/eth_ucy" --out "$work/eth-ucy-raw"
 imlectl data prepare eth-ucy --raw "$work/eth-ucy-raw" --train eth,hotel --test univ,zara1,zara2 --horizon 20 \
   --dt 0.4 --augment 4 --smooth-prob 0.5 --seed 0 --out "$work/eth-ucy-h20"  # the data of the tables
 imlectl weights --in "$work/eth-ucy-h20" --scheme exp --out "$work/eth-ucy-h20-weights-exp"
-# the fast training settings (docs/benchmarks.md "Training speed": the same loss curve, 1.7x the steps/s)
+# the fast training settings (docs/benchmarks.md "Training speed": the same loss curve, 1.7x the steps/s;
+# precision auto is bf16 where the CPU has bfloat16 kernels, fp32 where it has not)
 imlectl train --preset nav-h20 --data "$work/eth-ucy-h20" --weights "$work/eth-ucy-h20-weights-exp" \
   --out "$work/nav-h20-run" --steps "$steps" --seed 0 --threads "$threads" --resume \
-  --set train.precision=bf16 --set train.layout=channels-last --set train.compile=true
+  --set train.precision=auto --set train.layout=channels-last --set train.compile=true
 imlectl train --model diffusion --preset cobl-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cobl-nav-h20-run" \
   --steps "$steps" --seed 0 --threads "$threads" --resume
 imlectl train --model cfm --preset cfm-nav-h20 --data "$work/eth-ucy-h20" --out "$work/cfm-nav-h20-run" \
@@ -33,9 +34,11 @@ checkpoint() {  # the run a planner plans with (none for straight and mppi)
     cfm-nav | cfm-mppi) echo "--checkpoint $work/cfm-nav-h20-run" ;;
   esac
 }
+# mixed (bf16 wide layers) only where the CPU has bfloat16 kernels; on an AVX2-only CPU it is slower than fp32
+fast_dtype=$(python -c "from imlectl.cpu_features import has_bf16_kernels; print('mixed' if has_bf16_kernels() else 'fp32')")
 speed() {  # the IMLE planners' fastest settings (docs/navigation.md "Speed settings"; same metrics as fp32)
   case $1 in
-    imle | imle-mppi) echo "--layout time-major --graph compiled --dtype mixed" ;;
+    imle | imle-mppi) echo "--layout time-major --graph compiled --dtype $fast_dtype" ;;
   esac
 }
 evals=()

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Overrides, Seed, Threads, configure_compute
+from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
 from imlectl.errors import ConfigError
 
 
@@ -81,7 +81,8 @@ def bench(
     if train:
         if device != "cpu":
             raise ConfigError("bench --train times training on the CPU; --device applies to planning benchmarks")
-        with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes)) as advance:
+        warnings = slow_bf16_warnings(*dtypes)
+        with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes), warnings) as advance:
             summary = lib.bench_training(
                 preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, data=data,
                 progress=advance,
@@ -92,7 +93,8 @@ def bench(
     else:
         names, sizes = _split(planners), _split(batch, int)
         cases = lib.bench_cases(names, sizes, dtypes, _split(graph), _split(layout))
-        with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats) as advance:
+        warnings = slow_bf16_warnings(*dtypes) if device == "cpu" else []
+        with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats, warnings) as advance:
             rows = lib.bench_planning(
                 task,
                 cases,
@@ -122,10 +124,18 @@ def bench(
 
 
 def _print(summary: list[dict], out: Path) -> None:
-    table = Table(title=f"imlectl bench -> {out}")
+    from imlectl.evaluation.bench_results import machine_description
+
+    machine = machine_description()
+    caption = (
+        f"{machine['cpu']}, {machine['cores']} cores, {machine['isa']}, "
+        f"{'' if machine['bf16_kernels'] else 'no '}bf16 kernels, {machine['threads']} threads"
+    )
+    table = Table(title=f"imlectl bench -> {out}", caption=caption)
     keys = [k for k in summary[0] if k not in ("generate_ms", "refine_ms", "select_ms", "preset", "family")]
     for key in keys:
-        table.add_column(key.replace("_", " "), justify="right")
+        names = [row[key] for row in summary if isinstance(row[key], str)]  # kept whole on a narrow terminal
+        table.add_column(key.replace("_", " "), justify="right", min_width=max(map(len, names), default=None))
     for row in summary:
         table.add_row(*(f"{row[k]:.4g}" if isinstance(row[k], float) else str(row[k]) for k in keys))
     console.print(table)

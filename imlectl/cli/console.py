@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 
 from rich.console import Console
 from rich.markup import escape
@@ -25,11 +25,17 @@ def print_error(message: str) -> None:
     error_console.print(f"[bold red]error:[/bold red] {escape(message)}", soft_wrap=True)
 
 
+def print_warning(message: str) -> None:
+    """One yellow line on stderr: the command goes on."""
+    error_console.print(f"[bold yellow]warning:[/bold yellow] {escape(message)}", soft_wrap=True)
+
+
 @contextlib.contextmanager
-def progress_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
+def progress_bar(description: str, total: int, warnings: Sequence[str] = ()) -> Iterator[Callable[[int], None]]:
     """A rich progress bar; yields `advance(n)` to pass to library calls as their progress callback.
 
-    The bar appears at the first `advance` call, so input errors raised before any work print alone.
+    The bar, and each of `warnings` above it, appear at the first `advance` call, so input errors raised before
+    any work print alone.
     """
     columns = (
         TextColumn("[bold]{task.description}"),
@@ -43,6 +49,8 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int], None]
 
     def advance(n: int = 1) -> None:
         if not progress.live.is_started:
+            for message in warnings:
+                print_warning(message)
             progress.start()
         progress.advance(task, n)
 

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Seed, Threads, configure_compute
+from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
 
 
 def evaluate(
@@ -68,12 +68,13 @@ def evaluate(
     from imlectl.evaluation import run
 
     configure_compute(threads)
+    warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     if task == run.NAVIGATION_TASK:
         if data is None:
             raise ConfigError(
                 "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
             )
-        with progress_bar(f"evaluating {planner} on {task}", scenes) as advance:
+        with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout,
@@ -86,7 +87,7 @@ def evaluate(
         raise ConfigError(f"{flag} sets navigation planning; --task {task} has none (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
-    with progress_bar(f"evaluating {planner} on {task}", episodes) as advance:
+    with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
             multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,

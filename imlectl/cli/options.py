@@ -27,3 +27,10 @@ def configure_compute(threads: int) -> None:
         import torch
 
         torch.set_num_threads(threads)
+
+
+def slow_bf16_warnings(*precisions: str) -> list[str]:
+    """A warning per precision that asks for bfloat16 this CPU has no fast kernels for (for `progress_bar`)."""
+    from imlectl.cpu_features import slow_bf16_warning
+
+    return [message for precision in dict.fromkeys(precisions) if (message := slow_bf16_warning(precision))]

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Overrides, Seed, Threads, configure_compute
+from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
 
 
 def train(
@@ -30,7 +30,8 @@ def train(
     configure_compute(threads)
     extra = [f"train.steps={steps}"] if steps is not None else []
     config = resolve_preset(preset, [*(overrides or []), *extra])
-    with progress_bar(f"training {preset}", config.train.steps) as advance:
+    warnings = slow_bf16_warnings(config.train.precision)
+    with progress_bar(f"training {preset}", config.train.steps, warnings) as advance:
         info = train_model(
             data,
             out,

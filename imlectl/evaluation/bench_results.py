@@ -10,13 +10,14 @@ from typing import Any
 import torch
 
 from imlectl.artifacts import Manifest, atomic_directory, write_manifest, write_table
+from imlectl.cpu_features import has_bf16_kernels, instruction_set
 
 BENCH_KIND = "benchmark"
 BENCH_SCHEMA_VERSION = 1
 
 
 def machine_description() -> dict[str, Any]:
-    """CPU model, core count, torch version and threads: what a timing means depends on them."""
+    """CPU model, cores, vector ISA, bf16 kernels, torch version and threads: what a timing means depends on them."""
     cpu = platform.processor() or "unknown"
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.exists():
@@ -27,6 +28,8 @@ def machine_description() -> dict[str, Any]:
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),
+        "isa": instruction_set(),
+        "bf16_kernels": has_bf16_kernels(),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "python": platform.python_version(),

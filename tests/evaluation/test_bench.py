@@ -2,6 +2,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from imlectl.artifacts import read_manifest, read_table
 from imlectl.cli import main
@@ -88,7 +89,9 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
         main([*args, "--warmup", "1", "--threads", "1", "--out", str(tmp_path / "b")])
     assert exit_info.value.code in (0, None)
     manifest = read_manifest(tmp_path / "b", "benchmark")
-    assert manifest.config["machine"]["threads"] == 1 and manifest.config["weights"].startswith("checkpoint")
+    machine = manifest.config["machine"]
+    assert machine["threads"] == 1 and manifest.config["weights"].startswith("checkpoint")
+    assert machine["isa"] == torch.backends.cpu.get_cpu_capability() and isinstance(machine["bf16_kernels"], bool)
     summary = read_table(tmp_path / "b" / "summary.parquet").to_pydict()
     assert summary["dtype"] == ["bf16", "fp32"]
     assert 0 < summary["rel_error_vs_fp32"][0] < 5e-2 and summary["rel_error_vs_fp32"][1] == 0.0
