@@ -55,3 +55,21 @@ def test_train_warns_once_and_still_trains(
     assert len(warnings) == 1 and "no bfloat16 kernels" in warnings[0], err
     assert read_manifest(tmp_path / "bf16", "checkpoint").config["step"] == 5
     assert "warning:" not in _train(capsys, umaze_windows, tmp_path / "fp32", "fp32")
+
+
+def _eval(capsys: pytest.CaptureFixture, checkpoint: Path, out: Path) -> tuple[int, str]:
+    args = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--checkpoint", str(checkpoint)]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*args, "--episodes", "1", "--dtype", "bf16", "--out", str(out)])
+    return exit_info.value.code, capsys.readouterr().err
+
+
+def test_eval_warns_when_it_plans_and_bad_input_still_gets_one_line(
+    capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, tiny_run: Path, tmp_path: Path
+) -> None:
+    monkeypatch.setattr(cpu_features, "has_bf16_kernels", lambda: False)
+    code, err = _eval(capsys, tiny_run, tmp_path / "eval")
+    assert code in (0, None) and sum(line.startswith("warning:") for line in err.splitlines()) == 1, err
+    code, err = _eval(capsys, tmp_path / "no-such-run", tmp_path / "eval2")
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: "), err
