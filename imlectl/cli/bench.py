@@ -32,7 +32,10 @@ def bench(
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
     batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
     dtype: Annotated[
-        str, typer.Option("--dtype", help="Comma-separated: fp32, bf16, mixed (time-major layout only).")
+        str,
+        typer.Option(
+            "--dtype", help="Comma-separated: fp32, bf16, mixed (time-major layout only); with --train also auto."
+        ),
     ] = "fp32",
     graph: Annotated[
         str,

@@ -345,7 +345,7 @@ def bench_training(
             {
                 "preset": preset,
                 "family": family,
-                "precision": precision,
+                "precision": config.train.precision,  # "auto" resolved
                 "steps": len(durations),
                 "median_step_ms": float(np.median(durations) * 1e3),
                 "steps_per_s": float(len(durations) / durations.sum()),
