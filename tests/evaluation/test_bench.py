@@ -102,13 +102,13 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
 def test_training_bench_times_the_real_loop() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["fp32"], steps=2, warmup=1, seed=0)
     assert result["steps"] == 2 and result["steps_per_s"] > 0
+    with pytest.raises(ConfigError, match="unknown key"):
+        bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, overrides=["imle.nope=1"])
 
 
 def test_training_bench_reports_what_auto_resolved_to() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["auto"], steps=1, warmup=0, seed=0)
     assert result["precision"] == auto_precision()
-    with pytest.raises(ConfigError, match="unknown key"):
-        bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, overrides=["imle.nope=1"])
 
 
 def test_bench_rejects_unknown_planner_and_task() -> None:
