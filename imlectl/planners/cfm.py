@@ -42,11 +42,9 @@ class CFMPlanner(SamplingPlanner):
             model,
             info,
             num_candidates,
+            sampler=sampler if sampler is not None else build_flow_sampler(config),
             inpaint=config.inpaint,
             guide=guide,
             guide_scale=guide_scale,
             guide_steps=guide_steps,
         )
-        self.sampler = sampler if sampler is not None else build_flow_sampler(config)
-        if self.sampler.timesteps is None:
-            raise ValueError("call sampler.set_timesteps() before handing it to the planner")

@@ -43,10 +43,9 @@ Guide = Callable[[torch.Tensor], torch.Tensor]  # normalised trajectories (N, H,
 
 
 class SamplingPlanner:
-    """Shared loop of the iterative (diffusion, flow) planners; subclasses set `self.sampler`."""
+    """Shared loop of the iterative (diffusion, flow) planners around a sampler with its timesteps set."""
 
     name = "sampling"
-    sampler: Sampler
 
     def __init__(
         self,
@@ -54,14 +53,18 @@ class SamplingPlanner:
         info: CheckpointInfo,
         num_candidates: int,
         *,
+        sampler: Sampler,
         inpaint: bool,
         guide: Guide | None = None,
         guide_scale: float = 0.1,
         guide_steps: int = 1,
     ):
+        if sampler.timesteps is None:
+            raise ValueError("call sampler.set_timesteps() before handing it to the planner")
         if guide_steps < 0 or guide_scale < 0:
             raise ValueError(f"guide_steps and guide_scale must be >= 0, got {guide_steps} and {guide_scale}")
         self.model = model.eval()
+        self.sampler = sampler
         self.info = info
         self.num_candidates = num_candidates
         self.inpaint = inpaint
@@ -144,11 +147,9 @@ class DiffuserPlanner(SamplingPlanner):
             model,
             info,
             num_candidates,
+            sampler=sampler if sampler is not None else build_diffusion_sampler(config),
             inpaint=config.inpaint,
             guide=guide,
             guide_scale=guide_scale,
             guide_steps=guide_steps,
         )
-        self.sampler = sampler if sampler is not None else build_diffusion_sampler(config)
-        if self.sampler.timesteps is None:
-            raise ValueError("call sampler.set_timesteps(n) before handing it to the planner")

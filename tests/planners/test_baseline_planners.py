@@ -16,7 +16,7 @@ from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model
-from imlectl.models.samplers import DDPMSampler
+from imlectl.models.samplers import DDPMSampler, FlowEulerSampler
 from imlectl.planners.base import PlanContext
 from imlectl.planners.cfm import CFMPlanner
 from imlectl.planners.diffuser import DiffuserPlanner, SamplingPlanner
@@ -125,6 +125,13 @@ def test_guidance_lowers_the_cost_it_follows(kind: str) -> None:
     assert cost(guided.candidates) < 0.5 * cost(plain.candidates)
     assert guided.timings.refine_ms > 0.0
     np.testing.assert_allclose(guided.trajectory[:, 0, :4], ctx.observation, atol=1e-5)  # still inpainted
+
+
+def test_a_sampler_without_timesteps_and_a_negative_guide_are_refused() -> None:
+    with pytest.raises(ValueError, match="call sampler.set_timesteps"):
+        CFMPlanner(GaussianVelocity(), _info("cfm"), 4, sampler=FlowEulerSampler())
+    with pytest.raises(ValueError, match="guide_steps and guide_scale must be >= 0"):
+        _planner("ddim", num_candidates=4, guide_steps=-1)
 
 
 def test_the_registry_pairs_planners_with_their_families() -> None:
