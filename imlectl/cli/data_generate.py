@@ -38,3 +38,34 @@ def maze2d(
         f"[green]maze2d-{maze}[/green]: {total:,} steps, {int(arrays['timeouts'].sum()) + 1:,} targets, "
         f"{arrays['rewards'].mean():.1%} rewarded steps -> {path}"
     )
+
+
+@app.command("loco")
+def loco(
+    out: Annotated[Path, typer.Option(help="Artifact folder to write (replaced atomically).")],
+    env: Annotated[str, typer.Option(help="hopper, walker2d or halfcheetah (gymnasium <Env>-v4).")],
+    policy: Annotated[str, typer.Option(help="expert (TQC), medium (SAC) or a policies .npz file.")] = "expert",
+    steps: Annotated[int, typer.Option(help="Steps, across as many 1000-step episodes as needed.")] = 1_000_000,
+    seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
+    policies: Annotated[
+        Path | None, typer.Option(help="Folder of the expert/medium policies [$IMLECTL_SHARED_DATA/policies].")
+    ] = None,
+) -> None:
+    """Roll out a behaviour policy's stochastic actions in MuJoCo and write a D4RL-style locomotion dataset."""
+    from imlectl.artifacts import read_arrays, read_manifest
+    from imlectl.datasets.d4rl.schema import RAW_FILE
+    from imlectl.datasets.loco import default_policies_dir, episode_returns, normalized_score, write_loco_dataset
+
+    with progress_bar(f"generating {env}", steps) as advance:
+        path = write_loco_dataset(out, env, policy, policies or default_policies_dir(), steps, seed, advance)
+    arrays = read_arrays(path / RAW_FILE, ["rewards", "terminals", "timeouts"])
+    returns = episode_returns(arrays["rewards"], arrays["terminals"], arrays["timeouts"])
+    episodes = len(returns) + int(not (arrays["terminals"][-1] or arrays["timeouts"][-1]))
+    if len(returns):
+        mean = float(returns.mean())
+        summary = f"mean return {mean:,.1f} (D4RL score {normalized_score(env, mean):.1f})"
+    else:
+        summary = "no finished episode"
+    name = read_manifest(path).config["env"]
+    counts = f"{steps:,} steps, {episodes:,} episode(s) ({len(returns):,} finished)"
+    console.print(f"[green]{name}[/green]: {counts}, {summary} -> {path}", soft_wrap=True)
