@@ -17,17 +17,29 @@ def evaluate(
         typer.Option(
             "--planner",
             help="Maze2D: imle, imle-onnx, diffuser, cfm. "
-            "ucy: straight, mppi, imle, imle-mppi, cobl, cobl-mppi, cfm-nav, cfm-mppi.",
+            "ucy: straight, mppi, imle, imle-mppi, cobl, cobl-mppi, cfm-nav, cfm-mppi. "
+            "hopper, walker2d, halfcheetah: imle, diffuser.",
         ),
     ],
-    task: Annotated[str, typer.Option("--task", help="maze2d-umaze, maze2d-medium, maze2d-large or ucy.")],
+    task: Annotated[
+        str,
+        typer.Option("--task", help="maze2d-umaze, maze2d-medium, maze2d-large, ucy, hopper, walker2d or halfcheetah."),
+    ],
     out: Annotated[Path, typer.Option("--out", help="Evaluation artifact folder to write.")],
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Run folder from `imlectl train` (or an .onnx file).")
     ] = None,
-    episodes: Annotated[int, typer.Option("--episodes", help="Maze2D: number of episodes.")] = 50,
+    episodes: Annotated[int, typer.Option("--episodes", help="Maze2D, locomotion: number of episodes.")] = 50,
+    value: Annotated[
+        Path | None, typer.Option("--value", help="Locomotion: the value run (`imlectl train --model value`).")
+    ] = None,
+    max_steps: Annotated[
+        int, typer.Option("--max-steps", help="Locomotion: env steps per episode (D4RL: 1000).")
+    ] = 1000,
     multi_task: Annotated[bool, typer.Option("--multi-task", help="Maze2D: a random target per episode.")] = False,
-    candidates: Annotated[int | None, typer.Option("--candidates", help="Maze2D: candidates per plan.")] = None,
+    candidates: Annotated[
+        int | None, typer.Option("--candidates", help="Maze2D, locomotion: candidates per plan.")
+    ] = None,
     data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
     scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
     radius: Annotated[float, typer.Option("--radius", help="ucy: safety radius of the planning cost (m).")] = 0.5,
@@ -63,7 +75,7 @@ def evaluate(
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Run the task's protocol: Maze2D normalised scores (mean ± s.e.) or UCY navigation metrics, and latency."""
+    """Run the task's protocol: Maze2D or locomotion normalised scores (mean ± s.e.) or UCY navigation metrics."""
     from imlectl.errors import ConfigError
     from imlectl.evaluation import run
 
@@ -87,12 +99,27 @@ def evaluate(
         raise ConfigError(f"{flag} sets navigation planning; --task {task} has none (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
+    if task in run.LOCOMOTION_TASKS:
+        if value is None:
+            raise ConfigError(f"--task {task} needs --value (a run from `imlectl train --model value`)")
+        with progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance:
+            summary = run.evaluate_locomotion_task(
+                task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
+                max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
+                progress=advance,
+            )  # fmt: skip
+        _print_scores(task, planner, summary, out)
+        return
     with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
             multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
             progress=advance,
         )  # fmt: skip
+    _print_scores(task, planner, summary, out)
+
+
+def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:
     console.print(
         f"[green]{task}[/green] {planner}: score {summary['score_mean']:.1f} ± {summary['score_se']:.1f} "
         f"over {summary['episodes']} episodes; plan latency median {summary['latency_median_ms']:.2f} ms, "

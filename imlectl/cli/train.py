@@ -15,7 +15,9 @@ def train(
     preset: Annotated[str, typer.Option("--preset", help="Preset name, e.g. maze2d-umaze.")],
     data: Annotated[Path, typer.Option("--data", help="Windows artifact from `imlectl data prepare`.")],
     out: Annotated[Path, typer.Option("--out", help="Run folder (the checkpoint artifact).")],
-    model: Annotated[str, typer.Option("--model", help="Model family: imle, diffusion or cfm.")] = "imle",
+    model: Annotated[
+        str, typer.Option("--model", help="Model family: imle, diffusion, cfm, or value (locomotion).")
+    ] = "imle",
     steps: Annotated[int | None, typer.Option("--steps", help="Total gradient steps (default: the preset's).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")] = False,
     weights: Annotated[Path | None, typer.Option("--weights", help="Parquet of per-window weights.")] = None,

@@ -1,11 +1,13 @@
-"""Goal-conditioned training windows from a raw D4RL-format artifact.
+"""Training windows from a raw D4RL-format artifact.
 
 A window is H consecutive steps `[observation, action]` of one segment, normalised per dimension. Its
-condition is (first observation, last observation): the start and the goal, as in Diffuser's GoalDataset
-(janner2022diffuser, `diffuser/datasets/sequence.py`). The artifact stores the normalised segments
-once (`windows.hdf5`) and each window as a start offset with its discounted return-to-go
-(`index.parquet`): a million overlapping windows cost 24 MB instead of 3 GB, and training gathers them
-from tensors in memory.
+condition is (first observation, last observation), the start and the goal, as in Diffuser's GoalDataset
+(janner2022diffuser, `diffuser/datasets/sequence.py`); on the locomotion datasets (hopper, walker2d,
+halfcheetah) it is the first observation alone, as in Diffuser's SequenceDataset and the paper's locomotion
+planner (conditioned on the current state). The artifact stores the normalised segments once
+(`windows.hdf5`) and each window as a start offset with its discounted return-to-go, from its first step to
+the end of its segment (Diffuser's ValueDataset target, discount 0.99; `index.parquet`): a million
+overlapping windows cost 24 MB instead of 3 GB, and training gathers them from tensors in memory.
 
 Segments: Maze2D data is one run of a ball that is never reset (D4RL's generator only changes the
 target), so its `timeouts` mark target changes and do not split it; windows may span a target change, as
@@ -42,6 +44,13 @@ WINDOWS_SCHEMA_VERSION = 1
 WINDOWS_FILE = "windows.hdf5"
 INDEX_FILE = "index.parquet"
 RETURN_DISCOUNT = 0.99  # discount of the per-window return-to-go (paper's code, Diffuser's value target)
+LOCOMOTION_ENVS = ("hopper", "walker2d", "halfcheetah")  # D4RL's locomotion families: windows conditioned on the start
+CONDITIONINGS = ("start-goal", "start")  # what a window's condition holds (module docstring)
+
+
+def window_conditioning(env: str) -> str:
+    """ "start" for a locomotion dataset (hopper-medium-v2, ...), "start-goal" for every other (Maze2D)."""
+    return "start" if env.split("-")[0] in LOCOMOTION_ENVS else "start-goal"
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,8 @@ class WindowSet:
     normalizer: LimitsNormalizer  # over the D columns
     env: str  # e.g. "maze2d-umaze-v1"
     weights: np.ndarray | None = None  # (N,) per-window loss weights, or None
+    conditioning: str = "start-goal"  # CONDITIONINGS: (first, last observation), or the first alone
+    returns: np.ndarray | None = None  # (N,) discounted return-to-go from each window's first step
 
     @property
     def transition_dim(self) -> int:
@@ -62,7 +73,7 @@ class WindowSet:
 
     @property
     def condition_dim(self) -> int:
-        return 2 * self.observation_dim
+        return self.observation_dim if self.conditioning == "start" else 2 * self.observation_dim
 
 
 def segment_bounds(count: int, breaks: np.ndarray) -> list[tuple[int, int]]:
@@ -115,6 +126,7 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
     manifest, arrays = read_raw_artifact(raw)
     env = str(manifest.config.get("env", "unknown"))
     built = build_windows(arrays, env, horizon, stride)
+    conditioning = window_conditioning(env)
     with atomic_directory(Path(out)) as tmp:
         write_arrays(
             tmp / WINDOWS_FILE,
@@ -141,7 +153,8 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
             "observation_dim": built["observation_dim"],
             "action_dim": int(arrays["actions"].shape[1]),
             "row_layout": "observation, action",
-            "condition": "first and last observation of the window",
+            "condition": "first observation" if conditioning == "start" else "first and last observation",
+            "conditioning": conditioning,
             "normalizer": "limits",
             "return_discount": RETURN_DISCOUNT,
             "num_windows": len(built["starts"]),
@@ -160,6 +173,12 @@ def load_windows(path: Path, weights: Path | None = None) -> WindowSet:
     arrays = read_arrays(path / WINDOWS_FILE, ["trajectories", "starts", "normalizer/low", "normalizer/high"])
     starts = arrays["starts"]
     per_window = None if weights is None else load_window_weights(weights, len(starts))
+    conditioning = str(manifest.config.get("conditioning", "start-goal"))  # older artifacts: Maze2D only
+    if conditioning not in CONDITIONINGS:
+        raise DataError(f"{path}: unknown conditioning {conditioning!r}; known: {', '.join(CONDITIONINGS)}")
+    index = read_table(path / INDEX_FILE, required=("window_id", "return_to_go"))
+    returns = np.empty(len(starts), dtype=np.float32)
+    returns[index.column("window_id").to_numpy()] = index.column("return_to_go").to_numpy()
     return WindowSet(
         trajectories=arrays["trajectories"],
         starts=starts,
@@ -168,6 +187,8 @@ def load_windows(path: Path, weights: Path | None = None) -> WindowSet:
         normalizer=LimitsNormalizer(arrays["normalizer/low"], arrays["normalizer/high"]),
         env=str(manifest.config["env"]),
         weights=per_window,
+        conditioning=conditioning,
+        returns=returns,
     )
 
 

@@ -19,14 +19,16 @@ from imlectl.planners.registry import build_planner, check_planner
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
 NAVIGATION_TASK = "ucy"
-TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK)
+LOCOMOTION_TASKS = ("hopper", "walker2d", "halfcheetah")  # D4RL locomotion in gymnasium's -v4 envs
+TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     """Reject an unknown task or planner, or a non-positive episode count, before any work."""
     if task not in TASKS:
         raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
-    check_planner(planner)
+    if task not in LOCOMOTION_TASKS:
+        check_planner(planner)
     if episodes <= 0:
         raise ConfigError(f"--episodes must be > 0, got {episodes}")
 
@@ -144,3 +146,50 @@ def _set_mppi(built: Any, planner: str, overrides: list[str]) -> None:
     if planner == "mppi" and any(item.partition("=")[0].strip() == "num_samples" for item in overrides):
         raise ConfigError("--mppi num_samples: the mppi planner's samples per plan are --batch")
     built.mppi = mppi_config(built.mppi, overrides)
+
+
+def evaluate_locomotion_task(
+    *,
+    task: str,
+    planner: str,
+    checkpoint: Path,
+    value: Path,
+    episodes: int,
+    seed: int,
+    out: Path,
+    max_steps: int,
+    num_candidates: int | None = None,
+    dtype: str = "fp32",
+    graph: str = "frozen",
+    layout: str = "channels-first",
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the artifact."""
+    from imlectl.evaluation.locomotion import evaluate_locomotion, write_locomotion_evaluation
+    from imlectl.planners.locomotion import load_locomotion_planner
+
+    check_task_and_planner(task, planner, episodes)
+    if max_steps <= 0:
+        raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
+    info = read_checkpoint_info(checkpoint)
+    if info.env.split("-")[0] != task:
+        raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
+    torch.manual_seed(seed)
+    built = load_locomotion_planner(planner, checkpoint, value, num_candidates, dtype, graph, layout)
+    results = evaluate_locomotion(built, task, episodes, seed, max_steps, progress)
+    config = {
+        "task": task,
+        "planner": planner,
+        "checkpoint": str(checkpoint),
+        "checkpoint_step": info.step,
+        "value": str(value),
+        "episodes": episodes,
+        "max_steps": max_steps,
+        "seed": seed,
+        "num_candidates": built.num_candidates,
+        "dtype": dtype,
+        "graph": graph,
+        "layout": layout,
+        "threads": torch.get_num_threads(),
+    }
+    return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])

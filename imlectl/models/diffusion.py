@@ -112,3 +112,20 @@ def endpoint_inpainting(start: torch.Tensor, goal: torch.Tensor, horizon: int, t
     mask[:, 0, :obs] = True
     mask[:, -1, :obs] = True
     return Inpainting(values, mask)
+
+
+def start_inpainting(start: torch.Tensor, horizon: int, transition_dim: int) -> Inpainting:
+    """Pin the first observation to `start` (B, O), normalised (Diffuser's locomotion apply_conditioning)."""
+    batch, obs = start.shape
+    values = torch.zeros(batch, horizon, transition_dim, dtype=start.dtype, device=start.device)
+    values[:, 0, :obs] = start
+    mask = torch.zeros(1, horizon, transition_dim, dtype=torch.bool, device=start.device)
+    mask[:, 0, :obs] = True
+    return Inpainting(values, mask)
+
+
+def condition_inpainting(cond: torch.Tensor, observation_dim: int, horizon: int, transition_dim: int) -> Inpainting:
+    """The inpainting of a window condition (B, C): the start alone (C = O, locomotion) or start and goal (C = 2 O)."""
+    if cond.shape[1] == observation_dim:
+        return start_inpainting(cond, horizon, transition_dim)
+    return endpoint_inpainting(cond[:, :observation_dim], cond[:, observation_dim:], horizon, transition_dim)

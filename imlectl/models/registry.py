@@ -12,11 +12,13 @@ from imlectl.models.checkpoint import CheckpointInfo, load_ema_weights, read_che
 from imlectl.models.diffusion import TemporalDenoiser
 from imlectl.models.flow import TemporalVelocityField
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.value import ValueFunction
 
 MODEL_BUILDERS: dict[str, Callable[[CheckpointInfo], nn.Module]] = {
     "imle": IMLEGenerator.from_info,
     "diffusion": TemporalDenoiser.from_info,
     "cfm": TemporalVelocityField.from_info,
+    "value": ValueFunction.from_info,
 }
 
 

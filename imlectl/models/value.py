@@ -4,8 +4,10 @@ The U-Net's down path over x (B, H, D), every level halving the length, then two
 the channels and the length again, then an MLP of the flattened features and the step embedding -> (B,).
 Diffuser trains it on noisy trajectories x_t to regress the discounted return, so its gradient can guide
 sampling at every step t; the IMLE planner scores clean candidates with t = 0 (paper IV-D: score-ranked MPC).
-Deviation, as in the denoiser (imlectl/models/diffusion.py): the step embedding enters each residual block by
-FiLM rather than as an added bias. Memory layouts as the U-Net's (`memory_layout`, imlectl/models/unet.py).
+Deviations: as in the denoiser (imlectl/models/diffusion.py), the step embedding enters each residual block by
+FiLM rather than as an added bias; the head's output is multiplied by a fixed `scale` buffer (saved with the
+weights), so the network regresses returns of any magnitude in units of about 1.
+Memory layouts as the U-Net's (`memory_layout`, imlectl/models/unet.py).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from torch import nn
 from imlectl.config import UNetConfig, ValueConfig
 from imlectl.models import time_major
 from imlectl.models.activations import Mish
+from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.conditioning import per_sample
 from imlectl.models.diffusion import SinusoidalEmbedding
 from imlectl.models.unet import FiLMResidualBlock, conv
@@ -50,6 +53,13 @@ class ValueFunction(nn.Module):
         length = _halved(_halved(length))
         features = (mid // 4) * length
         self.head = nn.Sequential(nn.Linear(features + dim, features // 2), Mish(), nn.Linear(features // 2, 1))
+        # the head predicts value / scale; training sets the scale from its data (imlectl/training/value_objective.py)
+        self.register_buffer("scale", torch.ones(()))
+
+    @classmethod
+    def from_info(cls, info: CheckpointInfo) -> ValueFunction:
+        """The value network of a `value` family checkpoint (`imlectl train --model value`)."""
+        return cls(info.run.value, info.run.model, info.run.task.horizon, info.transition_dim)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor | float = 0.0) -> torch.Tensor:
         t = torch.as_tensor(t, device=x.device)
@@ -58,7 +68,7 @@ class ValueFunction(nn.Module):
         features = (
             time_major.value_features(self, x, emb) if self.memory_layout == "time-major" else self._trunk(x, emb)
         )
-        return self.head(torch.cat([features, per_sample(emb, x.shape[0])], dim=1)).squeeze(-1)
+        return self.head(torch.cat([features, per_sample(emb, x.shape[0])], dim=1)).squeeze(-1) * self.scale
 
     def _trunk(self, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
         """The convolutional trunk in the channels-first or channels-last layout: x (B, H, D) -> (B, C * L)."""

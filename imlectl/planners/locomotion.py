@@ -11,36 +11,28 @@ timings: generate = the generator or the denoiser and sampler, refine = the valu
 select = scoring and ranking.
 
 The networks are the IMLE generator (imlectl/models/imle.py) or the denoiser (imlectl/models/diffusion.py),
-and the value function (imlectl/models/value.py). The D4RL locomotion task (datasets, value training,
-gymnasium evaluation) does not exist yet; `imlectl bench --task loco` times these planners with random weights.
+and the value function (imlectl/models/value.py), trained (`load_locomotion_planner`, for `imlectl eval --task
+hopper`) or with random weights (`imlectl bench --task loco`).
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from imlectl.config import ValueConfig
 from imlectl.devices import synchronize
+from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.diffusion import Inpainting, TemporalDenoiser
+from imlectl.models.diffusion import Inpainting, TemporalDenoiser, start_inpainting
 from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
-
-
-def start_inpainting(start: torch.Tensor, horizon: int, transition_dim: int) -> Inpainting:
-    """Pin the first observation to `start` (B, O), normalised (Diffuser's locomotion apply_conditioning)."""
-    batch, obs = start.shape
-    values = torch.zeros(batch, horizon, transition_dim, dtype=start.dtype, device=start.device)
-    values[:, 0, :obs] = start
-    mask = torch.zeros(1, horizon, transition_dim, dtype=torch.bool, device=start.device)
-    mask[:, 0, :obs] = True
-    return Inpainting(values, mask)
 
 
 def _ranked(values: torch.Tensor, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,3 +151,52 @@ class LocomotionDiffuserPlanner:
         done = time.perf_counter()
         generate_ms = (generated - begin - guide_s) * 1e3
         return Plan(trajectory, candidates, costs, PlanTimings(generate_ms, guide_s * 1e3, (done - generated) * 1e3))
+
+
+LOCOMOTION_PLANNERS = ("imle", "diffuser")  # --planner names of `imlectl eval --task hopper|walker2d|halfcheetah`
+_GENERATOR_FAMILIES = {"imle": "imle", "diffuser": "diffusion"}
+
+
+def load_locomotion_planner(
+    name: str,
+    checkpoint: Path,
+    value_checkpoint: Path,
+    num_candidates: int | None = None,
+    dtype: str = "fp32",
+    graph: str = "frozen",
+    layout: str = "channels-first",
+) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
+    """Planner `name` around a trained generator (imle) or denoiser (diffuser) and a trained value function.
+
+    Both runs must come from the same windows (the value scores candidates in the generator's normalised
+    units); the diffuser's value must share its diffusion schedule. ConfigError names the mismatch.
+    """
+    from imlectl.models.precision import check_precision, set_precision
+    from imlectl.models.registry import load_model
+    from imlectl.models.unet import set_layout
+
+    if name not in LOCOMOTION_PLANNERS:
+        raise ConfigError(f"unknown locomotion --planner {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
+    check_precision(dtype, layout)
+    model, info = load_model(checkpoint)
+    value, value_info = load_model(value_checkpoint)
+    family = _GENERATOR_FAMILIES[name]
+    if info.family != family:
+        raise ConfigError(f"{checkpoint}: a {info.family} run; --planner {name} needs a {family} run")
+    if value_info.family != "value":
+        raise ConfigError(f"{value_checkpoint}: a {value_info.family} run; --value needs `train --model value`")
+    if value_info.data_sha256 != info.data_sha256:
+        raise ConfigError(f"{value_checkpoint}: trained on other windows than {checkpoint}; train both on one")
+    value_steps, steps = value_info.run.diffusion.num_train_steps, info.run.diffusion.num_train_steps
+    if name == "diffuser" and value_steps != steps:
+        raise ConfigError(
+            f"{value_checkpoint}: trained over {value_steps} diffusion steps, the denoiser over {steps}; "
+            "train the value with the denoiser's preset"
+        )
+    model, value = (set_precision(net, dtype) for net in (model, value))
+    set_layout(model, layout)
+    set_layout(value, layout)
+    k = num_candidates or info.run.plan.num_candidates
+    if name == "imle":
+        return LocomotionIMLEPlanner(model, value, info, k, graph=graph)
+    return LocomotionDiffuserPlanner(model, value, info, k)

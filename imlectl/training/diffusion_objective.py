@@ -2,9 +2,9 @@
 
 Each step draws a mini-batch of windows tau^0, steps t ~ U{0..T-1} and noise eps ~ N(0, I), forms
 tau^t = sqrt(abar_t) tau^0 + sqrt(1 - abar_t) eps (paper eq. 2), writes the known start and goal into it
-(inpainting, as Diffuser does before the network call), and regresses the network's output on tau^0 or on
-eps (paper eq. 4) with an L1 or L2 loss, weighted per window as the cIMLE objective is:
-`mean_i w_i * mean_{h,d} m_{h,d} |pred - target|^p`, with m = 0 on the inpainted entries.
+(locomotion: the start alone; inpainting, as Diffuser does before the network call), and regresses the
+network's output on tau^0 or on eps (paper eq. 4) with an L1 or L2 loss, weighted per window as the cIMLE
+objective is: `mean_i w_i * mean_{h,d} m_{h,d} |pred - target|^p`, with m = 0 on the inpainted entries.
 
 Deviations: Diffuser overwrites the inpainted entries of the prediction with the known values, which zeroes
 their loss for x0 prediction but gives them a meaningless target for epsilon prediction; here they are
@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from imlectl.config import DiffusionConfig
-from imlectl.models.diffusion import endpoint_inpainting
+from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import DDPMSampler
 from imlectl.training.data import WindowTensors
 
@@ -54,8 +54,7 @@ class DiffusionObjective:
         noisy = self.sampler.add_noise(traj, noise, t)
         mask = None
         if self.config.inpaint:
-            obs = self.data.observation_dim
-            known = endpoint_inpainting(cond[:, :obs], cond[:, obs:], traj.shape[1], traj.shape[2])
+            known = condition_inpainting(cond, self.data.observation_dim, traj.shape[1], traj.shape[2])
             noisy, mask = known.apply(noisy), ~known.mask
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             pred = self.model(noisy, t, cond)

@@ -13,11 +13,13 @@ from imlectl.training.diffusion_objective import DiffusionObjective
 from imlectl.training.flow_objective import FlowMatchingObjective
 from imlectl.training.imle_objective import CIMLEObjective
 from imlectl.training.loop import Objective
+from imlectl.training.value_objective import ValueObjective
 
 OBJECTIVES: dict[str, Callable[[nn.Module, WindowTensors, RunConfig], Objective]] = {
     "imle": lambda model, data, config: CIMLEObjective(model, data, config.imle, config.train.batch_size),
     "diffusion": lambda model, data, config: DiffusionObjective(model, data, config.diffusion, config.train.batch_size),
     "cfm": lambda model, data, config: FlowMatchingObjective(model, data, config.flow, config.train.batch_size),
+    "value": lambda model, data, config: ValueObjective(model, data, config.diffusion, config.train.batch_size),
 }
 
 

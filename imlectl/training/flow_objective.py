@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from imlectl.config import FlowConfig
-from imlectl.models.diffusion import endpoint_inpainting
+from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import FlowEulerSampler
 from imlectl.training.data import WindowTensors
 from imlectl.training.diffusion_objective import weighted_regression_loss
@@ -43,7 +43,7 @@ class FlowMatchingObjective:
         mask = None
         if self.config.inpaint:
             obs = self.data.observation_dim
-            known = endpoint_inpainting(cond[:, :obs], cond[:, obs:], traj.shape[1], traj.shape[2])
+            known = condition_inpainting(cond, obs, traj.shape[1], traj.shape[2])
             x_tau, mask = known.apply(x_tau), ~known.mask
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             velocity = self.model(x_tau, tau, cond)

@@ -13,7 +13,7 @@ from torch import nn
 from imlectl.artifacts import input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig, TrainConfig
-from imlectl.datasets.windows import load_windows
+from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import (
     CheckpointInfo,
@@ -92,12 +92,18 @@ def training_data(
     """Resident tensors of a windows artifact and the checkpoint facts it implies, by the artifact's kind."""
     if read_manifest(data).kind == NAV_WINDOWS_KIND:
         return _navigation_data(data, config, family, weights)
-    return _d4rl_data(data, config, weights)
+    return _d4rl_data(data, config, family, weights)
 
 
-def _d4rl_data(data: Path, config: RunConfig, weights: Path | None) -> tuple[WindowTensors, dict[str, Any]]:
+def _d4rl_data(
+    data: Path, config: RunConfig, family: str, weights: Path | None
+) -> tuple[WindowTensors, dict[str, Any]]:
     """Tensors and checkpoint facts of a D4RL-format `windows` artifact."""
     windows = load_windows(data, weights)
+    if family == "value" and windows.conditioning != "start":
+        raise ConfigError(f"{data}: --model value trains on locomotion windows (hopper, ...), not {windows.env}")
+    if family == "value" and config.value.discount != RETURN_DISCOUNT:
+        raise ConfigError(f"value.discount: the windows' returns are discounted by {RETURN_DISCOUNT}")
     if windows.horizon != config.task.horizon:
         raise ConfigError(
             f"{data}: windows have horizon {windows.horizon}, preset {config.task.name} needs {config.task.horizon}; "
@@ -157,7 +163,7 @@ def _resume_state(out: Path, info: CheckpointInfo) -> TrainingState | None:
         raise ConfigError(f"{out}: was trained on other data (sha256 {saved.data_sha256[:12]}...); cannot resume")
     if saved.family != info.family:
         raise ConfigError(f"{out}: holds a {saved.family} run, not {info.family}; cannot resume")
-    for part in ("task", "model", "imle", "diffusion", "flow"):
+    for part in ("task", "model", "imle", "diffusion", "flow", "value"):
         if getattr(saved.run, part) != getattr(info.run, part):
             raise ConfigError(f"{out}: saved {part} config differs from the one asked for; cannot resume")
     if saved.seed != info.seed:

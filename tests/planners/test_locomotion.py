@@ -1,7 +1,7 @@
 """Locomotion planners (score-ranked IMLE, value-guided Diffuser) and the value function, with small networks.
 
-No locomotion task trains them yet, so the networks have random weights: ranking, guidance, inpainting and the
-shapes do not depend on training. The value's gradient is checked to raise the value it follows."""
+The networks have random weights here (ranking, guidance, inpainting and the shapes do not depend on training;
+tests/evaluation/test_locomotion_eval.py trains them on hopper data). The value's gradient is checked to raise the value it follows."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ import torch
 from imlectl.config import resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.diffusion import start_inpainting
 from imlectl.models.registry import build_model
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import PlanContext
-from imlectl.planners.locomotion import LocomotionDiffuserPlanner, LocomotionIMLEPlanner, start_inpainting
+from imlectl.planners.locomotion import LocomotionDiffuserPlanner, LocomotionIMLEPlanner
 
 OBS, ACT, H = 5, 2, 16
 SMALL = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", f"task.horizon={H}", "value.base_dim=8"]

@@ -1,0 +1,155 @@
+"""D4RL locomotion evaluation: score-ranked MPC in gymnasium's MuJoCo envs (paper IV-D, Table I protocol).
+
+Each episode resets `<Env>-v4` (seed drawn from (seed, episode)), then at every step plans K candidates
+from the current observation, executes the first action of the best one (clipped to the action space),
+and replans, until the env terminates or `max_steps` (D4RL: 1000) pass. The return is the sum of rewards;
+the score is D4RL's normalised score (imlectl/datasets/loco/scores.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from imlectl.artifacts import Manifest, atomic_directory, write_arrays, write_manifest, write_table
+from imlectl.datasets.loco import make_env, normalized_score
+from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION
+from imlectl.evaluation.stats import latency_summary, mean_and_stderr
+from imlectl.planners.base import Plan, PlanContext, Planner
+
+EPISODE_STEPS = 1000  # D4RL's locomotion episode length (the envs' time limit)
+WARMUP_PLANS = 3  # untimed plans before the first episode
+WARMUP_STREAM = 2**31  # seed-sequence key of the warm-up reset, apart from every episode's (seed, i)
+
+
+@dataclass(frozen=True)
+class LocomotionEpisode:
+    episode: int
+    total_return: float
+    score: float
+    steps: int
+    terminated: bool  # the env ended the episode (the hopper fell) before max_steps
+    first_plan: Plan
+    plan_ms: np.ndarray  # (steps, 4) generate, refine, select, total ms of every plan
+    path: np.ndarray  # (steps + 1, O) observations
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The env reset seed of episode `episode` under `seed`."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def run_episode(
+    env: Any, planner: Planner, seed: int, max_steps: int, generator: torch.Generator, tick: Callable[[], None]
+) -> tuple[float, bool, Plan, np.ndarray, np.ndarray]:
+    """One MPC episode; returns (return, terminated, first plan, per-plan ms (T, 4), observations (T + 1, O))."""
+    obs, _ = env.reset(seed=seed)
+    obs_dim = len(obs)
+    low, high = env.action_space.low, env.action_space.high
+    path, timings, first, total = [obs], [], None, 0.0
+    terminated = False
+    for _ in range(max_steps):
+        plan = planner.plan(PlanContext(np.asarray(obs, np.float32)[None]), generator=generator)
+        if first is None:
+            first = plan
+        t = plan.timings
+        timings.append((t.generate_ms, t.refine_ms, t.select_ms, t.total_ms))
+        action = np.clip(plan.trajectory[0, 0, obs_dim:], low, high)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        path.append(obs)
+        total += float(reward)
+        tick()
+        if terminated or truncated:
+            break
+    assert first is not None
+    return total, bool(terminated), first, np.asarray(timings), np.asarray(path, np.float32)
+
+
+def evaluate_locomotion(
+    planner: Planner,
+    env_family: str,
+    episodes: int,
+    seed: int,
+    max_steps: int = EPISODE_STEPS,
+    progress: Callable[[int], None] | None = None,
+) -> list[LocomotionEpisode]:
+    """Run `episodes` seeded MPC episodes of `env_family` (hopper, walker2d, halfcheetah), in episode order.
+
+    `progress(n)` is told every env step, and the steps an early termination skipped.
+    """
+    env = make_env(env_family)
+    obs, _ = env.reset(seed=episode_seed(seed, WARMUP_STREAM))
+    for _ in range(WARMUP_PLANS):
+        planner.plan(PlanContext(np.asarray(obs, np.float32)[None]))
+    advance = progress or (lambda n: None)
+    results = []
+    for i in range(episodes):
+        generator = torch.Generator().manual_seed(episode_seed(seed, i))
+        total, terminated, first, timings, path = run_episode(
+            env, planner, episode_seed(seed, i), max_steps, generator, lambda: advance(1)
+        )
+        advance(max_steps - len(timings))
+        score = normalized_score(env_family, total)
+        results.append(LocomotionEpisode(i, total, score, len(timings), terminated, first, timings, path))
+    env.close()
+    return results
+
+
+def write_locomotion_evaluation(
+    out: Path, results: list[LocomotionEpisode], config: dict[str, Any], inputs: list[dict[str, str]]
+) -> dict[str, Any]:
+    """Write the evaluation artifact atomically (the Maze2D one's files, docs/artifacts.md); returns the summary."""
+    score, score_se = mean_and_stderr(np.array([r.score for r in results]))
+    ret, ret_se = mean_and_stderr(np.array([r.total_return for r in results]))
+    plan_ms = np.concatenate([r.plan_ms for r in results])
+    summary = {
+        "task": config["task"],
+        "planner": config["planner"],
+        "episodes": len(results),
+        "score_mean": score,
+        "score_se": score_se,
+        "return_mean": ret,
+        "return_se": ret_se,
+        "steps_mean": float(np.mean([r.steps for r in results])),
+        "plans": len(plan_ms),
+        **latency_summary(plan_ms[:, 3]),
+        "threads": config["threads"],
+    }
+    offsets = np.cumsum([0] + [len(r.path) for r in results])
+    with atomic_directory(Path(out)) as tmp:
+        write_table(
+            tmp / "episodes.parquet",
+            {
+                "episode": [r.episode for r in results],
+                "return": [r.total_return for r in results],
+                "score": [r.score for r in results],
+                "steps": [r.steps for r in results],
+                "terminated": [r.terminated for r in results],
+            },
+        )
+        write_table(
+            tmp / "latency.parquet",
+            {
+                "episode": np.concatenate([np.full(r.steps, r.episode) for r in results]),
+                "step": np.concatenate([np.arange(r.steps) for r in results]),
+                **{name: plan_ms[:, j] for j, name in enumerate(("generate_ms", "refine_ms", "select_ms", "total_ms"))},
+            },
+        )
+        write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
+        write_arrays(
+            tmp / "rollouts.hdf5",
+            {
+                "plans": np.stack([r.first_plan.trajectory[0] for r in results]).astype(np.float32),
+                "candidates": np.stack([r.first_plan.candidates[0] for r in results]).astype(np.float32),
+                "observations": np.concatenate([r.path for r in results]),
+                "episode_offsets": offsets.astype(np.int64),
+            },
+        )
+        manifest = Manifest(EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, "eval", config | {"summary": summary}, inputs)
+        write_manifest(tmp, manifest)
+    return summary
