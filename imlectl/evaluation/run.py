@@ -182,6 +182,7 @@ def evaluate_locomotion_task(
         "planner": planner,
         "checkpoint": str(checkpoint),
         "checkpoint_step": info.step,
+        "dataset": info.env,
         "value": str(value),
         "episodes": episodes,
         "max_steps": max_steps,

@@ -1,4 +1,4 @@
-"""`imlectl report`: evaluation artifacts -> a Markdown report with a score table and maze plots."""
+"""`imlectl report`: evaluation artifacts -> a Markdown report with score tables and plots."""
 
 from __future__ import annotations
 
@@ -9,9 +9,11 @@ from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
 from imlectl.evaluation.bench_results import BENCH_KIND
 from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
 from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation
+from imlectl.evaluation.run import LOCOMOTION_TASKS
 from imlectl.models.checkpoint import CHECKPOINT_KIND
 from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
+from imlectl.reports.locomotion import locomotion_table, plot_episode_outcomes
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes
 from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 from imlectl.reports.references import MAZE2D_PUBLISHED
@@ -21,6 +23,7 @@ REPORT_KIND = "report"
 REPORT_SCHEMA_VERSION = 1
 LATENCY_PNG = "latency_split.png"
 TRAINING_PNG = "training_loss.png"
+LOCOMOTION_PNG = "locomotion_episodes.png"
 
 
 def score_table(evaluations: list[Evaluation]) -> str:
@@ -99,18 +102,22 @@ def _latency_sections(rows: list[LatencyRow], folder: Path) -> list[str]:
 
 
 def write_report(inputs: list[Path], out: Path) -> Path:
-    """Read the evaluations (Maze2D and UCY navigation), plan benchmarks and training runs, then write
+    """Read the evaluations (Maze2D, D4RL locomotion and UCY navigation), plan benchmarks and training runs, then write
     `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section."""
     kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND)) for path in inputs}
     runs = [path for path, m in kinds.items() if m.kind == CHECKPOINT_KIND]
     tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
     navigation = [path for path in inputs if path in tasks and tasks[path] == NAVIGATION_TASK]
-    evaluations = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
+    scored = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
+    locomotion = [ev for ev in scored if ev.config["task"] in LOCOMOTION_TASKS]
+    evaluations = [ev for ev in scored if ev.config["task"] not in LOCOMOTION_TASKS]
     timings = latency_rows([path for path in inputs if path not in runs])
     with atomic_directory(Path(out)) as tmp:
         sections = ["# imlectl report", ""]
         if evaluations:
             sections += _maze2d_sections(evaluations, tmp)
+        if locomotion:
+            sections += _locomotion_sections(locomotion, tmp)
         if navigation:
             sections += _navigation_sections(navigation, tmp)
         if timings:
@@ -137,6 +144,23 @@ def _navigation_sections(paths: list[Path], folder: Path) -> list[str]:
         for png in plot_navigation_scenes(path, folder / f"nav-{index:02d}", count=2):
             sections += [f"![{png.stem}]({png.relative_to(folder)})", ""]
     return sections
+
+
+def _locomotion_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
+    """The D4RL locomotion score table (paper Table I layout) and the episodes' return against length."""
+    plot_episode_outcomes(evaluations, folder / LOCOMOTION_PNG)
+    return [
+        "## D4RL locomotion scores",
+        "",
+        locomotion_table(evaluations),
+        "",
+        "Score-ranked MPC: every env step plans from the current state and executes the first action of the "
+        "highest-value candidate. Scores are D4RL normalised scores (100 = expert reference), mean ± standard error "
+        "over episodes; mean length in env steps (1000 = no fall).",
+        "",
+        f"![episode return against length]({LOCOMOTION_PNG})",
+        "",
+    ]
 
 
 def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:

@@ -18,6 +18,7 @@ from imlectl.datasets.loco import make_env, normalized_score, write_loco_dataset
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows, prepare_d4rl_windows
 from imlectl.evaluation.locomotion import episode_seed
 from imlectl.evaluation.results import read_evaluation
+from imlectl.reports.locomotion import LOCOMOTION_PUBLISHED, dataset_level
 from imlectl.training.run import train_model
 
 VALUE = ["value.base_dim=8", "value.dim_mults=[1, 2]"]
@@ -84,6 +85,25 @@ def test_eval_runs_score_ranked_mpc_in_hopper_and_is_reproducible(hopper: dict, 
     for i in range(2):  # each episode starts from its seeded reset of the real env
         reset, _ = make_env("hopper").reset(seed=episode_seed(3, i))
         np.testing.assert_allclose(observations[offsets[i]], reset, rtol=1e-6)
+
+
+def test_report_has_the_locomotion_score_table(hopper: dict, tmp_path: Path) -> None:
+    runs = ["--checkpoint", str(hopper["imle"]), "--value", str(hopper["value"])]
+    code, output = _eval("--task", "hopper", "--planner", "imle", *runs, "--episodes", "1", "--max-steps", "4",
+                         "--candidates", "4", "--out", str(tmp_path / "e"))  # fmt: skip
+    assert code == 0, output
+    result = CliRunner().invoke(app, ["report", "--in", str(tmp_path / "e"), "--out", str(tmp_path / "r")])
+    assert result.exit_code == 0, result.output
+    report = (tmp_path / "r" / "report.md").read_text()
+    assert "## D4RL locomotion scores" in report
+    assert "| hopper | expert | imle | 20 | 1 |" in report  # no published score for expert data: dashes
+    assert (tmp_path / "r" / "locomotion_episodes.png").stat().st_size > 0
+
+
+def test_published_scores_are_found_by_dataset_level() -> None:
+    assert dataset_level("hopper-medium-expert-v2") == "medium-expert"
+    assert dataset_level("walker2d-medium-v2") == "medium"
+    assert LOCOMOTION_PUBLISHED[(dataset_level("hopper-medium-v2"), "hopper")] == (74.3, 85.0)
 
 
 def test_eval_runs_value_guided_diffuser(hopper: dict, tmp_path: Path) -> None:

@@ -1,7 +1,8 @@
 """Locomotion planners (score-ranked IMLE, value-guided Diffuser) and the value function, with small networks.
 
 The networks have random weights here (ranking, guidance, inpainting and the shapes do not depend on training;
-tests/evaluation/test_locomotion_eval.py trains them on hopper data). The value's gradient is checked to raise the value it follows."""
+tests/evaluation/test_locomotion_eval.py trains them on hopper data). The value's gradient is checked to raise
+the value it follows."""
 
 from __future__ import annotations
 
