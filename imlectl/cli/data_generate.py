@@ -44,8 +44,12 @@ def maze2d(
 def loco(
     out: Annotated[Path, typer.Option(help="Artifact folder to write (replaced atomically).")],
     env: Annotated[str, typer.Option(help="hopper, walker2d or halfcheetah (gymnasium <Env>-v4).")],
-    policy: Annotated[str, typer.Option(help="expert (TQC), medium (SAC) or a policies .npz file.")] = "expert",
-    steps: Annotated[int, typer.Option(help="Steps, across as many 1000-step episodes as needed.")] = 1_000_000,
+    policy: Annotated[
+        str, typer.Option(help="expert (TQC), medium (SAC), medium-expert (both, D4RL's) or a policies .npz file.")
+    ] = "expert",
+    steps: Annotated[
+        int, typer.Option(help="Steps (per policy for medium-expert), in as many 1000-step episodes as needed.")
+    ] = 1_000_000,
     seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
     policies: Annotated[
         Path | None, typer.Option(help="Folder of the expert/medium policies [$IMLECTL_SHARED_DATA/policies].")
@@ -55,8 +59,9 @@ def loco(
     from imlectl.artifacts import read_arrays, read_manifest
     from imlectl.datasets.d4rl.schema import RAW_FILE
     from imlectl.datasets.loco import default_policies_dir, episode_returns, normalized_score, write_loco_dataset
+    from imlectl.datasets.loco.generate import MIXES
 
-    with progress_bar(f"generating {env}", steps) as advance:
+    with progress_bar(f"generating {env}", steps * len(MIXES.get(policy, (policy,)))) as advance:
         path = write_loco_dataset(out, env, policy, policies or default_policies_dir(), steps, seed, advance)
     arrays = read_arrays(path / RAW_FILE, ["rewards", "terminals", "timeouts"])
     returns = episode_returns(arrays["rewards"], arrays["terminals"], arrays["timeouts"])
@@ -67,5 +72,5 @@ def loco(
     else:
         summary = "no finished episode"
     name = read_manifest(path).config["env"]
-    counts = f"{steps:,} steps, {episodes:,} episode(s) ({len(returns):,} finished)"
+    counts = f"{len(arrays['rewards']):,} steps, {episodes:,} episode(s) ({len(returns):,} finished)"
     console.print(f"[green]{name}[/green]: {counts}, {summary} -> {path}", soft_wrap=True)

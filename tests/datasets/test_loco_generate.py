@@ -143,6 +143,22 @@ def test_same_seed_same_bytes(policies: Path, tmp_path: Path) -> None:
     assert not np.array_equal(first["actions"], other["actions"])
 
 
+def test_medium_expert_is_the_medium_then_the_expert_dataset(policies: Path, tmp_path: Path) -> None:
+    for name in ("medium", "expert", "medium-expert"):
+        _generate(tmp_path / name, "--env", "hopper", "--policy", name, "--steps", "500", "--policies", str(policies))
+    manifest, mixed = read_raw_artifact(tmp_path / "medium-expert")
+    medium, expert = (read_raw_artifact(tmp_path / name)[1] for name in ("medium", "expert"))
+    assert manifest.config["env"] == "hopper-medium-expert-v2" and len(mixed["observations"]) == 1000
+    assert manifest.config["policy"] == "sac_hopper.npz+tqc_hopper.npz"
+    for key in mixed:
+        halves = [mixed[key][:500], mixed[key][500:]]
+        if key == "timeouts":  # the medium half's unfinished last episode is ended, so no window spans both
+            assert halves[0][-1] and not medium["timeouts"][-1] and not medium["terminals"][-1]
+            halves[0] = halves[0][:-1]
+            medium = medium | {key: medium[key][:-1]}
+        assert np.array_equal(halves[0], medium[key]) and np.array_equal(halves[1], expert[key]), key
+
+
 def test_expert_beats_medium(policies: Path) -> None:
     expert, medium = _episode_return(policies / "tqc_hopper.npz", 0), _episode_return(policies / "sac_hopper.npz", 0)
     # Measured (gymnasium 1.4, mujoco 4.1): TQC 3635 over the full 1000 steps, SAC 1100 (falls at step 298).
@@ -203,7 +219,7 @@ def test_bad_input(policies: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     cases = [
         (["--env", "ant"], "unknown locomotion env 'ant'; known: halfcheetah, hopper, walker2d"),
         (["--env", "hopper", "--steps", "0"], "--steps must be > 0, got 0"),
-        (["--env", "hopper", "--policy", "best"], "--policy must be expert, medium or a .npz file, got 'best'"),
+        (["--env", "hopper", "--policy", "best"], "--policy must be expert, medium, medium-expert or a .npz file"),
         (["--env", "hopper", "--policy", str(policies / "tqc_walker2d.npz")], "dims 17/6, Hopper-v4 needs 11/3"),
         (["--env", "hopper", "--policy", str(tmp_path / "none.npz")], f"{tmp_path / 'none.npz'}: no such file"),
         (["--env", "hopper", "--policies", str(tmp_path)], f"{tmp_path / 'tqc_hopper.npz'}: no such file"),

@@ -33,6 +33,7 @@ logger = logging.getLogger(__name__)
 
 ENV_IDS = {"halfcheetah": "HalfCheetah-v4", "hopper": "Hopper-v4", "walker2d": "Walker2d-v4"}
 PROGRESS_EVERY = 10_000  # steps between progress callbacks
+MIXES = {"medium-expert": ("medium", "expert")}  # D4RL's medium-expert: the medium dataset, then the expert one
 
 
 def check_env(env: str) -> str:
@@ -138,22 +139,29 @@ def write_loco_dataset(
     seed: int,
     progress: Callable[[int], None] | None = None,
 ) -> Path:
-    """Generate a dataset with `policy` (expert, medium or a .npz path) and write it as a raw artifact."""
+    """Generate a dataset with `policy` (expert, medium, medium-expert or a .npz path); write it as a raw artifact.
+
+    medium-expert is D4RL's: the medium dataset of `steps` steps followed by the expert one, each drawn with
+    `seed` (so its halves equal the medium and expert datasets of that seed), the medium half's unfinished last
+    episode ended by a timeout so that no window spans the two policies.
+    """
     env_id = check_env(env)
     check_steps(steps)
-    path, level = resolve_policy(env, policy, policies_dir)
-    actor = load_actor(path)
-    arrays = generate_loco(env, actor, steps, seed, progress)
-    digest = file_sha256(path)
+    parts = [resolve_policy(env, name, policies_dir) for name in MIXES.get(policy, (policy,))]
+    level = policy if policy in MIXES else parts[0][1]
+    halves = [generate_loco(env, load_actor(path), steps, seed, progress) for path, _ in parts]
+    for half in halves[:-1]:
+        half["timeouts"][-1] |= not half["terminals"][-1]
+    arrays = {key: np.concatenate([half[key] for half in halves]) for key in halves[0]}
+    digests = [file_sha256(path) for path, _ in parts]
     config = {
         "env": f"{env}-{level}-v2",
         "gym_env": env_id,
-        "policy": path.name,
-        "policy_sha256": digest,
-        "steps": steps,
+        "policy": "+".join(path.name for path, _ in parts),
+        "policy_sha256": "+".join(digests),
+        "steps": steps * len(parts),
         "seed": seed,
         "source": "generated",
     }
-    return write_raw_artifact(
-        out, arrays, stage="data generate loco", config=config, inputs=[{"path": str(path), "sha256": digest}]
-    )
+    inputs = [{"path": str(path), "sha256": digest} for (path, _), digest in zip(parts, digests, strict=True)]
+    return write_raw_artifact(out, arrays, stage="data generate loco", config=config, inputs=inputs)
