@@ -1,8 +1,8 @@
 """The locomotion planning problem of `imlectl bench --task loco`: hopper-sized networks and real hopper states.
 
 Networks: the loco-hopper (IMLE) and diffuser-loco-hopper presets' generator or denoiser, and their value
-function, with random weights (latency does not depend on training; the D4RL locomotion task that trains them
-does not exist yet). Dimensions are D4RL hopper's: observation 11, action 3. Problems: states of gymnasium's
+function, with random weights (latency does not depend on training; `imlectl eval --task hopper` plans with
+trained ones, docs/locomotion.md). Dimensions are D4RL hopper's: observation 11, action 3. Problems: states of gymnasium's
 Hopper-v5 (mujoco) after a few random actions from a seeded reset.
 """
 
