@@ -106,7 +106,7 @@ def evaluate(
             summary = run.evaluate_locomotion_task(
                 task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
                 max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
-                progress=advance,
+                device=device, progress=advance,
             )  # fmt: skip
         _print_scores(task, planner, summary, out)
         return

@@ -118,7 +118,7 @@ def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: in
     graph = case.graph if case.planner in FROZEN_GRAPH_PLANNERS else "frozen"
     if task == "loco":
         if checkpoint is not None:
-            raise ConfigError("bench --task loco times random weights (latency does not depend on them), drop --checkpoint")
+            raise ConfigError("bench --task loco times random weights (latency needs no training); drop --checkpoint")
         return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout, device)
     if case.planner in CHECKPOINT_FREE_PLANNERS:
         return build_planner(case.planner, None, case.batch, case.dtype, graph, device=device)

@@ -2,8 +2,8 @@
 
 Networks: the loco-hopper (IMLE) and diffuser-loco-hopper presets' generator or denoiser, and their value
 function, with random weights (latency does not depend on training; `imlectl eval --task hopper` plans with
-trained ones, docs/locomotion.md). Dimensions are D4RL hopper's: observation 11, action 3. Problems: states of gymnasium's
-Hopper-v5 (mujoco) after a few random actions from a seeded reset.
+trained ones, docs/locomotion.md). Dimensions are D4RL hopper's: observation 11, action 3. Problems: states of
+gymnasium's Hopper-v5 (mujoco) after a few random actions from a seeded reset.
 """
 
 from __future__ import annotations

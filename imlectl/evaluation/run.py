@@ -162,6 +162,7 @@ def evaluate_locomotion_task(
     dtype: str = "fp32",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the artifact."""
@@ -175,7 +176,7 @@ def evaluate_locomotion_task(
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
     torch.manual_seed(seed)
-    built = load_locomotion_planner(planner, checkpoint, value, num_candidates, dtype, graph, layout)
+    built = load_locomotion_planner(planner, checkpoint, value, num_candidates, dtype, graph, layout, device)
     results = evaluate_locomotion(built, task, episodes, seed, max_steps, progress)
     config = {
         "task": task,
@@ -191,6 +192,7 @@ def evaluate_locomotion_task(
         "dtype": dtype,
         "graph": graph,
         "layout": layout,
+        "device": device_description(resolve_device(device)),
         "threads": torch.get_num_threads(),
     }
     return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])

@@ -165,12 +165,16 @@ def load_locomotion_planner(
     dtype: str = "fp32",
     graph: str = "frozen",
     layout: str = "channels-first",
+    device: str = "cpu",
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
     """Planner `name` around a trained generator (imle) or denoiser (diffuser) and a trained value function.
+
+    `device` cuda runs the imle planner's networks on the GPU (imlectl/devices.py; Diffuser: CPU only).
 
     Both runs must come from the same windows (the value scores candidates in the generator's normalised
     units); the diffuser's value must share its diffusion schedule. ConfigError names the mismatch.
     """
+    from imlectl.devices import resolve_device
     from imlectl.models.precision import check_precision, set_precision
     from imlectl.models.registry import load_model
     from imlectl.models.unet import set_layout
@@ -178,6 +182,9 @@ def load_locomotion_planner(
     if name not in LOCOMOTION_PLANNERS:
         raise ConfigError(f"unknown locomotion --planner {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
     check_precision(dtype, layout)
+    if device != "cpu" and name != "imle":
+        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {device} works for imle")
+    target = resolve_device(device)
     model, info = load_model(checkpoint)
     value, value_info = load_model(value_checkpoint)
     family = _GENERATOR_FAMILIES[name]
@@ -193,7 +200,7 @@ def load_locomotion_planner(
             f"{value_checkpoint}: trained over {value_steps} diffusion steps, the denoiser over {steps}; "
             "train the value with the denoiser's preset"
         )
-    model, value = (set_precision(net, dtype) for net in (model, value))
+    model, value = (set_precision(net, dtype, target) for net in (model, value))
     set_layout(model, layout)
     set_layout(value, layout)
     k = num_candidates or info.run.plan.num_candidates

@@ -122,6 +122,7 @@ def test_eval_runs_value_guided_diffuser(hopper: dict, tmp_path: Path) -> None:
         (["--planner", "imle", "--value", "{imle}"], "--value needs `train --model value`"),
         (["--planner", "diffuser", "--value", "{value}"], "needs a diffusion run"),
         (["--planner", "mppi", "--value", "{value}"], "unknown locomotion --planner 'mppi'"),
+        (["--planner", "diffuser", "--value", "{value}", "--device", "cuda"], "runs on the CPU only"),
         (["--planner", "imle", "--value", "{value}", "--task", "walker2d"], "--task walker2d needs a walker2d"),
     ],
 )
