@@ -18,8 +18,7 @@ import torch
 
 from imlectl.artifacts import Manifest, atomic_directory, write_arrays, write_manifest, write_table
 from imlectl.datasets.loco import make_env, normalized_score
-from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION
-from imlectl.evaluation.stats import latency_summary, mean_and_stderr
+from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, summarize
 from imlectl.planners.base import Plan, PlanContext, Planner
 
 EPISODE_STEPS = 1000  # D4RL's locomotion episode length (the envs' time limit)
@@ -104,22 +103,14 @@ def write_locomotion_evaluation(
     out: Path, results: list[LocomotionEpisode], config: dict[str, Any], inputs: list[dict[str, str]]
 ) -> dict[str, Any]:
     """Write the evaluation artifact atomically (the Maze2D one's files, docs/artifacts.md); returns the summary."""
-    score, score_se = mean_and_stderr(np.array([r.score for r in results]))
-    ret, ret_se = mean_and_stderr(np.array([r.total_return for r in results]))
     plan_ms = np.concatenate([r.plan_ms for r in results])
-    summary = {
-        "task": config["task"],
-        "planner": config["planner"],
-        "episodes": len(results),
-        "score_mean": score,
-        "score_se": score_se,
-        "return_mean": ret,
-        "return_se": ret_se,
-        "steps_mean": float(np.mean([r.steps for r in results])),
-        "plans": len(plan_ms),
-        **latency_summary(plan_ms[:, 3]),
-        "threads": config["threads"],
-    }
+    summary = summarize(
+        config["task"],
+        config["planner"],
+        np.array([r.score for r in results]),
+        np.array([r.total_return for r in results]),
+        plan_ms[:, 3],
+    ) | {"steps_mean": float(np.mean([r.steps for r in results])), "plans": len(plan_ms), "threads": config["threads"]}
     offsets = np.cumsum([0] + [len(r.path) for r in results])
     with atomic_directory(Path(out)) as tmp:
         write_table(

@@ -44,22 +44,19 @@ class Evaluation:
     rollouts: dict[str, np.ndarray]
 
 
-def summarize(results: list[EpisodeResult], task: str, planner: str) -> dict[str, Any]:
-    """Mean and standard error of scores and returns, and latency median / p95."""
-    scores = np.array([r.score for r in results])
-    returns = np.array([r.total_return for r in results])
-    score, score_se = mean_and_stderr(scores)
-    ret, ret_se = mean_and_stderr(returns)
-    totals = np.array([r.plan.timings.total_ms for r in results])
+def summarize(task: str, planner: str, scores: np.ndarray, returns: np.ndarray, plan_ms: np.ndarray) -> dict[str, Any]:
+    """Mean and standard error of per-episode scores and returns, and the median / p95 of per-plan ms."""
+    score, score_se = mean_and_stderr(np.asarray(scores))
+    ret, ret_se = mean_and_stderr(np.asarray(returns))
     return {
         "task": task,
         "planner": planner,
-        "episodes": len(results),
+        "episodes": len(scores),
         "score_mean": score,
         "score_se": score_se,
         "return_mean": ret,
         "return_se": ret_se,
-        **latency_summary(totals),
+        **latency_summary(np.asarray(plan_ms)),
     }
 
 
@@ -67,7 +64,13 @@ def write_maze2d_evaluation(
     out: Path, results: list[EpisodeResult], config: dict[str, Any], inputs: list[dict[str, str]]
 ) -> dict[str, Any]:
     """Write the artifact atomically; returns the summary row."""
-    summary = summarize(results, config["task"], config["planner"]) | {"threads": config["threads"]}
+    summary = summarize(
+        config["task"],
+        config["planner"],
+        np.array([r.score for r in results]),
+        np.array([r.total_return for r in results]),
+        np.array([r.plan.timings.total_ms for r in results]),
+    ) | {"threads": config["threads"]}
     with atomic_directory(Path(out)) as tmp:
         write_table(
             tmp / "episodes.parquet",

@@ -49,13 +49,13 @@ def _eval(*args: str) -> tuple[int, str]:
 def test_locomotion_windows_are_conditioned_on_the_start_and_carry_discounted_returns(hopper: dict) -> None:
     windows = load_windows(hopper["windows"])
     assert windows.conditioning == "start" and windows.condition_dim == windows.observation_dim == 11
-    rewards = read_raw_artifact(hopper["raw"])[1]["rewards"].astype(np.float64)
     arrays = read_raw_artifact(hopper["raw"])[1]
+    rewards = arrays["rewards"].astype(np.float64)
     first_end = int(np.flatnonzero(arrays["terminals"] | arrays["timeouts"])[0])  # the first episode's last step
-    for start in windows.starts[:5]:
+    assert windows.starts[4] + 32 <= first_end + 1  # the five windows checked lie in the first episode
+    for i, start in enumerate(windows.starts[:5]):
         expected = sum(RETURN_DISCOUNT**k * rewards[start + k] for k in range(first_end + 1 - start))
-        returns = windows.returns[list(windows.starts).index(start)]
-        assert returns == pytest.approx(expected, rel=1e-5)
+        assert windows.returns[i] == pytest.approx(expected, rel=1e-5)
 
 
 def test_value_training_fits_the_returns(hopper: dict) -> None:
