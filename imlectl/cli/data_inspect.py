@@ -104,7 +104,7 @@ def _eth_ucy_windows(path: Path) -> None:
 
 def _weights(path: Path) -> None:
     from imlectl.control.reward_weights import summarize_weights
-    from imlectl.control.weights_artifact import read_weights
+    from imlectl.control.weights_artifact import EPISODE_STEP_BINS, read_weights
 
     _, weights, returns, manifest = read_weights(path)
     clip = manifest.config.get("clip")
@@ -113,6 +113,10 @@ def _weights(path: Path) -> None:
     if clip:
         low, high = stats["share_at_low"], stats["share_at_high"]
         console.print(f"at the clip bounds: {low:.1%} at {clip[0]:g}, {high:.1%} at {clip[1]:g}")
+    by_step = manifest.config.get("weight_by_episode_step")
+    if by_step:
+        cells = ", ".join(f"{steps}: {by_step[steps]:.3g}" for steps in EPISODE_STEP_BINS if steps in by_step)
+        console.print(f"mean weight by the window's first step in its episode: {cells} (all: {stats['mean']:.3g})")
 
 
 def _returns(path: Path) -> None:

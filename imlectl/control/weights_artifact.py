@@ -2,6 +2,9 @@
 
 Layout: `weights.parquet` (window_id, weight, return), `histogram.png`, `manifest.json` (the weight config,
 the return column used, the median and scale). `imlectl train --weights DIR` reads `weights.parquet`.
+For D4RL windows the manifest and the plot also give the weight by the window's step in its episode: a
+return-to-go is smaller where the episode starts (the agent is still slow) and where it ends, so the
+exponential weights can starve exactly the states every evaluation episode starts from.
 
 Which return: D4RL windows (kind `windows`) carry the discounted return-to-go (`return_to_go`, discount
 0.99); ETH/UCY navigation windows (kind `eth-ucy-windows`) carry the CBF safety return (`safety_return`),
@@ -40,6 +43,14 @@ RETURN_SOURCES: Final[dict[str, tuple[str, str | None]]] = {
     "windows": ("return_to_go", None),
     "eth-ucy-windows": ("safety_return", "train"),
 }
+# the windows' first step in their episode, grouped for the manifest's weight_by_episode_step: [low, high)
+EPISODE_STEP_BINS: Final[dict[str, tuple[int, int | None]]] = {
+    "0": (0, 1),
+    "1-9": (1, 10),
+    "10-49": (10, 50),
+    "50-99": (50, 100),
+    "100+": (100, None),
+}
 
 
 def read_window_returns(windows: Path) -> tuple[np.ndarray, np.ndarray, Manifest, str]:
@@ -59,13 +70,35 @@ def read_window_returns(windows: Path) -> tuple[np.ndarray, np.ndarray, Manifest
     return ids.astype(np.int64), returns, manifest, column
 
 
+def episode_offsets(windows: Path) -> np.ndarray | None:
+    """Each D4RL window's first step counted from its episode's (segment's) first window; None for ETH/UCY."""
+    windows = Path(windows)
+    if read_manifest(windows, tuple(RETURN_SOURCES)).kind != "windows":
+        return None
+    table = read_table(windows / INDEX_FILE, required=("segment", "start"))
+    segment, start = table.column("segment").to_numpy(), table.column("start").to_numpy()
+    first = np.r_[True, segment[1:] != segment[:-1]]
+    return start - np.maximum.accumulate(np.where(first, start, 0))
+
+
+def weight_by_episode_offset(weights: np.ndarray, offsets: np.ndarray) -> dict[str, float]:
+    """Mean weight of the windows whose first step is in each of EPISODE_STEP_BINS (empty bins left out)."""
+    means = {}
+    for name, (low, high) in EPISODE_STEP_BINS.items():
+        keep = (offsets >= low) & (offsets < high if high is not None else True)
+        if keep.any():
+            means[name] = float(weights[keep].mean())
+    return means
+
+
 def write_weights(windows: Path, out: Path, config: WeightConfig, seed: int = 0) -> Path:
     """Compute the weights of `windows` under `config` and write the weights artifact `out`."""
     ids, returns, source, column = read_window_returns(windows)
     result = compute_weights(returns, config)
+    offsets = episode_offsets(windows)
     with atomic_directory(Path(out)) as tmp:
         write_table(tmp / WEIGHTS_FILE, {"window_id": ids, "weight": result.weights, "return": returns})
-        plot_histogram(tmp / HISTOGRAM_FILE, result.weights, returns, config, column)
+        plot_histogram(tmp / HISTOGRAM_FILE, result.weights, returns, config, column, offsets)
         record = asdict(config) | {
             "clip": list(config.clip) if config.clip is not None else None,
             "windows_kind": source.kind,
@@ -77,6 +110,8 @@ def write_weights(windows: Path, out: Path, config: WeightConfig, seed: int = 0)
             "seed": seed,  # recorded only: the weights are a deterministic function of the returns
             "summary": summarize_weights(result.weights, config.clip),
         }
+        if offsets is not None:
+            record["weight_by_episode_step"] = weight_by_episode_offset(result.weights, offsets)
         write_manifest(tmp, Manifest(WEIGHTS_KIND, WEIGHTS_SCHEMA_VERSION, "weights", record, [input_record(windows)]))
     return Path(out)
 
@@ -91,20 +126,37 @@ def read_weights(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, Manife
     return columns[0], columns[1], columns[2], manifest
 
 
-def plot_histogram(path: Path, weights: np.ndarray, returns: np.ndarray, config: WeightConfig, column: str) -> None:
-    """Two panels: the returns and the weights, as histograms (matplotlib Agg, no timestamps)."""
+def plot_histogram(
+    path: Path,
+    weights: np.ndarray,
+    returns: np.ndarray,
+    config: WeightConfig,
+    column: str,
+    offsets: np.ndarray | None = None,
+) -> None:
+    """The returns and the weights as histograms, and, given episode offsets, the mean weight by step in the
+    episode (matplotlib Agg, no timestamps)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(8, 3.2), dpi=100)
-    left, right = figure.subplots(1, 2)
-    left.hist(returns, bins=50, color="tab:gray")
-    left.set(title=f"returns ({column})", xlabel="return", ylabel="windows")
-    right.hist(weights, bins=50, color="tab:blue")
+    panels = 2 if offsets is None else 3
+    figure = Figure(figsize=(4 * panels, 3.2), dpi=100)
+    axes = figure.subplots(1, panels)
+    axes[0].hist(returns, bins=50, color="tab:gray")
+    axes[0].set(title=f"returns ({column})", xlabel="return", ylabel="windows")
+    axes[1].hist(weights, bins=50, color="tab:blue")
     clip = f", clip {config.clip[0]:g}..{config.clip[1]:g}" if config.clip else ""
     beta = f", beta {config.beta:g}" if config.scheme == "exp" else ""
-    right.set(title=f"weights ({config.scheme}{beta}{clip})", xlabel="weight")
+    axes[1].set(title=f"weights ({config.scheme}{beta}{clip})", xlabel="weight")
+    if offsets is not None:
+        sums = np.bincount(offsets, weights=weights)
+        counts = np.bincount(offsets)
+        steps = np.flatnonzero(counts)
+        axes[2].plot(steps, sums[steps] / counts[steps], color="tab:blue", linewidth=1)
+        axes[2].axhline(float(weights.mean()), color="tab:gray", linestyle="--", linewidth=1, label="all windows")
+        axes[2].set(title="mean weight by step in the episode", xlabel="window's first step", ylabel="weight")
+        axes[2].legend(loc="lower right")
     figure.tight_layout()
     figure.savefig(path, format="png", metadata={"Software": None})

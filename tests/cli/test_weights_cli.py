@@ -34,6 +34,19 @@ def test_exponential_weights_of_d4rl_windows_feed_training(umaze_windows: Path, 
     np.testing.assert_allclose(windows.weights, load_window_weights(out / "weights.parquet", len(index)))
 
 
+def test_d4rl_weights_are_reported_by_the_windows_step_in_its_episode(umaze_windows: Path, tmp_path: Path) -> None:
+    out = tmp_path / "exp"
+    _weights(umaze_windows, out, "--scheme", "exp")
+    index = read_table(umaze_windows / "index.parquet").to_pandas()
+    offsets = index.start - index.groupby("segment").start.transform("min")
+    weights = read_table(out / "weights.parquet").column("weight").to_numpy()
+    by_step = read_manifest(out, "weights").config["weight_by_episode_step"]
+    assert by_step["0"] == pytest.approx(weights[offsets == 0].mean())
+    assert by_step["10-49"] == pytest.approx(weights[(offsets >= 10) & (offsets < 50)].mean())
+    shown = CliRunner().invoke(app, ["data", "inspect", str(out)], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0 and f"0: {by_step['0']:.3g}, 1-9: {by_step['1-9']:.3g}" in shown.output
+
+
 def test_linear_none_and_clip(umaze_windows: Path, tmp_path: Path) -> None:
     _weights(umaze_windows, tmp_path / "linear", "--scheme", "linear")
     linear = read_table(tmp_path / "linear" / "weights.parquet").column("weight").to_numpy()
