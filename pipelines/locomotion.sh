@@ -3,36 +3,42 @@
 # D4RL-style data from the behaviour policy, windows with returns, exponential reward weights, the cIMLE
 # generator, the value function and Diffuser, then score-ranked MPC episodes of IMLE and Diffuser in MuJoCo.
 # Hours on 2 CPU cores: each training runs STEPS steps (default 10000; the paper trains 100k) and is
-# resumable, so a killed run continues. Not run by CI; tests/evaluation/test_locomotion_eval.py runs the same
-# stages on tiny settings.
+# resumable, so a killed run continues. CI runs it on tiny sizes (tests/test_pipelines.py).
 # Usage: bash pipelines/locomotion.sh [WORKDIR]
-#   (env: ENV=hopper|walker2d|halfcheetah, POLICY=medium|expert, STEPS, EPISODES=10, DIFFUSER_EPISODES=2,
-#    THREADS=2, SHARED=../shared/data)
+#   (env: ENV=hopper|walker2d|halfcheetah, POLICY=medium|expert|medium-expert, DATA_STEPS=1000000, STEPS,
+#    EPISODES=10, DIFFUSER_EPISODES=2, MAX_STEPS=1000, THREADS=2, SHARED=../shared/data,
+#    SET="key=value ..." preset overrides for every training, e.g. a smaller network)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work=${1:-runs/locomotion}
 env=${ENV:-hopper}
 policy=${POLICY:-medium}
+data_steps=${DATA_STEPS:-1000000}
 steps=${STEPS:-10000}
 episodes=${EPISODES:-10}
+max_steps=${MAX_STEPS:-1000}
 threads=${THREADS:-2}
 shared=${SHARED:-${IMLECTL_SHARED_DATA:-../shared/data}}
-. .venv/bin/activate  # created by pipelines/test.sh
+sets=()
+for setting in ${SET:-}; do sets+=(--set "$setting"); done
+[ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate  # created by pipelines/test.sh
 name="$work/$env-$policy"
 
-[ -d "$name" ] || imlectl data generate loco --env "$env" --policy "$policy" --steps 1000000 --seed 0 \
+[ -d "$name" ] || imlectl data generate loco --env "$env" --policy "$policy" --steps "$data_steps" --seed 0 \
   --policies "$shared/policies" --out "$name"
 [ -d "$name-w" ] || imlectl data prepare d4rl --in "$name" --horizon 32 --out "$name-w"
 [ -d "$name-wexp" ] || imlectl weights --in "$name-w" --scheme exp --out "$name-wexp"
 imlectl train --preset "loco-$env" --data "$name-w" --weights "$name-wexp" --out "$name-imle" --steps "$steps" \
-  --seed 0 --threads "$threads" --resume
+  --seed 0 --threads "$threads" --resume "${sets[@]}"
 imlectl train --model value --preset "diffuser-loco-$env" --data "$name-w" --out "$name-value" --steps "$steps" \
-  --seed 0 --threads "$threads" --resume
+  --seed 0 --threads "$threads" --resume "${sets[@]}"
 imlectl train --model diffusion --preset "diffuser-loco-$env" --data "$name-w" --out "$name-diffuser" \
-  --steps "$steps" --seed 0 --threads "$threads" --resume
+  --steps "$steps" --seed 0 --threads "$threads" --resume "${sets[@]}"
 imlectl eval --task "$env" --planner imle --checkpoint "$name-imle" --value "$name-value" --episodes "$episodes" \
-  --seed 0 --threads "$threads" --out "$name-eval-imle"
+  --max-steps "$max_steps" --seed 0 --threads "$threads" --out "$name-eval-imle"
 # Diffuser plans 40 network passes per step (20 denoising steps, 2 value gradients each): fewer episodes
 imlectl eval --task "$env" --planner diffuser --checkpoint "$name-diffuser" --value "$name-value" \
-  --episodes "${DIFFUSER_EPISODES:-2}" --seed 0 --threads "$threads" --out "$name-eval-diffuser"
+  --episodes "${DIFFUSER_EPISODES:-2}" --max-steps "$max_steps" --seed 0 --threads "$threads" \
+  --out "$name-eval-diffuser"
 imlectl report --in "$name-eval-imle" --in "$name-eval-diffuser" --in "$name-imle" --out "$name-report"
+echo "locomotion: open $name-report/report.md"

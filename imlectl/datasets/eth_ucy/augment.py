@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from imlectl.datasets.eth_ucy.config import PrepareConfig
 from imlectl.datasets.eth_ucy.extract import Windows
@@ -77,6 +76,8 @@ def smooth_ego(windows: Windows, which: np.ndarray, window: int, polyorder: int,
     window = min(window, length if length % 2 else length - 1)
     if not which.any() or window <= polyorder:
         return windows
+    from scipy.signal import savgol_filter  # here: scipy.signal takes ~1 s to import, and every nav command imports us
+
     positions = savgol_filter(states[which, :, :2], window, polyorder, axis=1, mode="interp")
     velocities = np.diff(positions, axis=1) / dt
     states[which] = np.concatenate([positions, np.concatenate([velocities[:, :1], velocities], axis=1)], -1)

@@ -1,0 +1,64 @@
+"""The benchmark pipelines (pipelines/locomotion.sh, pipelines/ucy-benchmark.sh) end to end on tiny sizes.
+
+The same scripts a user runs for the paper's tables, through the real CLI, data, simulators and training; only
+their size knobs (environment variables) are turned down, so a renamed option or a broken stage fails CI.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from imlectl.artifacts import read_manifest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_SET = (
+    "model.base_dim=8 model.cond_dim=16 model.dim_mults=[1,2] model.groups=4 imle.select_size=16 imle.inner_steps=5"
+    " train.batch_size=8 train.log_every=5 train.checkpoint_every=10 train.warmup_steps=5"
+    " diffusion.num_train_steps=20 diffusion.sample_steps=5"
+)
+
+
+def _run(script: str, work: Path, **knobs: str) -> str:
+    venv_bin = Path(sys.executable).parent
+    path = f"{venv_bin}{os.pathsep}{os.environ['PATH']}"
+    env = os.environ | knobs | {"PATH": path, "VIRTUAL_ENV": str(venv_bin.parent)}
+    command = ["bash", str(ROOT / "pipelines" / script), str(work)]
+    result = subprocess.run(command, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result.stdout
+
+
+@pytest.mark.slow
+def test_locomotion_pipeline(shared_data: Path, tmp_path: Path) -> None:
+    knobs = {"ENV": "hopper", "POLICY": "expert", "DATA_STEPS": "2000", "STEPS": "10", "EPISODES": "1"}
+    knobs |= {"DIFFUSER_EPISODES": "1", "MAX_STEPS": "3", "THREADS": "1", "SHARED": str(shared_data)}
+    knobs |= {"SET": f"{TINY_SET} value.base_dim=8 value.dim_mults=[1,2]"}
+    _run("locomotion.sh", tmp_path, **knobs)
+    name = tmp_path / "hopper-expert"
+    for run, family in (("imle", "imle"), ("value", "value"), ("diffuser", "diffusion")):
+        config = read_manifest(Path(f"{name}-{run}"), "checkpoint").config
+        assert config["step"] == 10 and config["family"] == family
+    for planner in ("imle", "diffuser"):
+        summary = read_manifest(Path(f"{name}-eval-{planner}"), "evaluation").config["summary"]
+        assert summary["planner"] == planner and summary["episodes"] == 1 and 1 <= summary["plans"] <= 3
+    report = Path(f"{name}-report") / "report.md"
+    assert "## D4RL locomotion scores" in report.read_text()
+
+
+@pytest.mark.slow
+def test_ucy_benchmark_pipeline(shared_data: Path, tmp_path: Path) -> None:
+    knobs = {"TRAIN": "eth", "TEST": "zara1", "AUGMENT": "1", "SCENES": "2", "RADII": "0.5", "FAST": "0"}
+    knobs |= {"STEPS": "10", "THREADS": "1", "SHARED": str(shared_data)}
+    knobs |= {"SET": f"{TINY_SET} train.compile=false train.layout=channels-first train.precision=fp32"}
+    _run("ucy-benchmark.sh", tmp_path, **knobs)
+    open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi")
+    for planner in open_loop:
+        summary = read_manifest(tmp_path / f"eval-{planner}-r0.5", "evaluation").config["summary"]
+        assert summary["scenes"] == 2 and 0 <= summary["collision_rate_0p5m"] <= 1
+    for planner in open_loop[:4]:
+        assert read_manifest(tmp_path / f"eval-{planner}-r0.5-closed", "evaluation").config["summary"]["closed_loop"]
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "## UCY navigation" in report and all(f"| {planner} |" in report for planner in open_loop)
