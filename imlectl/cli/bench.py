@@ -46,7 +46,9 @@ def bench(
     layout: Annotated[
         str,
         typer.Option(
-            "--layout", help="Comma-separated network memory layouts: channels-first, channels-last, time-major."
+            "--layout",
+            help="Comma-separated network memory layouts: channels-first, channels-last, time-major"
+            " (planning; --train: --set train.layout=...).",
         ),
     ] = "channels-first",
     device: Annotated[
@@ -84,6 +86,11 @@ def bench(
     if train:
         if device != "cpu":
             raise ConfigError("bench --train times training on the CPU; --device applies to planning benchmarks")
+        if (layout, graph) != ("channels-first", "frozen"):
+            raise ConfigError(
+                "bench --train takes the layout and compilation as --set train.layout=... --set train.compile=true;"
+                " --layout and --graph apply to planning benchmarks"
+            )
         warnings = slow_bf16_warnings(*dtypes)
         with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes), warnings) as advance:
             summary = lib.bench_training(

@@ -108,4 +108,6 @@ def test_unknown_or_unusable_device(capsys, monkeypatch, tiny_run: Path, tmp_pat
     _one_error_line(*_run(capsys, "eval", "--planner", "diffuser", *args, "--device", "cuda"), "runs on the CPU only")
     bench = ["bench", "--train", "--device", "cuda", "--out", str(tmp_path / "b")]
     _one_error_line(*_run(capsys, *bench), "bench --train times training on the CPU")
+    bench = ["bench", "--train", "--layout", "channels-last", "--out", str(tmp_path / "b")]
+    _one_error_line(*_run(capsys, *bench), "--set train.layout=... --set train.compile=true")
     assert not (tmp_path / "e").exists() and not (tmp_path / "b").exists()
