@@ -14,7 +14,7 @@ The kinds are named here as strings: control sits below datasets and does not im
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Final
 
@@ -53,12 +53,25 @@ EPISODE_STEP_BINS: Final[dict[str, tuple[int, int | None]]] = {
 }
 
 
-def read_window_returns(windows: Path) -> tuple[np.ndarray, np.ndarray, Manifest, str]:
-    """(window ids, returns, manifest, return column) of the windows to weight."""
+@dataclass(frozen=True)
+class WindowReturns:
+    """The windows to weight: ids, returns, the windows' manifest, the return column, and for D4RL windows each
+    window's first step counted from its episode's (segment's) first window (None for ETH/UCY)."""
+
+    ids: np.ndarray
+    returns: np.ndarray
+    manifest: Manifest
+    column: str
+    episode_offsets: np.ndarray | None
+
+
+def read_window_returns(windows: Path) -> WindowReturns:
+    """Read the returns (and, for D4RL windows, the episode offsets) from one pass over index.parquet."""
     windows = Path(windows)
     manifest = read_manifest(windows, tuple(RETURN_SOURCES))
     column, split = RETURN_SOURCES[manifest.kind]
-    required = ("window_id", column) + (("split",) if split else ())
+    d4rl = manifest.kind == "windows"
+    required = ("window_id", column) + (("split",) if split else ()) + (("segment", "start") if d4rl else ())
     table = read_table(windows / INDEX_FILE, required=required)
     ids = table.column("window_id").to_numpy()
     returns = table.column(column).to_numpy().astype(np.float64)
@@ -67,16 +80,12 @@ def read_window_returns(windows: Path) -> tuple[np.ndarray, np.ndarray, Manifest
         ids, returns = ids[keep], returns[keep]
     if ids.size == 0:
         raise DataError(f"{windows / INDEX_FILE}: no windows to weight" + (f" in split {split!r}" if split else ""))
-    return ids.astype(np.int64), returns, manifest, column
+    offsets = _episode_offsets(table.column("segment").to_numpy(), table.column("start").to_numpy()) if d4rl else None
+    return WindowReturns(ids.astype(np.int64), returns, manifest, column, offsets)
 
 
-def episode_offsets(windows: Path) -> np.ndarray | None:
-    """Each D4RL window's first step counted from its episode's (segment's) first window; None for ETH/UCY."""
-    windows = Path(windows)
-    if read_manifest(windows, tuple(RETURN_SOURCES)).kind != "windows":
-        return None
-    table = read_table(windows / INDEX_FILE, required=("segment", "start"))
-    segment, start = table.column("segment").to_numpy(), table.column("start").to_numpy()
+def _episode_offsets(segment: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Each window's start minus the start of its segment's first window (windows listed segment by segment)."""
     first = np.r_[True, segment[1:] != segment[:-1]]
     return start - np.maximum.accumulate(np.where(first, start, 0))
 
@@ -93,15 +102,15 @@ def weight_by_episode_offset(weights: np.ndarray, offsets: np.ndarray) -> dict[s
 
 def write_weights(windows: Path, out: Path, config: WeightConfig, seed: int = 0) -> Path:
     """Compute the weights of `windows` under `config` and write the weights artifact `out`."""
-    ids, returns, source, column = read_window_returns(windows)
+    source = read_window_returns(windows)
+    ids, returns, column, offsets = source.ids, source.returns, source.column, source.episode_offsets
     result = compute_weights(returns, config)
-    offsets = episode_offsets(windows)
     with atomic_directory(Path(out)) as tmp:
         write_table(tmp / WEIGHTS_FILE, {"window_id": ids, "weight": result.weights, "return": returns})
         plot_histogram(tmp / HISTOGRAM_FILE, result.weights, returns, config, column, offsets)
         record = asdict(config) | {
             "clip": list(config.clip) if config.clip is not None else None,
-            "windows_kind": source.kind,
+            "windows_kind": source.manifest.kind,
             "return_column": column,
             "num_windows": int(ids.size),
             "median": result.median,
