@@ -72,6 +72,14 @@ def evaluate(
             "num_samples, temperature, noise_sigma, noise_knots, iterations, max_action_norm).",
         ),
     ] = None,
+    pedestrians: Annotated[
+        str,
+        typer.Option(
+            "--pedestrians",
+            help="ucy: present (every pedestrian present at the start, while recorded) or full-track (only "
+            "those recorded at every step, as the CFM-MPPI evaluation keeps them).",
+        ),
+    ] = "present",
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -90,13 +98,13 @@ def evaluate(
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout,
-                device=device, cost=cost, mppi=mppi, progress=advance,
+                device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
-    if cost or mppi:
-        flag = "--cost" if cost else "--mppi"
-        raise ConfigError(f"{flag} sets navigation planning; --task {task} has none (use --task ucy)")
+    if cost or mppi or pedestrians != "present":
+        flag = "--cost" if cost else "--mppi" if mppi else "--pedestrians"
+        raise ConfigError(f"{flag} is a navigation setting; --task {task} has no scenes (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
     if task in run.LOCOMOTION_TASKS:

@@ -54,6 +54,7 @@ from imlectl.training.nav_data import read_nav_windows
 TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
 WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
+PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pedestrians a scene keeps
 
 
 @dataclass(frozen=True)
@@ -84,8 +85,15 @@ class NavScenes:
         return states, mask
 
 
-def load_eval_scenes(windows: Path, scenes: int | Sequence[int]) -> NavScenes:
-    """The evaluation set's first `scenes` windows (its seeded order), or the windows with these window ids."""
+def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: str = "present") -> NavScenes:
+    """The evaluation set's first `scenes` windows (its seeded order), or the windows with these window ids.
+
+    pedestrians: `present` keeps every pedestrian present at the window's current step, each counted while it
+    is recorded; `full-track` keeps only those recorded at every step of the horizon, the rule of the CFM-MPPI
+    evaluation code (it drops each obstacle with a missing step), for planning and collisions alike.
+    """
+    if pedestrians not in PEDESTRIAN_RULES:
+        raise ConfigError(f"--pedestrians must be one of {', '.join(PEDESTRIAN_RULES)}, got {pedestrians!r}")
     arrays, index, config = read_nav_windows(windows, "test")
     ids = index.window_id.to_numpy()
     if isinstance(scenes, int | np.integer):
@@ -101,6 +109,10 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int]) -> NavScenes:
                 f"scene id(s) {shown} not in the evaluation set of {windows} (window ids {ids.min()}..{ids.max()})"
             )
         rows = np.array([position[int(i)] for i in scenes])
+    mask = arrays["neighbours/mask"][rows].astype(bool)
+    future_mask = arrays["neighbours/future_mask"][rows].astype(bool)
+    if pedestrians == "full-track":
+        mask &= future_mask.all(axis=-1)
     return NavScenes(
         window_id=ids[rows].astype(np.int64),
         scene=index.scene.to_numpy()[rows].astype(str),
@@ -108,9 +120,9 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int]) -> NavScenes:
         ego_history=arrays["ego/history"][rows],
         goal=arrays["ego/goal"][rows],
         neighbour_history=arrays["neighbours/history"][rows],
-        neighbour_mask=arrays["neighbours/mask"][rows].astype(bool),
+        neighbour_mask=mask,
         neighbour_future=arrays["neighbours/future"][rows],
-        neighbour_future_mask=arrays["neighbours/future_mask"][rows].astype(bool),
+        neighbour_future_mask=future_mask,
         horizon=int(config["horizon"]),
         dt_s=float(config["dt_s"]),
     )
@@ -287,13 +299,15 @@ def evaluate_navigation(
     closed_loop: bool = False,
     rate_hz: float | None = None,
     batch: int | None = None,
+    pedestrians: str = "present",
     progress: Callable[[int], None] | None = None,
 ) -> NavigationResults:
     """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
 
     scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
     of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. batch: trajectory
-    samples per plan (the planner's K; None keeps the planner's own). Scene i draws from the seed (seed, i).
+    samples per plan (the planner's K; None keeps the planner's own). pedestrians: which pedestrians a scene
+    keeps (load_eval_scenes). Scene i draws from the seed (seed, i).
     """
     if not radius > 0:
         raise ConfigError(f"--radius must be > 0, got {radius}")
@@ -304,7 +318,7 @@ def evaluate_navigation(
             raise ConfigError(f"--batch must be > 0, got {batch}")
         if planner.name != "straight":
             planner.num_candidates = batch
-    data = load_eval_scenes(Path(windows_path), scenes)
+    data = load_eval_scenes(Path(windows_path), scenes, pedestrians)
     _check_planner(planner, data)
     planner.reset()
     warm_up(planner, data, radius, seed)
@@ -339,6 +353,7 @@ def evaluate_navigation(
         "scenes": len(data),
         "closed_loop": closed_loop,
         "rate_hz": rate_hz,
+        "pedestrians": pedestrians,
         "batch": planner.num_candidates,
         "horizon": data.horizon,
         "dt_s": data.dt_s,
@@ -364,6 +379,7 @@ def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
         "scenes": c["scenes"],
         "batch": c["batch"],
         "closed_loop": c["closed_loop"],
+        "pedestrians": c["pedestrians"],
         "collision_rate": float(m.collision[c["radius_m"]].mean()),
         **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},
     }

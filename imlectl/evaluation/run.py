@@ -104,6 +104,7 @@ def evaluate_ucy(
     device: str = "cpu",
     cost: list[str] | None = None,
     mppi: list[str] | None = None,
+    pedestrians: str = "present",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
@@ -123,7 +124,7 @@ def evaluate_ucy(
         _set_mppi(built, planner, mppi)
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, closed_loop=closed_loop, rate_hz=rate_hz,
-        batch=batch, progress=progress,
+        batch=batch, pedestrians=pedestrians, progress=progress,
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)

@@ -100,3 +100,18 @@ def test_mppi_settings_from_the_cli(tmp_path_factory, shared_data: Path, tmp_pat
     assert "at least 2" in _error(capsys, *mppi, "--mppi", "noise_knots=1", *out)
     assert "--batch" in _error(capsys, *mppi, "--mppi", "num_samples=8", *out)
     assert "has none" in _error(capsys, "eval", "--planner", "straight", *common, "--mppi", "iterations=2", *out)
+
+
+def test_pedestrian_rule_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "4"]
+    _ok(*common, "--pedestrians", "full-track", "--out", str(tmp_path / "full"))
+    config = read_manifest(tmp_path / "full", "evaluation").config
+    assert config["pedestrians"] == "full-track" and config["summary"]["pedestrians"] == "full-track"
+    capsys.readouterr()
+    assert "--pedestrians must be one of present, full-track" in _error(
+        capsys, *common, "--pedestrians", "all", "--out", str(tmp_path / "x")
+    )
+    maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--pedestrians", "full-track"]
+    maze += ["--out", str(tmp_path)]
+    assert "--pedestrians is a navigation setting" in _error(capsys, *maze)

@@ -20,7 +20,12 @@ from imlectl.evaluation.navigation import (
     write_navigation_evaluation,
 )
 from imlectl.planners.registry import build_planner
-from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
+from imlectl.reports.navigation import (
+    navigation_table,
+    planner_label,
+    plot_navigation_scenes,
+    scene_breakdown_table,
+)
 
 PLANNERS = ("straight", "mppi", "imle", "imle-mppi")
 
@@ -138,6 +143,27 @@ def test_bad_input(setup: tuple[Path, Path]) -> None:
     other.horizon, other.dt_s = 40, 0.2  # as a nav-h40 checkpoint would say
     with pytest.raises(ConfigError, match="trained for H 40"):
         evaluate_navigation(other, windows, scenes=1, radius=0.5, seed=0)
+
+
+def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[Path, Path]) -> None:
+    windows, _ = setup
+    present, full = load_eval_scenes(windows, 10), load_eval_scenes(windows, 10, "full-track")
+    expected = present.neighbour_mask & present.neighbour_future_mask.all(axis=-1)
+    np.testing.assert_array_equal(full.neighbour_mask, expected)
+    assert expected.sum() < present.neighbour_mask.sum()  # some zara1 pedestrian leaves within 8 s
+    _, mask = full.pedestrians()
+    assert (mask == full.neighbour_mask[..., None]).all()  # a kept pedestrian is present at every step
+    straight = build_planner("straight", None)
+    kept = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0, pedestrians="full-track")
+    every = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0)
+    assert kept.summary["pedestrians"] == "full-track" and every.summary["pedestrians"] == "present"
+    # the same path, checked against a subset of the pedestrians: never more collisions, never less clearance
+    np.testing.assert_array_equal(np.stack([r.path for r in kept.results]), np.stack([r.path for r in every.results]))
+    assert (kept.metrics.min_clearance_m >= every.metrics.min_clearance_m).all()
+    assert planner_label(kept.summary) == "straight (full-track pedestrians)"
+    assert planner_label(every.summary) == "straight"
+    with pytest.raises(ConfigError, match="--pedestrians"):
+        load_eval_scenes(windows, 2, "everyone")
 
 
 class _CountsPedestrians:
