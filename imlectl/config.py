@@ -18,6 +18,7 @@ from typing import Any, Final, get_type_hints
 from imlectl.errors import ConfigError
 
 LAYOUTS: Final = ("channels-first", "channels-last", "time-major")  # memory layouts (imlectl/models/unet.py)
+LR_SCHEDULES: Final = ("constant", "linear")  # the learning rate after warm-up (imlectl/training/loop.py)
 
 
 def check_layout(layout: str) -> None:
@@ -59,24 +60,31 @@ class UNetConfig:
 class IMLEConfig:
     num_candidates: int = 10  # K latent codes drawn per training item when selecting the nearest
     select_size: int = 64  # |S|: items whose latents are selected together (paper Algorithm 1)
-    inner_steps: int = 10  # L: gradient steps on mini-batches of S before the next selection
-    latent_noise: float = 0.1  # std of Gaussian jitter added to a selected latent (paper's code: 0.1)
+    inner_steps: int = 10  # L: mini-batches drawn from S before the next selection (paper's code: 1, every batch)
+    latent_noise: float = 0.1  # std of Gaussian jitter added to a selected latent (paper's code: noise_coef)
+    action_weight: float = 1.0  # loss weight of the first step's action (Diffuser's action_weight; locomotion 10)
 
     def __post_init__(self) -> None:
         for name in ("num_candidates", "select_size", "inner_steps"):
             _positive(self, name)
         if self.latent_noise < 0:
             raise ConfigError(f"imle.latent_noise must be >= 0, got {self.latent_noise}")
+        if not self.action_weight > 0:
+            raise ConfigError(f"imle.action_weight must be > 0, got {self.action_weight}")
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     steps: int = 100_000  # gradient steps
     batch_size: int = 32  # mini-batch size
+    accumulate: int = 1  # mini-batches whose gradients are summed into one optimizer step (paper's code: 2)
     lr: float = 1e-4  # Adam learning rate after warm-up
     warmup_steps: int = 500  # linear learning-rate warm-up
-    grad_clip: float = 1.0  # max global gradient norm; 0 disables
+    lr_schedule: str = "constant"  # after warm-up: "constant", or "linear" decay to 0 at train.steps
+    grad_clip: float = 1.0  # max global gradient norm; 0 disables (paper's code: none)
     ema_decay: float = 0.995  # EMA of the weights, used for planning
+    ema_every: int = 1  # optimizer steps between EMA updates (paper's code: 10)
+    ema_start: int = 0  # until this step the EMA is a copy of the weights (paper's code: 2000)
     precision: str = "fp32"  # "fp32", "bf16" (CPU autocast; AMX makes it faster) or "auto" (imlectl/cpu_features.py)
     layout: str = "channels-first"  # the U-Net's memory layout, one of LAYOUTS (imlectl/models/unet.py)
     compile: bool = False  # torch.compile the U-Net: about 2 minutes of compilation, then faster steps
@@ -84,9 +92,12 @@ class TrainConfig:
     checkpoint_every: int = 500  # steps between checkpoints; a multiple of imle.inner_steps
 
     def __post_init__(self) -> None:
-        for name in ("steps", "batch_size", "log_every", "checkpoint_every"):
+        for name in ("steps", "batch_size", "accumulate", "ema_every", "log_every", "checkpoint_every"):
             _positive(self, name)
-        if self.lr <= 0:
+        _one_of(self, "lr_schedule", LR_SCHEDULES)
+        if self.ema_start < 0:
+            raise ConfigError(f"train.ema_start must be >= 0, got {self.ema_start}")
+        if not self.lr > 0 or self.lr == float("inf"):
             raise ConfigError(f"train.lr must be > 0, got {self.lr}")
         if not 0 <= self.ema_decay < 1:
             raise ConfigError(f"train.ema_decay must be in [0, 1), got {self.ema_decay}")
@@ -219,8 +230,8 @@ class RunConfig:
                 f"task.horizon {self.task.horizon} must divide by 2^{levels} for model.dim_mults "
                 f"{list(self.model.dim_mults)}"
             )
-        if self.train.checkpoint_every % self.imle.inner_steps:
-            raise ConfigError("train.checkpoint_every must be a multiple of imle.inner_steps")
+        if (self.train.checkpoint_every * self.train.accumulate) % self.imle.inner_steps:
+            raise ConfigError("train.checkpoint_every * train.accumulate must be a multiple of imle.inner_steps")
         if self.imle.select_size < self.train.batch_size:
             raise ConfigError("imle.select_size must be >= train.batch_size")
 

@@ -18,12 +18,48 @@ def prepare_d4rl(
     horizon: Annotated[int, typer.Option("--horizon", help="Window length H in steps.")],
     out: Annotated[Path, typer.Option("--out", help="Windows artifact folder to write.")],
     stride: Annotated[int, typer.Option("--stride", help="Steps between window starts.")] = 1,
+    normalizer: Annotated[
+        str | None, typer.Option("--normalizer", help="limits or gaussian (default: gaussian for locomotion).")
+    ] = None,
+    padding: Annotated[
+        bool | None,
+        typer.Option(
+            "--padding/--no-padding",
+            help="Windows of a terminated episode run past its end into zero rows (default: on for locomotion).",
+        ),
+    ] = None,
+    split_at_goal_exit: Annotated[
+        bool | None,
+        typer.Option(
+            "--split-at-goal-exit/--no-split-at-goal-exit",
+            help="Maze2D: end a segment where the ball leaves the goal (default: on for Maze2D).",
+        ),
+    ] = None,
+    termination_penalty: Annotated[
+        float | None,
+        typer.Option(
+            "--termination-penalty", help="Added to a terminated episode's last reward (default: -100 locomotion)."
+        ),
+    ] = None,
 ) -> None:
-    """Goal-conditioned windows (start and goal as the condition), normaliser statistics, Parquet index."""
-    from imlectl.artifacts import read_manifest
-    from imlectl.datasets.windows import prepare_d4rl_windows
+    """Training windows, normaliser statistics and a Parquet index; the defaults are the paper's code's per
+    domain (Maze2D: start and goal condition, limits normaliser, split at goal exits; locomotion: start
+    condition, Gaussian normaliser, padded windows, termination penalty -100)."""
+    from dataclasses import replace
 
-    prepare_d4rl_windows(raw, out, horizon, stride)
+    from imlectl.artifacts import read_manifest
+    from imlectl.datasets.d4rl.schema import RAW_KIND
+    from imlectl.datasets.windows import WindowOptions, prepare_d4rl_windows
+
+    env = str(read_manifest(raw, RAW_KIND).config.get("env", "unknown"))
+    chosen = {
+        "normalizer": normalizer,
+        "padding": padding,
+        "split_at_goal_exit": split_at_goal_exit,
+        "termination_penalty": termination_penalty,
+    }
+    options = replace(WindowOptions.for_env(env), **{k: v for k, v in chosen.items() if v is not None})
+    prepare_d4rl_windows(raw, out, horizon, stride, options)
     config = read_manifest(out).config
     console.print(
         f"[green]prepared[/green] {config['num_windows']:,} windows of {horizon} steps from "

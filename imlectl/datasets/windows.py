@@ -10,13 +10,23 @@ the end of its segment (Diffuser's ValueDataset target, discount 0.99; `index.pa
 overlapping windows cost 24 MB instead of 3 GB, and training gathers them from tensors in memory.
 
 Segments: Maze2D data is one run of a ball that is never reset (D4RL's generator only changes the
-target), so its `timeouts` mark target changes and do not split it; windows may span a target change, as
-in Diffuser. Other datasets split at `terminals | timeouts`.
+target), so its `timeouts` mark target changes and do not split it. Other datasets split at
+`terminals | timeouts`.
+
+`WindowOptions` holds the choices the paper's code makes per domain (kir-/mpc-imle `config/*_imle.py`,
+Diffuser's `datasets/sequence.py`), the defaults of `data prepare d4rl`:
+- Maze2D: limits normaliser; a segment also ends where the ball leaves the evaluation goal (Diffuser's
+  `maze2d_set_terminals`: at the goal, within 0.5, at step t and not at t + 1), so no window leaves the goal.
+- Locomotion: Gaussian normaliser (per-dimension mean and std, stored as the limits mean -/+ std, the same
+  affine map); windows start at every step of an episode and those of a terminated episode run past its end
+  into zero rows (Diffuser's `use_padding`; episodes that end by timeout are not padded, as Diffuser's
+  1,000-step cap does for D4RL's 1,000-step timeouts); the return-to-go adds `termination_penalty` (-100) at
+  the last step of a terminated episode (Diffuser's ValueDataset).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +47,7 @@ from imlectl.artifacts import (
 from imlectl.artifacts.manifest import check_schema
 from imlectl.datasets.d4rl.schema import read_raw_artifact
 from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.envs.maze2d.layouts import goal_cell, parse_layout
 from imlectl.errors import ConfigError, DataError
 
 WINDOWS_KIND = "windows"
@@ -46,6 +57,33 @@ INDEX_FILE = "index.parquet"
 RETURN_DISCOUNT = 0.99  # discount of the per-window return-to-go (paper's code, Diffuser's value target)
 LOCOMOTION_ENVS = ("hopper", "walker2d", "halfcheetah")  # D4RL's locomotion families: windows conditioned on the start
 CONDITIONINGS = ("start-goal", "start")  # what a window's condition holds (module docstring)
+NORMALIZERS = ("limits", "gaussian")
+MAZE2D_GOAL_RADIUS = 0.5  # Diffuser's maze2d_set_terminals threshold
+
+
+@dataclass(frozen=True)
+class WindowOptions:
+    """How windows are cut and normalised (module docstring); `for_env` gives the paper's code's choice."""
+
+    normalizer: str  # NORMALIZERS
+    padding: bool  # windows of a terminated episode run past its end into zero rows
+    split_at_goal_exit: bool  # Maze2D: a segment ends where the ball leaves the evaluation goal
+    termination_penalty: float  # added to the reward of a terminated episode's last step, for the returns
+
+    def __post_init__(self) -> None:
+        if self.normalizer not in NORMALIZERS:
+            raise ConfigError(f"--normalizer must be one of {', '.join(NORMALIZERS)}, got {self.normalizer!r}")
+        if not np.isfinite(self.termination_penalty):
+            raise ConfigError(f"--termination-penalty must be finite, got {self.termination_penalty}")
+
+    @classmethod
+    def for_env(cls, env: str) -> WindowOptions:
+        """The paper's code's options for a dataset: locomotion or Maze2D (module docstring)."""
+        if window_conditioning(env) == "start":
+            return cls(normalizer="gaussian", padding=True, split_at_goal_exit=False, termination_penalty=-100.0)
+        return cls(
+            normalizer="limits", padding=False, split_at_goal_exit=env.startswith("maze2d"), termination_penalty=0.0
+        )
 
 
 def window_conditioning(env: str) -> str:
@@ -91,41 +129,84 @@ def discounted_return_to_go(rewards: np.ndarray, bounds: list[tuple[int, int]], 
     return out
 
 
-def build_windows(arrays: dict[str, np.ndarray], env: str, horizon: int, stride: int) -> dict[str, Any]:
-    """Normalise the rows and enumerate window starts; raises DataError when no segment is long enough."""
+def goal_exit_breaks(observations: np.ndarray, env: str) -> np.ndarray:
+    """`breaks[t]` where the ball is within MAZE2D_GOAL_RADIUS of the maze's goal at step t and not at t + 1."""
+    maze = env.removeprefix("maze2d-").rsplit("-v", 1)[0]
+    goal = np.asarray(goal_cell(parse_layout(maze)), dtype=np.float64)
+    at_goal = np.linalg.norm(observations[:, :2] - goal, axis=1) <= MAZE2D_GOAL_RADIUS
+    breaks = np.zeros(len(observations), bool)
+    breaks[:-1] = at_goal[:-1] & ~at_goal[1:]
+    return breaks
+
+
+def fit_normalizer(rows: np.ndarray, kind: str) -> LimitsNormalizer:
+    """Limits (min, max) or Gaussian (mean -/+ std, so that normalising gives (x - mean) / std) of (N, D) rows."""
+    if kind == "limits":
+        return LimitsNormalizer.fit(rows)
+    mean, std = rows.mean(axis=0, dtype=np.float64), np.maximum(rows.std(axis=0, dtype=np.float64), 1e-6)
+    return LimitsNormalizer(low=(mean - std).astype(np.float32), high=(mean + std).astype(np.float32))
+
+
+def build_windows(
+    arrays: dict[str, np.ndarray], env: str, horizon: int, stride: int, options: WindowOptions | None = None
+) -> dict[str, Any]:
+    """Normalise the rows and enumerate window starts; raises DataError when no segment is long enough.
+
+    `options` defaults to `WindowOptions.for_env(env)`. With padding the returned rows hold each terminated
+    episode followed by H - 1 zero rows (normalised), and `starts` index those padded rows.
+    """
     if horizon <= 0 or stride <= 0:
         raise ConfigError(f"--horizon and --stride must be > 0, got {horizon} and {stride}")
+    options = options or WindowOptions.for_env(env)
     observations, actions = arrays["observations"], arrays["actions"]
     rows = np.concatenate([observations, actions], axis=1).astype(np.float32)
-    if env.startswith("maze2d"):
-        breaks = arrays["terminals"].copy()
-    else:
-        breaks = arrays["terminals"] | arrays["timeouts"]
+    terminals = arrays["terminals"].astype(bool)
+    breaks = terminals.copy() if env.startswith("maze2d") else terminals | arrays["timeouts"]
+    if options.split_at_goal_exit:
+        if not env.startswith("maze2d"):
+            raise ConfigError(f"--split-at-goal-exit is for Maze2D data, not {env}")
+        breaks |= goal_exit_breaks(observations, env)
     bounds = segment_bounds(len(rows), breaks)
-    longest = max(b - a for a, b in bounds)
-    if horizon > longest:
+    rewards = arrays["rewards"].astype(np.float64).copy()
+    ended = [b - 1 for a, b in bounds if terminals[b - 1]]
+    rewards[ended] += options.termination_penalty
+    returns = discounted_return_to_go(rewards, bounds, RETURN_DISCOUNT)
+    normalizer = fit_normalizer(rows, options.normalizer)
+    pieces, starts, first_steps, segment_ids, offset = [], [], [], [], 0
+    for i, (a, b) in enumerate(bounds):
+        padded = options.padding and terminals[b - 1]
+        last_start = b - 1 if padded else b - horizon
+        local = np.arange(a, last_start + 1, stride)
+        pieces.append(rows[a:b])
+        if padded:
+            pieces.append(np.zeros((horizon - 1, rows.shape[1]), np.float32))
+        starts.append(offset + local - a)
+        first_steps.append(local)
+        segment_ids.append(np.full(len(local), i))
+        offset += b - a + (horizon - 1 if padded else 0)
+    if not sum(len(s) for s in starts):
+        longest = max(b - a for a, b in bounds)
         raise DataError(f"--horizon {horizon} is longer than every segment of the data (longest {longest} steps)")
-    starts = [np.arange(a, b - horizon + 1, stride) for a, b in bounds if b - a >= horizon]
-    segment_ids = [np.full(len(s), i) for i, s in enumerate(starts)]
-    normalizer = LimitsNormalizer.fit(rows)
-    window_starts = np.concatenate(starts).astype(np.int64)
-    returns = discounted_return_to_go(arrays["rewards"].astype(np.float64), bounds, RETURN_DISCOUNT)
+    first_step = np.concatenate(first_steps).astype(np.int64)
     return {
-        "return_to_go": returns[window_starts],
-        "rows": normalizer.normalize(rows),
-        "starts": window_starts,
+        "return_to_go": returns[first_step],
+        "rows": normalizer.normalize(np.concatenate(pieces)),
+        "starts": np.concatenate(starts).astype(np.int64),
         "segments": np.concatenate(segment_ids).astype(np.int64),
         "normalizer": normalizer,
         "observation_dim": int(observations.shape[1]),
         "num_segments": len(bounds),
+        "options": options,
     }
 
 
-def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) -> Path:
-    """`imlectl data prepare d4rl`: raw trajectories artifact -> windows artifact."""
+def prepare_d4rl_windows(
+    raw: Path, out: Path, horizon: int, stride: int = 1, options: WindowOptions | None = None
+) -> Path:
+    """`imlectl data prepare d4rl`: raw trajectories artifact -> windows artifact (options: `build_windows`)."""
     manifest, arrays = read_raw_artifact(raw)
     env = str(manifest.config.get("env", "unknown"))
-    built = build_windows(arrays, env, horizon, stride)
+    built = build_windows(arrays, env, horizon, stride, options)
     conditioning = window_conditioning(env)
     with atomic_directory(Path(out)) as tmp:
         write_arrays(
@@ -155,7 +236,7 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
             "row_layout": "observation, action",
             "condition": "first observation" if conditioning == "start" else "first and last observation",
             "conditioning": conditioning,
-            "normalizer": "limits",
+            **asdict(built["options"]),
             "return_discount": RETURN_DISCOUNT,
             "num_windows": len(built["starts"]),
             "num_segments": built["num_segments"],

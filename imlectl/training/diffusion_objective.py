@@ -8,8 +8,8 @@ objective is: `mean_i w_i * mean_{h,d} m_{h,d} |pred - target|^p`, with m = 0 on
 
 Deviations: Diffuser overwrites the inpainted entries of the prediction with the known values, which zeroes
 their loss for x0 prediction but gives them a meaningless target for epsilon prediction; here they are
-masked out of the loss in both cases. Diffuser's EMA starts at step 2000 and updates every 10 steps, and it
-accumulates 2 mini-batches per step; the shared loop updates the EMA every step and does not accumulate.
+masked out of the loss in both cases. Diffuser's trainer (2 mini-batches per step, EMA every 10 steps from
+step 2,000) is the shared loop's `train.accumulate`, `train.ema_every` and `train.ema_start` in the presets.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class DiffusionObjective:
         self.sampler = DDPMSampler(config.num_train_steps, config.schedule)  # only its schedule and add_noise
 
     def loss(
-        self, step: int, generator: torch.Generator, autocast: bool = False
+        self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]:
         idx = torch.randint(len(self.data), (self.batch_size,), generator=generator)
         traj, cond, weights = self.data.batch(idx)

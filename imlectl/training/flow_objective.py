@@ -33,7 +33,7 @@ class FlowMatchingObjective:
         self.sampler = FlowEulerSampler(config.schedule, config.sigma_min)  # only its path and target velocity
 
     def loss(
-        self, step: int, generator: torch.Generator, autocast: bool = False
+        self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]:
         idx = torch.randint(len(self.data), (self.batch_size,), generator=generator)
         traj, cond, weights = self.data.batch(idx)

@@ -1,9 +1,14 @@
 """Reward-weighted cIMLE, paper Algorithm 1.
 
-Every `inner_steps` steps a selection set S of `select_size` windows is drawn and each gets the nearest of
-`num_candidates` latents (no gradient); the next `inner_steps` gradient steps use mini-batches of S with
-their selected latents, jittered by N(0, latent_noise^2) as in the paper's code, and the loss
-`w_i * ||f(z_i*, c_i) - tau_i||^2` averaged over the mini-batch.
+Every `inner_steps` mini-batches a selection set S of `select_size` windows is drawn and each gets the
+nearest of `num_candidates` latents (no gradient); the next `inner_steps` mini-batches are drawn from S with
+their selected latents, jittered by N(0, latent_noise^2), and the loss is
+`w_i * mean_{h,d} m_{h,d} (f(z_i*, c_i) - tau_i)^2` averaged over the mini-batch, where m is 1 except on the
+first step's action, where it is `action_weight` (Diffuser's and the paper's code's loss weights).
+
+The paper's code (kir-/mpc-imle, `staleness = 1`) selects anew for every mini-batch: `inner_steps = 1` and
+`select_size = batch_size`, the presets' default. Larger `inner_steps` reuse a selection for that many
+mini-batches: fewer selection forwards per step, fewer fresh windows.
 """
 
 from __future__ import annotations
@@ -11,20 +16,39 @@ from __future__ import annotations
 import torch
 
 from imlectl.config import IMLEConfig
+from imlectl.errors import ConfigError
 from imlectl.models.imle import IMLEGenerator, select_nearest_latents
 from imlectl.training.data import WindowTensors
+from imlectl.training.nav_data import NavWindowTensors
+
+
+def loss_element_weights(data: WindowTensors | NavWindowTensors, action_weight: float) -> torch.Tensor | None:
+    """(H, D) loss weights with `action_weight` on the first step's action columns; None when it is 1.
+
+    D4RL rows are [observation, action]; navigation trajectories hold controls only, weighted uniformly.
+    """
+    if action_weight == 1.0:
+        return None
+    if not isinstance(data, WindowTensors):
+        raise ConfigError("imle.action_weight applies to D4RL windows ([observation, action] rows); set it to 1")
+    weights = torch.ones(data.horizon, data.rows.shape[1])
+    weights[0, data.observation_dim :] = action_weight
+    return weights
 
 
 class CIMLEObjective:
-    """`loss(step, generator) -> (loss, metrics)` for the training loop. Selection state restarts on resume."""
+    """`loss(batch, generator) -> (loss, metrics)` for the training loop. Selection state restarts on resume."""
 
-    def __init__(self, model: IMLEGenerator, data: WindowTensors, config: IMLEConfig, batch_size: int):
+    def __init__(
+        self, model: IMLEGenerator, data: WindowTensors | NavWindowTensors, config: IMLEConfig, batch_size: int
+    ):
         self.model = model
         self.data = data
         self.config = config
         self.batch_size = batch_size
         self._selection: tuple[torch.Tensor, ...] | None = None
         self._select_distance = float("nan")
+        self._element_weights = loss_element_weights(data, config.action_weight)
 
     def _select(self, generator: torch.Generator, autocast: bool) -> None:
         idx = torch.randint(len(self.data), (self.config.select_size,), generator=generator)
@@ -35,9 +59,9 @@ class CIMLEObjective:
         self._select_distance = float(dist.mean()) / traj[0].numel()
 
     def loss(
-        self, step: int, generator: torch.Generator, autocast: bool = False
+        self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]:
-        if self._selection is None or step % self.config.inner_steps == 0:
+        if self._selection is None or batch % self.config.inner_steps == 0:
             self._select(generator, autocast)
         traj, cond, weights, latents = self._selection
         pick = torch.randperm(len(traj), generator=generator)[: self.batch_size]
@@ -46,6 +70,9 @@ class CIMLEObjective:
             z = z + self.config.latent_noise * torch.randn(z.shape, generator=generator)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             pred = self.model(z, cond[pick])
-        per_item = (pred.float() - traj[pick]).square().mean(dim=(1, 2))
+        error = (pred.float() - traj[pick]).square()
+        if self._element_weights is not None:
+            error = error * self._element_weights
+        per_item = error.mean(dim=(1, 2))
         loss = (weights[pick] * per_item).mean()
         return loss, {"loss": float(loss.detach()), "select_mse": self._select_distance}

@@ -1,9 +1,12 @@
 """The training loop shared by every model family (nanoGPT's shape, CORL's state handling).
 
-A family supplies an objective with `loss(step, generator, autocast) -> (loss, metrics)`; the loop owns
-Adam, the learning rate (a pure function of the step), gradient clipping, the EMA, the log and
-checkpoints. A checkpoint falls on a selection boundary of the cIMLE objective, so a resumed run repeats
-exactly what the uninterrupted run would have done.
+A family supplies an objective with `loss(batch, generator, autocast) -> (loss, metrics)`, `batch` counting
+mini-batches from the start of training; the loop owns Adam, gradient accumulation (`train.accumulate`
+mini-batches per optimizer step, their mean loss), the learning rate (a pure function of the step),
+gradient clipping, the EMA, the log and checkpoints. The paper's code (kir-/mpc-imle `Trainer.train`)
+accumulates 2 mini-batches, updates the EMA every 10 steps after copying the weights for the first 2,000,
+and clips nothing. A checkpoint falls on a selection boundary of the cIMLE objective, so a resumed run
+repeats exactly what the uninterrupted run would have done.
 """
 
 from __future__ import annotations
@@ -23,15 +26,33 @@ from imlectl.models.checkpoint import TrainingState
 
 class Objective(Protocol):
     def loss(
-        self, step: int, generator: torch.Generator, autocast: bool = False
+        self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]: ...
 
 
 def learning_rate(step: int, config: TrainConfig) -> float:
-    """Linear warm-up to config.lr, then constant."""
+    """The learning rate of optimizer step `step` (0-based): linear warm-up to config.lr over
+    `warmup_steps`, then constant or (`lr_schedule` "linear", transformers' get_linear_schedule_with_warmup)
+    falling linearly to 0 at `config.steps`."""
     if config.warmup_steps and step < config.warmup_steps:
         return config.lr * (step + 1) / config.warmup_steps
+    if config.lr_schedule == "linear":
+        return config.lr * max(0.0, (config.steps - step) / max(1, config.steps - config.warmup_steps))
     return config.lr
+
+
+def update_ema(
+    ema_params: list[torch.Tensor], params: list[torch.Tensor], steps_done: int, config: TrainConfig
+) -> None:
+    """After optimizer step number `steps_done` (1-based): every `ema_every` steps, copy the weights while
+    `steps_done <= ema_start`, else move the EMA toward them by 1 - `ema_decay`."""
+    if steps_done % config.ema_every:
+        return
+    with torch.no_grad():
+        if steps_done <= config.ema_start:
+            torch._foreach_copy_(ema_params, params)
+        else:
+            torch._foreach_lerp_(ema_params, params, 1.0 - config.ema_decay)
 
 
 @dataclass
@@ -73,15 +94,17 @@ def run_loop(
     while step < config.steps:
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(step, config)
-        loss, metrics = objective.loss(step, generator, autocast)
         optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        step_loss = 0.0
+        for micro in range(config.accumulate):
+            loss, metrics = objective.loss(step * config.accumulate + micro, generator, autocast)
+            (loss / config.accumulate).backward()
+            step_loss += metrics["loss"] / config.accumulate
         grad_norm = nn.utils.clip_grad_norm_(params, config.grad_clip) if config.grad_clip else torch.nan
         optimizer.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(ema_params, params, 1.0 - config.ema_decay)
         step += 1
-        window_loss += metrics["loss"]
+        update_ema(ema_params, params, step, config)
+        window_loss += step_loss
         window_steps += 1
         if callbacks.progress:
             callbacks.progress(1)

@@ -41,7 +41,7 @@ class ValueObjective:
         self.sampler = DDPMSampler(config.num_train_steps, config.schedule)  # only its schedule and add_noise
 
     def loss(
-        self, step: int, generator: torch.Generator, autocast: bool = False
+        self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]:
         idx = torch.randint(len(self.data), (self.batch_size,), generator=generator)
         traj, cond, _ = self.data.batch(idx)

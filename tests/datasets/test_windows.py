@@ -1,11 +1,13 @@
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from imlectl.artifacts import read_table
-from imlectl.datasets.windows import build_windows, load_windows, segment_bounds
-from imlectl.errors import DataError
+from imlectl.datasets.windows import WindowOptions, build_windows, goal_exit_breaks, load_windows, segment_bounds
+from imlectl.envs.maze2d.layouts import goal_cell, parse_layout
+from imlectl.errors import ConfigError, DataError
 
 
 def _arrays(steps: int, terminals_at: tuple[int, ...] = ()) -> dict[str, np.ndarray]:
@@ -28,16 +30,55 @@ def test_segments_split_after_terminal_steps() -> None:
 
 
 def test_windows_stay_inside_segments_and_normalise_to_unit_range() -> None:
-    built = build_windows(_arrays(20, terminals_at=(9,)), "hopper-medium-v2", horizon=5, stride=1)
+    options = WindowOptions(normalizer="limits", padding=False, split_at_goal_exit=False, termination_penalty=0.0)
+    built = build_windows(_arrays(20, terminals_at=(9,)), "hopper-medium-v2", horizon=5, stride=1, options=options)
     assert built["starts"].tolist() == [0, 1, 2, 3, 4, 5, 10, 11, 12, 13, 14, 15]
     assert built["rows"].min() == pytest.approx(-1) and built["rows"].max() == pytest.approx(1)
     # reward 1 everywhere: the return-to-go at a segment's start is (1 - 0.99^10) / 0.01
     assert built["return_to_go"][0] == pytest.approx((1 - 0.99**10) / 0.01)
 
 
+def test_locomotion_defaults_pad_terminated_episodes_normalise_by_mean_and_std_and_penalise_the_end() -> None:
+    arrays = _arrays(20, terminals_at=(9,))
+    built = build_windows(arrays, "hopper-medium-v2", horizon=5, stride=1)
+    assert built["options"] == WindowOptions.for_env("hopper-medium-v2")
+    # the terminated first episode (steps 0-9) starts a window at each of its steps and is followed by 4 zero
+    # rows; the second ends with the data (no terminal): windows inside it only, starting after the padding
+    assert built["starts"].tolist() == list(range(10)) + [14 + k for k in range(6)]
+    rows = np.concatenate([arrays["observations"], arrays["actions"]], axis=1)
+    mean, std = rows.mean(axis=0), rows.std(axis=0)
+    assert np.allclose(built["rows"][:10], (rows[:10] - mean) / std, atol=1e-5)
+    assert np.allclose(built["rows"][10:14], -mean / std, atol=1e-5)  # raw zeros, normalised
+    assert np.allclose(built["normalizer"].unnormalize(built["rows"][14:]), rows[10:], atol=1e-5)
+    # Diffuser's ValueDataset: -100 added to the terminal step's reward, discounted to each window's start
+    assert built["return_to_go"][9] == pytest.approx(1 - 100)
+    assert built["return_to_go"][0] == pytest.approx((1 - 0.99**10) / 0.01 - 100 * 0.99**9)
+    assert built["return_to_go"][10] == pytest.approx((1 - 0.99**10) / 0.01)
+
+
+def test_maze2d_segments_end_where_the_ball_leaves_the_goal() -> None:
+    goal = np.asarray(goal_cell(parse_layout("umaze")), np.float32)
+    arrays = _arrays(12)
+    arrays["observations"][:, :2] = goal + 2.0  # far from the goal ...
+    arrays["observations"][3:6, :2] = goal + 0.1  # ... except steps 3-5: the ball leaves the goal after step 5
+    assert goal_exit_breaks(arrays["observations"], "maze2d-umaze-v1").nonzero()[0].tolist() == [5]
+    built = build_windows(arrays, "maze2d-umaze-v1", horizon=3, stride=1)
+    assert built["num_segments"] == 2 and built["starts"].tolist() == [0, 1, 2, 3, 6, 7, 8, 9]
+    unsplit = replace(WindowOptions.for_env("maze2d-umaze-v1"), split_at_goal_exit=False)
+    assert build_windows(arrays, "maze2d-umaze-v1", horizon=3, stride=1, options=unsplit)["num_segments"] == 1
+
+
+def test_window_options_are_checked() -> None:
+    with pytest.raises(ConfigError, match="--normalizer must be one of limits, gaussian"):
+        WindowOptions(normalizer="minmax", padding=False, split_at_goal_exit=False, termination_penalty=0.0)
+    options = replace(WindowOptions.for_env("hopper-medium-v2"), split_at_goal_exit=True)
+    with pytest.raises(ConfigError, match="--split-at-goal-exit is for Maze2D data"):
+        build_windows(_arrays(20), "hopper-medium-v2", horizon=5, stride=1, options=options)
+
+
 def test_horizon_longer_than_every_segment_is_a_clear_error() -> None:
     with pytest.raises(DataError, match="--horizon 50 is longer than every segment of the data \\(longest 20"):
-        build_windows(_arrays(20), "hopper-medium-v2", horizon=50, stride=1)
+        build_windows(_arrays(20), "hopper-medium-v2", horizon=50, stride=1)  # no terminal: nothing padded
 
 
 def test_prepared_artifact_round_trips(umaze_windows: Path) -> None:

@@ -55,6 +55,8 @@ def test_locomotion_windows_are_conditioned_on_the_start_and_carry_discounted_re
     assert windows.starts[4] + 32 <= first_end + 1  # the five windows checked lie in the first episode
     for i, start in enumerate(windows.starts[:5]):
         expected = sum(RETURN_DISCOUNT**k * rewards[start + k] for k in range(first_end + 1 - start))
+        if arrays["terminals"][first_end]:  # Diffuser's termination penalty, -100 on the last reward of a fall
+            expected -= 100 * RETURN_DISCOUNT ** (first_end - start)
         assert windows.returns[i] == pytest.approx(expected, rel=1e-5)
 
 

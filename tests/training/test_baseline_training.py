@@ -50,7 +50,9 @@ def test_presets_follow_diffuser_and_the_paper() -> None:
     assert umaze.model.dim_mults == (1, 4, 8) and umaze.model.base_dim == 32 and umaze.task.horizon == 128
     assert umaze.diffusion.num_train_steps == 64 and not umaze.diffusion.predict_epsilon
     assert umaze.diffusion.loss == "l2" and umaze.train.lr == 2e-4 and umaze.train.batch_size == 32
-    assert umaze.train.ema_decay == 0.995 and umaze.imle == resolve_preset("maze2d-umaze").imle
+    assert umaze.train.ema_decay == 0.995 and umaze.train.grad_clip == 0 and umaze.train.warmup_steps == 0
+    # Diffuser's trainer: gradient_accumulate_every 2, update_ema_every 10, step_start_ema 2000
+    assert (umaze.train.accumulate, umaze.train.ema_every, umaze.train.ema_start) == (2, 10, 2000)
     assert [resolve_preset(f"diffuser-maze2d-{m}").task.horizon for m in ("umaze", "medium", "large")] == [
         128,
         256,
