@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
@@ -83,7 +84,8 @@ def evaluate(
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Run the task's protocol: Maze2D or locomotion normalised scores (mean ± s.e.) or UCY navigation metrics."""
+    """Run the task's protocol: Maze2D (also by start cell) or locomotion normalised scores (mean ± s.e.) or UCY
+    navigation metrics."""
     from imlectl.errors import ConfigError
     from imlectl.evaluation import run
 
@@ -125,6 +127,7 @@ def evaluate(
             progress=advance,
         )  # fmt: skip
     _print_scores(task, planner, summary, out)
+    console.print(_start_cell_table(out))
 
 
 def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:
@@ -133,6 +136,24 @@ def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:
         f"over {summary['episodes']} episodes; plan latency median {summary['latency_median_ms']:.2f} ms, "
         f"p95 {summary['latency_p95_ms']:.2f} ms -> {out}"
     )
+
+
+def _start_cell_table(out: Path) -> Table:
+    """The Maze2D evaluation's score by start cell, as written to its start_cells.parquet."""
+    from imlectl.artifacts import read_table
+    from imlectl.evaluation.results import START_CELL_COLUMNS, START_CELLS_FILE
+
+    cells = read_table(out / START_CELLS_FILE, required=START_CELL_COLUMNS).to_pylist()
+    table = Table("start cell (row, col)", "episodes", "score (± s.e.)", "return", "return 0", title="by start cell")
+    for row in cells:
+        table.add_row(
+            f"({row['start_row']}, {row['start_col']})",
+            str(row["episodes"]),
+            f"{row['score_mean']:.1f} ± {row['score_se']:.1f}",
+            f"{row['return_mean']:.1f}",
+            str(row["zero_return"]),
+        )
+    return table
 
 
 def _navigation_line(summary: dict) -> str:

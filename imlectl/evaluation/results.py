@@ -1,8 +1,9 @@
 """The `evaluation` artifact: per-episode table, per-plan latency table, summary, and rollouts for plots.
 
-Files: `episodes.parquet` (episode, return, score, start, target), `latency.parquet` (one row per plan:
-generate_ms, refine_ms, select_ms, total_ms), `summary.parquet` (one row), `rollouts.hdf5` (plans (E, H, D),
-candidates (E, K, H, D), paths (E, T+1, O), targets (E, 2)).
+Files: `episodes.parquet` (episode, return, score, start, target), `start_cells.parquet` (the score by the maze
+cell the episode starts in), `latency.parquet` (one row per plan: generate_ms, refine_ms, select_ms, total_ms),
+`summary.parquet` (one row), `rollouts.hdf5` (plans (E, H, D), candidates (E, K, H, D), paths (E, T+1, O),
+targets (E, 2)).
 """
 
 from __future__ import annotations
@@ -25,11 +26,14 @@ from imlectl.artifacts import (
     write_table,
 )
 from imlectl.artifacts.manifest import check_schema
+from imlectl.envs.maze2d.layouts import position_cells
 from imlectl.evaluation.maze2d import EpisodeResult
 from imlectl.evaluation.stats import latency_summary, mean_and_stderr
 
 EVALUATION_KIND = "evaluation"
 EVALUATION_SCHEMA_VERSION = 1
+START_CELLS_FILE = "start_cells.parquet"
+START_CELL_COLUMNS = ("start_row", "start_col", "episodes", "score_mean", "score_se", "return_mean", "zero_return")
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,24 @@ def summarize(task: str, planner: str, scores: np.ndarray, returns: np.ndarray, 
     }
 
 
+def start_cell_scores(episodes: pa.Table) -> pa.Table:
+    """The score by start cell of a Maze2D episodes table: one row per (start_row, start_col) with its episodes,
+    score mean and s.e., mean return and the count of episodes that never reached the goal (return 0)."""
+    starts = np.stack([episodes.column(f"start_{axis}").to_numpy() for axis in ("x", "y")], axis=1)
+    cells = position_cells(starts)
+    scores = episodes.column("score").to_numpy()
+    returns = episodes.column("return").to_numpy()
+    keys = sorted({(int(r), int(c)) for r, c in cells})
+    columns: dict[str, list] = {name: [] for name in START_CELL_COLUMNS}
+    for row, col in keys:
+        keep = (cells[:, 0] == row) & (cells[:, 1] == col)
+        mean, se = mean_and_stderr(scores[keep])
+        values = (row, col, int(keep.sum()), mean, se, float(returns[keep].mean()), int((returns[keep] == 0).sum()))
+        for name, value in zip(START_CELL_COLUMNS, values, strict=True):
+            columns[name].append(value)
+    return pa.table(columns)
+
+
 def write_maze2d_evaluation(
     out: Path, results: list[EpisodeResult], config: dict[str, Any], inputs: list[dict[str, str]]
 ) -> dict[str, Any]:
@@ -71,19 +93,20 @@ def write_maze2d_evaluation(
         np.array([r.total_return for r in results]),
         np.array([r.plan.timings.total_ms for r in results]),
     ) | {"threads": config["threads"]}
+    episodes = pa.table(
+        {
+            "episode": [r.episode for r in results],
+            "return": [r.total_return for r in results],
+            "score": [r.score for r in results],
+            "start_x": [float(r.start[0]) for r in results],
+            "start_y": [float(r.start[1]) for r in results],
+            "target_x": [float(r.target[0]) for r in results],
+            "target_y": [float(r.target[1]) for r in results],
+        }
+    )
     with atomic_directory(Path(out)) as tmp:
-        write_table(
-            tmp / "episodes.parquet",
-            {
-                "episode": [r.episode for r in results],
-                "return": [r.total_return for r in results],
-                "score": [r.score for r in results],
-                "start_x": [float(r.start[0]) for r in results],
-                "start_y": [float(r.start[1]) for r in results],
-                "target_x": [float(r.target[0]) for r in results],
-                "target_y": [float(r.target[1]) for r in results],
-            },
-        )
+        write_table(tmp / "episodes.parquet", episodes)
+        write_table(tmp / START_CELLS_FILE, start_cell_scores(episodes))
         write_table(
             tmp / "latency.parquet",
             {

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pyarrow as pa
+
 from imlectl.artifacts import atomic_directory, input_record
 from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
 from imlectl.evaluation.bench_results import BENCH_KIND
 from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
-from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation
+from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation, start_cell_scores
 from imlectl.evaluation.run import LOCOMOTION_TASKS
 from imlectl.models.checkpoint import CHECKPOINT_KIND
 from imlectl.planners.registry import CHECKPOINT_FREE_PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.locomotion import locomotion_table, plot_episode_outcomes
-from imlectl.reports.maze2d_plot import plot_maze2d_episodes
+from imlectl.reports.maze2d_plot import plot_maze2d_episodes, plot_start_cell_scores
 from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 from imlectl.reports.references import MAZE2D_PUBLISHED
 from imlectl.reports.training import plot_training_curves, training_table
@@ -41,6 +43,20 @@ def score_table(evaluations: list[Evaluation]) -> str:
             f"| {s['task']} | {setting} | {s['planner']} | {c['checkpoint_step']} | {s['episodes']} | "
             f"{s['score_mean']:.1f} ± {s['score_se']:.1f} | {diffuser} | {paper} | "
             f"{s['latency_median_ms']:.2f} / {s['latency_p95_ms']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def start_cell_table(cells: pa.Table) -> str:
+    """The Markdown table of a Maze2D evaluation's score by start cell (`start_cell_scores`)."""
+    lines = [
+        "| start cell (row, col) | episodes | score (± s.e.) | mean return | episodes with return 0 |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for row in cells.to_pylist():
+        lines.append(
+            f"| ({row['start_row']}, {row['start_col']}) | {row['episodes']} | {row['score_mean']:.1f} ± "
+            f"{row['score_se']:.1f} | {row['return_mean']:.1f} | {row['zero_return']} |"
         )
     return "\n".join(lines)
 
@@ -164,7 +180,8 @@ def _locomotion_sections(evaluations: list[Evaluation], folder: Path) -> list[st
 
 
 def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
-    """The Maze2D score table and one PNG of planned and executed paths per evaluation."""
+    """The Maze2D score table; per evaluation a PNG of planned and executed paths, and its score by start cell as a
+    table and a heat map over the maze."""
     sections = ["## Maze2D scores", "", score_table(evaluations), ""]
     sections += [
         "Scores are D4RL normalised scores (100 = expert reference); s.e. is the standard error of the mean "
@@ -174,7 +191,11 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
     for index, ev in enumerate(evaluations):
         name = f"{index:02d}-{ev.summary['task']}-{ev.summary['planner']}.png"
         title = f"{ev.summary['task']} · {ev.summary['planner']} · score {ev.summary['score_mean']:.1f}"
-        plot_maze2d_episodes(ev.summary["task"].removeprefix("maze2d-"), ev.rollouts, folder / name, title)
+        maze = ev.summary["task"].removeprefix("maze2d-")
+        plot_maze2d_episodes(maze, ev.rollouts, folder / name, title)
+        cells = start_cell_scores(ev.episodes)
+        heat_map = name.removesuffix(".png") + "-start-cells.png"
+        plot_start_cell_scores(maze, cells, folder / heat_map, f"{title}: mean score by start cell")
         sections += [
             f"### {ev.summary['task']} · {ev.summary['planner']}",
             "",
@@ -182,6 +203,12 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
             f"plan, {ev.config.get('dtype', 'fp32')}, {ev.config['threads']} thread(s).",
             "",
             f"![planned and executed paths]({name})",
+            "",
+            "By the maze cell the episode starts in (row 0 at the top; the goal cell outlined in the heat map):",
+            "",
+            start_cell_table(cells),
+            "",
+            f"![mean score by start cell]({heat_map})",
             "",
         ]
     return sections

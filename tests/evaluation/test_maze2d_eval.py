@@ -1,11 +1,16 @@
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
+from typer.testing import CliRunner
 
-from imlectl.envs.maze2d import Maze2DEnv, normalized_score
+from imlectl.artifacts import read_table
+from imlectl.cli import app
+from imlectl.envs.maze2d import Maze2DEnv, free_cells, normalized_score, parse_layout
+from imlectl.envs.maze2d.layouts import position_cells
 from imlectl.evaluation.maze2d import evaluate_maze2d, track_waypoint
-from imlectl.evaluation.results import read_evaluation
+from imlectl.evaluation.results import START_CELLS_FILE, read_evaluation, start_cell_scores
 from imlectl.evaluation.run import evaluate
 from imlectl.evaluation.stats import mean_and_stderr
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
@@ -80,3 +85,61 @@ def test_layout_and_graph_are_recorded_and_keep_the_scores(tiny_run: Path, tmp_p
         assert (ev.config["layout"], ev.config["graph"], ev.config["device"]) == (layout, graph, "cpu")
         runs[layout] = ev.episodes.column("score").to_pylist()
     assert runs["channels-first"] == pytest.approx(runs["channels-last"], abs=1e-6)
+
+
+def test_position_cells_find_the_cell_every_reset_starts_in() -> None:
+    grid = parse_layout("medium")
+    cells = np.asarray(free_cells(grid))
+    for offset in (-0.1, 0.0, 0.1):  # D4RL resets at a free cell + U(-0.1, 0.1)
+        assert np.array_equal(position_cells(cells + offset), cells)
+    # cell (r, c) spans qpos [r - 0.7, r + 0.3): its edges
+    assert position_cells(np.array([[1.3 - 1e-9, 2.3], [0.3, 1.3 - 1e-9]])).tolist() == [[1, 3], [1, 1]]
+
+
+def test_start_cell_scores_by_hand() -> None:
+    episodes = pa.table(
+        {
+            "start_x": [3.05, 2.95, 1.02, 3.0],  # cells (3, 1), (3, 1), (1, 3), (3, 1)
+            "start_y": [1.0, 0.92, 3.08, 1.1],
+            "score": [-17.0, -17.0, 130.0, 40.0],
+            "return": [0.0, 0.0, 203.0, 79.0],
+        }
+    )
+    cells = start_cell_scores(episodes).to_pylist()
+    assert [(c["start_row"], c["start_col"], c["episodes"], c["zero_return"]) for c in cells] == [
+        (1, 3, 1, 0),
+        (3, 1, 3, 2),
+    ]
+    assert cells[0]["score_mean"] == 130.0 and cells[0]["score_se"] == 0.0
+    assert cells[1]["score_mean"] == pytest.approx(2.0)
+    assert cells[1]["score_se"] == pytest.approx(np.std([-17, -17, 40], ddof=1) / np.sqrt(3))
+    assert cells[1]["return_mean"] == pytest.approx(79 / 3)
+
+
+def test_eval_and_report_give_the_score_by_start_cell(tiny_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ev"
+    args = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run)]
+    result = CliRunner().invoke(app, [*args, "--episodes", "6", "--seed", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    ev = read_evaluation(out)
+    cells = read_table(out / START_CELLS_FILE).to_pylist()
+    starts = np.stack([ev.episodes.column("start_x").to_numpy(), ev.episodes.column("start_y").to_numpy()], 1)
+    expected = {tuple(cell) for cell in position_cells(starts).tolist()}
+    assert {(c["start_row"], c["start_col"]) for c in cells} == expected
+    assert sum(c["episodes"] for c in cells) == 6
+    scores = ev.episodes.column("score").to_numpy()
+    for cell in cells:
+        keep = (position_cells(starts) == (cell["start_row"], cell["start_col"])).all(axis=1)
+        assert cell["score_mean"] == pytest.approx(scores[keep].mean())
+    assert "by start cell" in result.output
+    assert all(f"({c['start_row']}, {c['start_col']})" in result.output for c in cells)
+
+    report = CliRunner().invoke(app, ["report", "--in", str(out), "--out", str(tmp_path / "report")])
+    assert report.exit_code == 0, report.output
+    text = (tmp_path / "report" / "report.md").read_text()
+    for cell in cells:
+        row = f"| ({cell['start_row']}, {cell['start_col']}) | {cell['episodes']} | {cell['score_mean']:.1f} ± "
+        assert row in text
+    heat_map = tmp_path / "report" / "00-maze2d-umaze-imle-start-cells.png"
+    assert f"]({heat_map.name})" in text
+    assert heat_map.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

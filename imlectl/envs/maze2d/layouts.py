@@ -39,6 +39,10 @@ DATASET_STEPS: Final = {"umaze": 1_000_000, "medium": 2_000_000, "large": 4_000_
 
 _TILES: Final = {"#": WALL, "O": EMPTY, "0": EMPTY, " ": EMPTY, "G": GOAL}
 
+# In qpos coordinates (the ball's body sits at (1.2, 1.2), the wall of cell (r, c) at (r + 1, c + 1)), cell
+# (r, c) spans [r + CELL_LOW, r + CELL_LOW + 1] x [c + CELL_LOW, c + CELL_LOW + 1].
+CELL_LOW: Final = -0.7
+
 
 def check_maze(maze: str) -> str:
     """Return `maze` if it names a known layout; raise ConfigError listing the known ones otherwise."""
@@ -69,6 +73,11 @@ def free_cells(grid: np.ndarray) -> list[tuple[int, int]]:
     empty = [(int(r), int(c)) for r, c in zip(*np.nonzero(grid == EMPTY), strict=True)]
     goal = [(int(r), int(c)) for r, c in zip(*np.nonzero(grid == GOAL), strict=True)]
     return empty + goal
+
+
+def position_cells(positions: np.ndarray) -> np.ndarray:
+    """The (row, col) cells (N, 2) int64 holding qpos positions (N, 2)."""
+    return np.floor(np.asarray(positions, dtype=np.float64) - CELL_LOW).astype(np.int64)
 
 
 def goal_cell(grid: np.ndarray) -> tuple[int, int]:
