@@ -34,7 +34,7 @@ def _root(
 
 
 def _register() -> None:
-    from imlectl.cli import bench, data, evaluate, export, report, train, weights
+    from imlectl.cli import bench, data, diagnose, evaluate, export, report, train, weights
 
     app.add_typer(data.app, name="data")
     app.add_typer(export.app, name="export")
@@ -43,6 +43,7 @@ def _register() -> None:
     report.register(app)
     weights.register(app)
     bench.register(app)
+    diagnose.register(app)
 
 
 _register()

@@ -1,0 +1,1 @@
+"""Diagnostics of trained models on their own data (`imlectl diagnose`)."""
