@@ -195,7 +195,9 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
         plot_maze2d_episodes(maze, ev.rollouts, folder / name, title)
         cells = start_cell_scores(ev.episodes)
         heat_map = name.removesuffix(".png") + "-start-cells.png"
-        plot_start_cell_scores(maze, cells, folder / heat_map, f"{title}: mean score by start cell")
+        single_task = not ev.config["multi_task"]
+        plot_start_cell_scores(maze, cells, folder / heat_map, f"{title}: mean score by start cell", single_task)
+        goal = "; the goal cell outlined in the heat map" if single_task else "; a random target per episode"
         sections += [
             f"### {ev.summary['task']} · {ev.summary['planner']}",
             "",
@@ -204,7 +206,7 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
             "",
             f"![planned and executed paths]({name})",
             "",
-            "By the maze cell the episode starts in (row 0 at the top; the goal cell outlined in the heat map):",
+            f"By the maze cell the episode starts in (row 0 at the top{goal}):",
             "",
             start_cell_table(cells),
             "",

@@ -46,9 +46,10 @@ def plot_maze2d_episodes(maze: str, rollouts: dict[str, np.ndarray], out: Path, 
     plt.close(fig)
 
 
-def plot_start_cell_scores(maze: str, cells: pa.Table, out: Path, title: str) -> None:
+def plot_start_cell_scores(maze: str, cells: pa.Table, out: Path, title: str, outline_goal: bool = True) -> None:
     """A heat map over the maze layout: each free cell coloured by the mean score of the episodes that start in it
-    (with their count), walls dark, cells no episode started in left blank, the goal cell outlined in red."""
+    (with their count), walls dark, cells no episode started in left blank, and (`outline_goal`: the single-task
+    target) the goal cell outlined in red."""
     grid = parse_layout(maze)
     scores = np.full(grid.shape, np.nan)
     rows, cols = cells.column("start_row").to_numpy(), cells.column("start_col").to_numpy()
@@ -58,8 +59,9 @@ def plot_start_cell_scores(maze: str, cells: pa.Table, out: Path, title: str) ->
     image = ax.imshow(np.ma.masked_invalid(scores), cmap=plt.get_cmap("viridis").with_extremes(bad="white"))
     for r, c in zip(*np.nonzero(grid == WALL), strict=True):
         ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1.0, 1.0, color="0.25"))
-    goal_row, goal_col = goal_cell(grid)
-    ax.add_patch(Rectangle((goal_col - 0.5, goal_row - 0.5), 1.0, 1.0, fill=False, edgecolor="tab:red", lw=2.5))
+    if outline_goal:
+        goal_row, goal_col = goal_cell(grid)
+        ax.add_patch(Rectangle((goal_col - 0.5, goal_row - 0.5), 1.0, 1.0, fill=False, edgecolor="tab:red", lw=2.5))
     for r, c, mean, count in zip(rows, cols, means, counts, strict=True):
         ax.text(c, r, f"{mean:.0f}\nn={count}", ha="center", va="center", fontsize=8, bbox=_LABEL_BOX)
     ax.set_xticks(range(grid.shape[1]))
