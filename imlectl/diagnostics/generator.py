@@ -52,7 +52,6 @@ DIAGNOSTICS_KIND: Final[str] = "diagnostics"
 DIAGNOSTICS_SCHEMA_VERSION: Final[int] = 1
 TABLE_FILE: Final[str] = "windows.parquet"
 PLOT_FILE: Final[str] = "diagnostics.png"
-DOMAINS: Final[tuple[str, ...]] = ("maze2d", "locomotion", "navigation")
 EPISODE_START: Final[str] = "episode-start"  # window groups: a D4RL window at step 0 of its episode,
 OTHER: Final[str] = "other"  # any later D4RL window,
 TEST: Final[str] = "test"  # a navigation test-split window
@@ -74,7 +73,7 @@ class Probe:
 
 
 def checkpoint_domain(info: CheckpointInfo) -> str:
-    """One of DOMAINS: navigation (eth-ucy-windows), locomotion (start-conditioned D4RL) or maze2d."""
+    """navigation (eth-ucy-windows), locomotion (start-conditioned D4RL windows) or maze2d."""
     if info.navigation is not None:
         return "navigation"
     return "locomotion" if window_conditioning(info.env) == "start" else "maze2d"
@@ -108,7 +107,7 @@ class Diagnosis:
 
     model: IMLEGenerator
     info: CheckpointInfo
-    domain: str  # one of DOMAINS
+    domain: str  # checkpoint_domain
     probe: Probe
     num_candidates: int  # K
     seed: int
