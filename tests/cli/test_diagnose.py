@@ -16,7 +16,14 @@ from imlectl.config import resolve_preset
 from imlectl.control.reward_weights import WeightConfig
 from imlectl.control.weights_artifact import read_weights, write_weights
 from imlectl.datasets.windows import load_windows, prepare_d4rl_windows
-from imlectl.diagnostics.generator import PLOT_FILE, TABLE_FILE, candidate_metrics, largest_step
+from imlectl.diagnostics.generator import (
+    PLOT_FILE,
+    TABLE_FILE,
+    candidate_metrics,
+    largest_step,
+    prepare_diagnosis,
+    run_diagnosis,
+)
 from imlectl.training.nav_data import read_nav_windows
 from imlectl.training.run import train_model
 
@@ -95,6 +102,15 @@ def test_one_candidate_has_no_spread(capsys, tiny_run: Path, umaze_windows: Path
     assert code == 0
     assert "warning: one candidate per window" in stderr
     assert "K = 1" in stdout and stdout.count("n/a") == 2  # value and note of the weight by step (no --weights)
+
+
+def test_the_same_seed_gives_the_same_table(tiny_run: Path, umaze_windows: Path) -> None:
+    tables = [
+        run_diagnosis(prepare_diagnosis(tiny_run, umaze_windows, seed=seed, windows=4, candidates=3))["table"]
+        for seed in (5, 5, 6)
+    ]
+    assert tables[0] == tables[1]
+    assert tables[0]["first_action_std"] != tables[2]["first_action_std"]
 
 
 @pytest.fixture(scope="module")
