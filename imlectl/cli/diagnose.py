@@ -15,7 +15,11 @@ from imlectl.cli.options import Seed, Threads, configure_compute
 def diagnose(
     checkpoint: Annotated[Path, typer.Option("--checkpoint", help="An IMLE run folder from `imlectl train`.")],
     data: Annotated[
-        Path, typer.Option("--data", help="The windows artifact it was trained on (windows or eth-ucy-windows).")
+        Path,
+        typer.Option(
+            "--data",
+            help="Its windows artifact, or other data of its env as held-out windows (windows, eth-ucy-windows).",
+        ),
     ],
     out: Annotated[
         Path | None, typer.Option("--out", help="Diagnostics artifact folder to write (none: print only).")

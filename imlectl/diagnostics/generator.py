@@ -9,8 +9,9 @@ in the normalised space the model was trained in, and compared with the window:
   plan is tracked to; the predicted next state in locomotion). Navigation trajectories are controls: n/a.
 - `first_action_error`: the mean over K of the squared L2 distance of a candidate's first action to the window's.
 - `min_of_k_mse`: the smallest over K of a candidate's mean squared error over the whole window (the cIMLE
-  objective's nearest sample, per element). D4RL windows artifacts have no held-out split, so there the
-  windows are training windows (coverage); navigation's are the test split (held out).
+  objective's nearest sample, per element). A D4RL windows artifact has no held-out split: on the run's own
+  data these are training windows (coverage); pass windows of other data of the same env (e.g. another seed of
+  `data generate maze2d`) for held-out ones. Navigation's are the test split (held out).
 - Maze2D: `plan_max_step` / `data_max_step`, the largest per-step displacement (grid units) of any candidate
   and of the window itself: a plan that moves faster than the data's ball cannot be tracked.
 - With `--weights` (D4RL): each window's loss weight, and the mean weight of all windows by their first step
@@ -38,14 +39,15 @@ from imlectl.control.weights_artifact import (
     read_window_returns,
     weight_by_episode_offset,
 )
-from imlectl.datasets.windows import window_conditioning
+from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.datasets.windows import WINDOWS_KIND, window_conditioning
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
 from imlectl.planners.imle_nav import navigation_facts
 from imlectl.training.data import WindowTensors
-from imlectl.training.nav_data import nav_condition, read_nav_windows
+from imlectl.training.nav_data import NAV_WINDOWS_KIND, nav_condition, read_nav_windows
 from imlectl.training.run import training_data
 
 DIAGNOSTICS_KIND: Final[str] = "diagnostics"
@@ -126,7 +128,11 @@ def prepare_diagnosis(
     candidates: int | None = None,
 ) -> Diagnosis:
     """Check the inputs, load the model and choose the windows; ConfigError for a checkpoint that is not an IMLE
-    run of `data`, or weights of other windows."""
+    run, data its model does not fit (another kind, env, horizon or dimensions), or weights of other windows.
+
+    `data` may be other windows than the run's (e.g. made from `data generate maze2d --seed 1`): they are then
+    normalised as the run's data, and the reference says so.
+    """
     if windows <= 0:
         raise ConfigError(f"--windows must be > 0, got {windows}")
     if candidates is not None and candidates <= 0:
@@ -134,10 +140,10 @@ def prepare_diagnosis(
     model, info = load_model(checkpoint)
     if not isinstance(model, IMLEGenerator):
         raise ConfigError(f"{checkpoint}: a {info.family} run; `imlectl diagnose` reads IMLE runs (imle family)")
-    data_record = input_record(data)
-    if data_record["sha256"] != info.data_sha256:
-        raise ConfigError(f"{checkpoint}: was trained on other data than {data} (sha256 {info.data_sha256[:12]}...)")
     domain = checkpoint_domain(info)
+    read_manifest(data, NAV_WINDOWS_KIND if domain == "navigation" else WINDOWS_KIND)
+    data_record = input_record(data)
+    trained_on = data_record["sha256"] == info.data_sha256
     if weights is not None and domain == "navigation":
         raise ConfigError("--weights: navigation windows have no episode steps to weigh by; leave it out")
     inputs = [input_record(checkpoint), data_record]
@@ -146,11 +152,18 @@ def prepare_diagnosis(
     rng = np.random.default_rng(seed)
     by_step, weight_curve = None, None
     if domain == "navigation":
-        probe = _navigation_probe(data, info, windows, rng)
+        probe = _navigation_probe(data, info, windows, rng, trained_on)
     else:
-        tensors, _ = training_data(data, info.run, info.family, weights)
+        tensors, facts = training_data(data, info.run, info.family, weights)
+        found = (facts["env"].split("-")[0], facts["observation_dim"], facts["transition_dim"], facts["condition_dim"])
+        wanted = (info.env.split("-")[0], info.observation_dim, info.transition_dim, info.condition_dim)
+        if found != wanted:
+            raise ConfigError(
+                f"{data}: {facts['env']} windows (observation, transition, condition dims {found[1:]}) do not fit "
+                f"{checkpoint}, trained on {info.env} {wanted[1:]}"
+            )
         source = read_window_returns(data)
-        probe = _d4rl_probe(source, tensors, windows, rng)
+        probe = _d4rl_probe(source, tensors, facts["normalizer"], info, windows, rng, trained_on)
         if tensors.weights is not None:
             weight_curve = (source.episode_offsets, tensors.weights[torch.from_numpy(source.ids)].numpy())
             by_step = weight_by_episode_offset(weight_curve[1], weight_curve[0])
@@ -201,8 +214,17 @@ def _check_weights(weights: Path, data_sha256: str) -> dict[str, str]:
     return input_record(weights)
 
 
-def _d4rl_probe(source: WindowReturns, tensors: WindowTensors, windows: int, rng: np.random.Generator) -> Probe:
-    """Up to `windows` episode-start windows and as many others, drawn without replacement."""
+def _d4rl_probe(
+    source: WindowReturns,
+    tensors: WindowTensors,
+    data_normalizer: LimitsNormalizer,
+    info: CheckpointInfo,
+    windows: int,
+    rng: np.random.Generator,
+    trained_on: bool,
+) -> Probe:
+    """Up to `windows` episode-start windows and as many others, drawn without replacement, moved from the data's
+    normalised space (`data_normalizer`) into the checkpoint's (the identity when the data is the run's own)."""
     offsets = source.episode_offsets
     picked = [
         np.sort(rng.choice(pool, size=min(windows, len(pool)), replace=False))
@@ -211,22 +233,35 @@ def _d4rl_probe(source: WindowReturns, tensors: WindowTensors, windows: int, rng
     rows = np.concatenate(picked)
     ids = source.ids[rows]
     trajectories, conditions, weights = tensors.batch(torch.from_numpy(ids))
+    obs = info.observation_dim
+    trajectories = info.normalizer.normalize(data_normalizer.unnormalize(trajectories.numpy()))
+    observations = conditions.numpy().reshape(len(ids), -1, obs)  # the start (and the goal) observation
+    observations = info.normalizer.sliced(0, obs).normalize(data_normalizer.sliced(0, obs).unnormalize(observations))
     return Probe(
         window_ids=ids,
         groups=np.array([EPISODE_START] * len(picked[0]) + [OTHER] * len(picked[1])),
-        trajectories=trajectories,
-        conditions=conditions,
+        trajectories=torch.from_numpy(trajectories),
+        conditions=torch.from_numpy(observations.reshape(len(ids), -1)),
         episode_steps=offsets[rows],
         weights=None if tensors.weights is None else weights.numpy(),
-        reference="training windows (a windows artifact has no held-out split)",
+        reference="the run's training windows (a windows artifact has no held-out split)"
+        if trained_on
+        else "other windows than the run's (held out if made from other raw data)",
     )
 
 
-def _navigation_probe(data: Path, info: CheckpointInfo, windows: int, rng: np.random.Generator) -> Probe:
+def _navigation_probe(
+    data: Path, info: CheckpointInfo, windows: int, rng: np.random.Generator, trained_on: bool
+) -> Probe:
     """Up to `windows` test-split windows, conditioned and normalised as the checkpoint's planner does."""
-    arrays, index, _ = read_nav_windows(data, "test")
-    rows = np.sort(rng.choice(len(index), size=min(windows, len(index)), replace=False))
+    arrays, index, config = read_nav_windows(data, "test")
     layout, condition_normalizer = navigation_facts(info)
+    if int(config["horizon"]) != layout.horizon or abs(float(config["dt_s"]) - layout.dt_s) > 1e-9:
+        raise ConfigError(
+            f"{data}: windows of H {config['horizon']} at dt {config['dt_s']:g} s; the checkpoint was trained for "
+            f"H {layout.horizon} at dt {layout.dt_s:g} s"
+        )
+    rows = np.sort(rng.choice(len(index), size=min(windows, len(index)), replace=False))
     cond = nav_condition(
         layout,
         arrays["ego/state"][rows],
@@ -243,7 +278,9 @@ def _navigation_probe(data: Path, info: CheckpointInfo, windows: int, rng: np.ra
         conditions=torch.from_numpy(condition_normalizer.normalize(cond)),
         episode_steps=None,
         weights=None,
-        reference="held-out windows (the test split)",
+        reference=(
+            "held-out windows (the test split)" if trained_on else "the test split of other windows than the run's"
+        ),
     )
 
 

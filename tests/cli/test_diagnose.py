@@ -78,12 +78,7 @@ def test_maze2d(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> 
     for name in ("first_action_std", "first_step_std", "first_action_error", "min_of_k_mse", "plan_max_step"):
         assert all(np.isfinite(r[name]) and r[name] >= 0 for r in rows), name
     assert any(r["first_action_std"] > 0 for r in rows)  # 4 candidates of a trained-from-noise model differ
-    # the data's largest step, by hand from the windows artifact
-    data = load_windows(umaze_windows)
-    for r in rows:
-        start = data.starts[r["window_id"]]
-        raw = data.normalizer.unnormalize(data.trajectories[start : start + data.horizon])
-        assert r["data_max_step"] == pytest.approx(np.linalg.norm(np.diff(raw[:, :2], axis=0), axis=1).max(), 1e-5)
+    _check_data_steps(rows, umaze_windows)
     ids, values, _, weights_manifest = read_weights(weights)
     by_id = dict(zip(ids.tolist(), values.tolist(), strict=True))
     assert all(r["weight"] == pytest.approx(by_id[r["window_id"]]) for r in rows)
@@ -94,6 +89,32 @@ def test_maze2d(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> 
     assert largest == pytest.approx(max(r["data_max_step"] for r in rows))
     assert summary["first-action error, episode-start windows"]["windows"] == 1
     assert "first-action std over K" in stdout and "n/a" not in stdout
+
+
+def _check_data_steps(rows: list[dict], windows: Path) -> None:
+    """Each row's data_max_step equals its window's largest step, by hand from the windows artifact."""
+    data = load_windows(windows)
+    for r in rows:
+        start = data.starts[r["window_id"]]
+        raw = data.normalizer.unnormalize(data.trajectories[start : start + data.horizon])
+        assert r["data_max_step"] == pytest.approx(np.linalg.norm(np.diff(raw[:, :2], axis=0), axis=1).max(), 1e-5)
+
+
+def test_maze2d_on_held_out_data(capsys, tiny_run: Path, tmp_path: Path) -> None:
+    from imlectl.datasets.maze2d.generate import write_maze2d_dataset
+
+    raw = write_maze2d_dataset(tmp_path / "raw", "umaze", 3000, seed=1)  # the run's data has seed 0
+    windows = prepare_d4rl_windows(raw, tmp_path / "windows", horizon=32, stride=4)
+    out = tmp_path / "diag"
+    args = ["--checkpoint", str(tiny_run), "--data", str(windows), "--windows", "8", "--candidates", "2"]
+    code, _, _ = _diagnose(capsys, *args, "--out", str(out))
+    assert code == 0
+    assert (
+        read_manifest(out).config["reference"] == "other windows than the run's (held out if made from other raw data)"
+    )
+    rows = read_table(out / TABLE_FILE).to_pylist()
+    _check_data_steps(rows, windows)  # the windows moved into the run's normalised space and back, unchanged
+    assert all(np.isfinite(r["min_of_k_mse"]) for r in rows)
 
 
 def test_one_candidate_has_no_spread(capsys, tiny_run: Path, umaze_windows: Path) -> None:
@@ -168,10 +189,16 @@ def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, shared_dat
     ]
 
 
-def test_bad_input_is_one_error_line(capsys, tiny_run: Path, umaze_raw: Path, umaze_windows: Path, tmp_path) -> None:
-    other = prepare_d4rl_windows(umaze_raw, tmp_path / "other", horizon=32, stride=8)
+def test_bad_input_is_one_error_line(
+    capsys, tmp_path_factory, shared_data: Path, tiny_run: Path, umaze_raw: Path, umaze_windows: Path, tmp_path: Path
+) -> None:
+    short = prepare_d4rl_windows(umaze_raw, tmp_path / "short", horizon=16, stride=8)
     cases = {
-        "was trained on other data than": ["--data", str(other)],
+        "windows have horizon 16, preset maze2d-umaze needs 32": ["--data", str(short)],
+        "expected an artifact of kind windows, found kind 'eth-ucy-windows'": [
+            "--data",
+            str(small_windows(tmp_path_factory, shared_data)),
+        ],
         "--windows must be > 0, got 0": ["--data", str(umaze_windows), "--windows", "0"],
         "expected an artifact of kind weights": ["--data", str(umaze_windows), "--weights", str(umaze_windows)],
     }
