@@ -1,4 +1,4 @@
-"""`imlectl diagnose`: what an IMLE generator makes of its own data's conditions, as a table per window.
+"""`imlectl diagnose`: what an IMLE generator makes of the conditions of its data's windows, a row per window.
 
 For a seeded sample of windows (D4RL `windows`: episode-start windows and the others, up to `--windows` of
 each; `eth-ucy-windows`: the held-out test split), K candidates are generated from each window's condition,
@@ -148,7 +148,7 @@ def prepare_diagnosis(
         raise ConfigError("--weights: navigation windows have no episode steps to weigh by; leave it out")
     inputs = [input_record(checkpoint), data_record]
     if weights is not None:
-        inputs.append(_check_weights(weights, data_record["sha256"]))
+        inputs.append(_check_weights(weights, data, data_record["sha256"]))
     rng = np.random.default_rng(seed)
     by_step, weight_curve = None, None
     if domain == "navigation":
@@ -206,11 +206,11 @@ def run_diagnosis(
     return {"config": config, "summary": summary, "table": table}
 
 
-def _check_weights(weights: Path, data_sha256: str) -> dict[str, str]:
-    """The input record of a weights artifact made from the windows whose manifest hashes to data_sha256."""
+def _check_weights(weights: Path, data: Path, data_sha256: str) -> dict[str, str]:
+    """The input record of a weights artifact made from `data` (whose manifest hashes to data_sha256)."""
     manifest = read_manifest(weights, WEIGHTS_KIND)
     if not any(record["sha256"] == data_sha256 for record in manifest.inputs):
-        raise ConfigError(f"{weights}: weights of other windows than the checkpoint's data")
+        raise ConfigError(f"{weights}: weights of other windows than {data}")
     return input_record(weights)
 
 

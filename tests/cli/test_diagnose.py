@@ -193,7 +193,9 @@ def test_bad_input_is_one_error_line(
     capsys, tmp_path_factory, shared_data: Path, tiny_run: Path, umaze_raw: Path, umaze_windows: Path, tmp_path: Path
 ) -> None:
     short = prepare_d4rl_windows(umaze_raw, tmp_path / "short", horizon=16, stride=8)
+    other_weights = write_weights(short, tmp_path / "other-weights", WeightConfig(scheme="none"))
     cases = {
+        "weights of other windows than": ["--data", str(umaze_windows), "--weights", str(other_weights)],
         "windows have horizon 16, preset maze2d-umaze needs 32": ["--data", str(short)],
         "expected an artifact of kind windows, found kind 'eth-ucy-windows'": [
             "--data",
