@@ -140,6 +140,17 @@ def test_eval_and_report_give_the_score_by_start_cell(tiny_run: Path, tmp_path: 
     for cell in cells:
         row = f"| ({cell['start_row']}, {cell['start_col']}) | {cell['episodes']} | {cell['score_mean']:.1f} ± "
         assert row in text
+    assert "(row 0 at the top; the goal cell outlined in the heat map):" in text
     heat_map = tmp_path / "report" / "00-maze2d-umaze-imle-start-cells.png"
     assert f"]({heat_map.name})" in text
     assert heat_map.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_multi_task_report_does_not_outline_a_goal_cell(tiny_run: Path, tmp_path: Path) -> None:
+    from imlectl.reports.markdown import write_report
+
+    out = tmp_path / "ev"
+    evaluate(task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=2, seed=0, out=out, multi_task=True)
+    text = write_report([out], tmp_path / "report").read_text()
+    assert "By the maze cell the episode starts in (row 0 at the top; a random target per episode):" in text
+    assert (tmp_path / "report" / "00-maze2d-umaze-imle-start-cells.png").is_file()
