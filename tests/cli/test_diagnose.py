@@ -73,8 +73,9 @@ def test_maze2d(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> 
     assert (out / PLOT_FILE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = read_table(out / TABLE_FILE).to_pylist()
     starts = [r for r in rows if r["group"] == "episode-start"]
-    assert len(starts) == 1 and starts[0]["window_id"] == 0 and starts[0]["episode_step"] == 0  # one unbroken run
-    assert len(rows) == 13 and all(r["episode_step"] > 0 for r in rows if r["group"] == "other")
+    # the data is split where the ball leaves the goal: 9 segments, each with an episode-start window
+    assert len(starts) == 9 and starts[0]["window_id"] == 0 and all(r["episode_step"] == 0 for r in starts)
+    assert len(rows) == 9 + 12 and all(r["episode_step"] > 0 for r in rows if r["group"] == "other")
     for name in ("first_action_std", "first_step_std", "first_action_error", "min_of_k_mse", "plan_max_step"):
         assert all(np.isfinite(r[name]) and r[name] >= 0 for r in rows), name
     assert any(r["first_action_std"] > 0 for r in rows)  # 4 candidates of a trained-from-noise model differ
@@ -87,7 +88,7 @@ def test_maze2d(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> 
         assert summary[f"mean weight, episode step {steps}"]["value"] == pytest.approx(mean)
     largest = summary["largest per-step displacement, data windows"]["value"]
     assert largest == pytest.approx(max(r["data_max_step"] for r in rows))
-    assert summary["first-action error, episode-start windows"]["windows"] == 1
+    assert summary["first-action error, episode-start windows"]["windows"] == 9
     assert "first-action std over K" in stdout and "n/a" not in stdout
 
 
