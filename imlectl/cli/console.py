@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import time
 from collections.abc import Callable, Iterator, Sequence
 
 from rich.console import Console
@@ -11,6 +12,7 @@ from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
     Progress,
+    Task,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
@@ -18,6 +20,7 @@ from rich.progress import (
 
 console = Console()
 error_console = Console(stderr=True)
+LOG_PROGRESS_EVERY_S = 30.0  # seconds between the progress lines printed when stderr is not a terminal
 
 
 def print_error(message: str) -> None:
@@ -35,7 +38,8 @@ def progress_bar(description: str, total: int, warnings: Sequence[str] = ()) -> 
     """A rich progress bar; yields `advance(n)` to pass to library calls as their progress callback.
 
     The bar, and each of `warnings` above it, appear at the first `advance` call, so input errors raised before
-    any work print alone.
+    any work print alone. When stderr is not a terminal (a log file, CI), where a live bar shows nothing until
+    the end, a plain line with the count, the rate and the time left is printed every LOG_PROGRESS_EVERY_S.
     """
     columns = (
         TextColumn("[bold]{task.description}"),
@@ -46,6 +50,7 @@ def progress_bar(description: str, total: int, warnings: Sequence[str] = ()) -> 
     )
     progress = Progress(*columns, console=error_console, transient=False)
     task = progress.add_task(description, total=total)
+    logged = {"at": time.monotonic()}
 
     def advance(n: int = 1) -> None:
         if not progress.live.is_started:
@@ -53,9 +58,22 @@ def progress_bar(description: str, total: int, warnings: Sequence[str] = ()) -> 
                 print_warning(message)
             progress.start()
         progress.advance(task, n)
+        now = time.monotonic()
+        if not error_console.is_terminal and now - logged["at"] >= LOG_PROGRESS_EVERY_S:
+            logged["at"] = now
+            error_console.print(_progress_line(progress.tasks[0]), highlight=False)
 
     try:
         yield advance
     finally:
         if progress.live.is_started:
             progress.stop()
+
+
+def _progress_line(task: Task) -> str:
+    """`description: done/total (pct%), rate/s, elapsed, left` for a log."""
+    done, total = int(task.completed), int(task.total or 0)
+    rate = task.speed or 0.0
+    left = f"{(total - done) / rate:,.0f} s left" if rate > 0 and total else "time left unknown"
+    pct = f" ({100 * done / total:.1f}%)" if total else ""
+    return f"{task.description}: {done:,}/{total:,}{pct}, {rate:,.2f}/s, {task.elapsed or 0:,.0f} s elapsed, {left}"
