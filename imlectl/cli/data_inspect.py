@@ -30,6 +30,8 @@ def inspect(path: Annotated[Path, typer.Argument(help="An artifact folder.")]) -
         _weights(path)
     elif manifest.kind == "windows":
         _returns(path)
+        if str(manifest.config.get("env", "")).startswith("maze2d"):
+            _maze2d_start_cells(path)
 
 
 def _files_table(folder: Path, files: dict[str, str]) -> Table:
@@ -126,3 +128,22 @@ def _returns(path: Path) -> None:
     table = read_table(path / "index.parquet", required=("return_to_go",))
     returns = table.column("return_to_go").to_numpy()
     console.print(_stats_table("windows", {"return_to_go": summarize_weights(returns)}))
+
+
+def _maze2d_start_cells(path: Path) -> None:
+    from imlectl.datasets.maze2d.window_cells import windows_by_start_cell
+    from imlectl.datasets.windows import load_windows
+
+    windows = load_windows(path)
+    table = Table("cell (row, col)", "windows", "reach the goal", "end in the goal cell", title="windows by start cell")
+    for row in windows_by_start_cell(windows):
+        table.add_row(
+            f"({row['row']}, {row['col']})",
+            f"{row['windows']:,}",
+            f"{row['reach_goal']:.1%}",
+            f"{row['end_in_goal_cell']:.1%}",
+        )
+    console.print(table)
+    console.print(
+        f"reach the goal: the ball comes within 0.5 of the evaluation goal within the window's {windows.horizon} steps"
+    )

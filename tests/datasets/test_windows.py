@@ -5,7 +5,16 @@ import numpy as np
 import pytest
 
 from imlectl.artifacts import read_table
-from imlectl.datasets.windows import WindowOptions, build_windows, goal_exit_breaks, load_windows, segment_bounds
+from imlectl.datasets.maze2d.window_cells import windows_by_start_cell
+from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.datasets.windows import (
+    WindowOptions,
+    WindowSet,
+    build_windows,
+    goal_exit_breaks,
+    load_windows,
+    segment_bounds,
+)
 from imlectl.envs.maze2d.layouts import goal_cell, parse_layout
 from imlectl.errors import ConfigError, DataError
 
@@ -88,3 +97,28 @@ def test_prepared_artifact_round_trips(umaze_windows: Path) -> None:
     assert index.num_rows == len(windows.starts)
     raw = windows.normalizer.unnormalize(windows.trajectories[:3])
     assert np.allclose(windows.normalizer.normalize(raw), windows.trajectories[:3], atol=1e-5)
+
+
+def test_maze2d_windows_by_start_cell_count_the_windows_that_reach_the_goal() -> None:
+    goal = np.asarray(goal_cell(parse_layout("umaze")), np.float32)  # (1, 1)
+    positions = np.array([[3.0, 1.0], [2.0, 1.0], goal, [3.0, 3.0], [3.0, 3.1], [3.0, 3.2]], np.float32)
+    rows = np.concatenate([positions, np.zeros((6, 4), np.float32)], axis=1)  # x, y, vx, vy, ax, ay
+    normalizer = LimitsNormalizer.fit(rows)
+    windows = WindowSet(normalizer.normalize(rows), np.array([0, 1, 3]), 3, 4, normalizer, "maze2d-umaze-v1")
+    by_cell = {(r["row"], r["col"]): r for r in windows_by_start_cell(windows)}
+    assert by_cell[(3, 1)] == {"row": 3, "col": 1, "windows": 1, "reach_goal": 1.0, "end_in_goal_cell": 1.0}
+    assert by_cell[(2, 1)]["reach_goal"] == 1.0 and by_cell[(2, 1)]["end_in_goal_cell"] == 0.0
+    assert by_cell[(3, 3)]["windows"] == 1 and by_cell[(3, 3)]["reach_goal"] == 0.0
+
+
+def test_data_inspect_shows_maze2d_windows_by_start_cell(umaze_windows: Path) -> None:
+    from typer.testing import CliRunner
+
+    from imlectl.cli import app
+
+    shown = CliRunner().invoke(app, ["data", "inspect", str(umaze_windows)], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
+    expected = windows_by_start_cell(load_windows(umaze_windows))
+    assert "windows by start cell" in shown.output and len(expected) >= 3
+    for row in expected:
+        assert f"({row['row']}, {row['col']})" in shown.output and f"{row['windows']:,}" in shown.output
