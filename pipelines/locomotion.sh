@@ -6,7 +6,7 @@
 # resumable, so a killed run continues. CI runs it on tiny sizes (tests/test_pipelines.py).
 # Usage: bash pipelines/locomotion.sh [WORKDIR]
 #   (env: ENV=hopper|walker2d|halfcheetah, POLICY=medium|expert|medium-expert, DATA_STEPS=1000000, STEPS,
-#    EPISODES=10, DIFFUSER_EPISODES=2, MAX_STEPS=1000, THREADS=2, SHARED=../shared/data,
+#    EPISODES=10, DIFFUSER_EPISODES=2, MAX_STEPS=1000, THREADS=2, IMLECTL_DATA=data (the policies' folder),
 #    SET="key=value ..." preset overrides for every training, e.g. a smaller network)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,14 +18,13 @@ steps=${STEPS:-10000}
 episodes=${EPISODES:-10}
 max_steps=${MAX_STEPS:-1000}
 threads=${THREADS:-2}
-shared=${SHARED:-${IMLECTL_SHARED_DATA:-../shared/data}}
 sets=()
 for setting in ${SET:-}; do sets+=(--set "$setting"); done
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate  # created by pipelines/test.sh
 name="$work/$env-$policy"
 
 [ -d "$name" ] || imlectl data generate loco --env "$env" --policy "$policy" --steps "$data_steps" --seed 0 \
-  --policies "$shared/policies" --out "$name"
+  --out "$name"  # the policies in data/policies ($IMLECTL_DATA/policies when set)
 [ -d "$name-w" ] || imlectl data prepare d4rl --in "$name" --horizon 32 --out "$name-w"
 [ -d "$name-wexp" ] || imlectl weights --in "$name-w" --scheme exp --out "$name-wexp"
 imlectl train --preset "loco-$env" --data "$name-w" --weights "$name-wexp" --out "$name-imle" --steps "$steps" \

@@ -5,7 +5,7 @@
 # runs STEPS steps (default 10000; the paper trains 250k / 1M) and is resumable, so a killed run continues.
 # CI runs it on tiny sizes (tests/test_pipelines.py).
 # Usage: bash pipelines/ucy-benchmark.sh [WORKDIR]
-#   (env: STEPS, THREADS=2, SHARED=../shared/data, TRAIN=eth,hotel, TEST=univ,zara1,zara2, AUGMENT=4,
+#   (env: STEPS, THREADS=2, IMLECTL_DATA=data, TRAIN=eth,hotel, TEST=univ,zara1,zara2, AUGMENT=4,
 #    SCENES=500 evaluation scenes, RADII="0.5 0.7", FAST=1 (0: skip the compiled IMLE settings),
 #    SET="key=value ..." preset overrides for every training, e.g. a smaller network)
 set -euo pipefail
@@ -13,13 +13,12 @@ cd "$(dirname "$0")/.."
 work=${1:-runs/ucy}
 steps=${STEPS:-10000}
 threads=${THREADS:-2}
-shared=${SHARED:-${IMLECTL_SHARED_DATA:-../shared/data}}
 scenes=${SCENES:-500}
 sets=()
 for setting in ${SET:-}; do sets+=(--set "$setting"); done
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate  # created by pipelines/test.sh (the eth extra)
 
-imlectl data download eth-ucy --from "$shared/eth_ucy" --out "$work/eth-ucy-raw"
+imlectl data download eth-ucy --out "$work/eth-ucy-raw"  # from data/eth_ucy ($IMLECTL_DATA/eth_ucy)
 imlectl data prepare eth-ucy --raw "$work/eth-ucy-raw" --train "${TRAIN:-eth,hotel}" \
   --test "${TEST:-univ,zara1,zara2}" --horizon 20 --dt 0.4 --augment "${AUGMENT:-4}" --smooth-prob 0.5 \
   --eval-scenes "$scenes" --seed 0 --out "$work/eth-ucy-h20"  # the data of the tables

@@ -58,12 +58,8 @@ def tiny_run(umaze_windows: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """The public data kept beside the project (../shared/data); IMLECTL_SHARED_DATA overrides the path."""
-    import os
+def project_data() -> Path:
+    """The repository's data/ folder (ETH/UCY files, behaviour policies, sources.toml); IMLECTL_DATA overrides it."""
+    from imlectl.datasets.sources import data_dir
 
-    default = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-    path = Path(os.environ.get("IMLECTL_SHARED_DATA", default))
-    if not path.is_dir():
-        pytest.fail(f"shared data not found at {path}; set IMLECTL_SHARED_DATA")
-    return path
+    return data_dir()

@@ -27,7 +27,7 @@ TINY_NAV = [
 ]
 
 
-def small_windows(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> Path:
+def small_windows(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> Path:
     """The small H 20 / dt 0.4 windows artifact (about 6 s to build the first time)."""
     from imlectl.datasets.eth_ucy.config import build_config
     from imlectl.datasets.eth_ucy.prepare import prepare_eth_ucy
@@ -37,16 +37,16 @@ def small_windows(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -
         config = build_config(
             "nav-h20", train_scenes=("eth",), test_scenes=("zara1",), eval_scenes=10, augment=1, max_neighbours=6
         )
-        prepare_eth_ucy(shared_data / "eth_ucy", out, config, seed=0, preset="nav-h20")
+        prepare_eth_ucy(project_data / "eth_ucy", out, config, seed=0, preset="nav-h20")
     return out
 
 
-def tiny_nav_run(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> Path:
+def tiny_nav_run(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> Path:
     """A nav-h20 run of 20 steps on `small_windows` with a tiny network."""
     from imlectl.config import resolve_preset
     from imlectl.training.run import train_model
 
-    windows = small_windows(tmp_path_factory, shared_data)
+    windows = small_windows(tmp_path_factory, project_data)
     out = windows.parent / "run"
     if not (out / "manifest.json").exists():
         train_model(windows, out, resolve_preset("nav-h20", TINY_NAV), seed=0)

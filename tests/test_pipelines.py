@@ -32,9 +32,9 @@ def _run(script: str, work: Path, **knobs: str) -> str:
 
 
 @pytest.mark.slow
-def test_locomotion_pipeline(shared_data: Path, tmp_path: Path) -> None:
+def test_locomotion_pipeline(project_data: Path, tmp_path: Path) -> None:
     knobs = {"ENV": "hopper", "POLICY": "expert", "DATA_STEPS": "2000", "STEPS": "10", "EPISODES": "1"}
-    knobs |= {"DIFFUSER_EPISODES": "1", "MAX_STEPS": "3", "THREADS": "1", "SHARED": str(shared_data)}
+    knobs |= {"DIFFUSER_EPISODES": "1", "MAX_STEPS": "3", "THREADS": "1", "IMLECTL_DATA": str(project_data)}
     knobs |= {"SET": f"{TINY_SET} value.base_dim=8 value.dim_mults=[1,2]"}
     _run("locomotion.sh", tmp_path, **knobs)
     name = tmp_path / "hopper-expert"
@@ -49,9 +49,9 @@ def test_locomotion_pipeline(shared_data: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_ucy_benchmark_pipeline(shared_data: Path, tmp_path: Path) -> None:
+def test_ucy_benchmark_pipeline(project_data: Path, tmp_path: Path) -> None:
     knobs = {"TRAIN": "eth", "TEST": "zara1", "AUGMENT": "1", "SCENES": "2", "RADII": "0.5", "FAST": "0"}
-    knobs |= {"STEPS": "10", "THREADS": "1", "SHARED": str(shared_data)}
+    knobs |= {"STEPS": "10", "THREADS": "1", "IMLECTL_DATA": str(project_data)}
     knobs |= {"SET": f"{TINY_SET} train.compile=false train.layout=channels-first train.precision=fp32"}
     _run("ucy-benchmark.sh", tmp_path, **knobs)
     open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi")

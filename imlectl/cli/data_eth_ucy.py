@@ -14,19 +14,25 @@ from imlectl.cli.options import Seed
 def download(
     out: Annotated[Path, typer.Option("--out", help="Raw artifact folder to write (kind raw-eth-ucy).")],
     source: Annotated[
-        Path | None, typer.Option("--from", help="Import this local folder of the eight files instead.")
+        Path | None, typer.Option("--from", help="Local folder of the eight files [$IMLECTL_DATA or data/, eth_ucy].")
     ] = None,
+    online: Annotated[
+        bool, typer.Option("--online", help="Download them from their public URLs (data/sources.toml) instead.")
+    ] = False,
 ) -> None:
-    """Download the eight ETH/UCY files (or import a local copy), verify every SHA-256, write them atomically."""
+    """Import the eight ETH/UCY files (or download them), verify every SHA-256, write them atomically."""
     from imlectl.datasets.eth_ucy.raw import download_eth_ucy, import_eth_ucy
-    from imlectl.datasets.eth_ucy.source import RAW_FILES
+    from imlectl.datasets.eth_ucy.source import RAW_NAMES
+    from imlectl.errors import ConfigError
 
-    with progress_bar("eth-ucy", len(RAW_FILES)) as advance:
-        if source is None:
+    if online and source is not None:
+        raise ConfigError("--online and --from exclude each other: download, or import a local folder")
+    with progress_bar("eth-ucy", len(RAW_NAMES)) as advance:
+        if online:
             path = download_eth_ucy(out, progress=lambda _: advance(1))
         else:
             path = import_eth_ucy(source, out, progress=lambda _: advance(1))
-    console.print(f"[green]verified[/green] {len(RAW_FILES)} ETH/UCY files -> {path}", soft_wrap=True)
+    console.print(f"[green]verified[/green] {len(RAW_NAMES)} ETH/UCY files -> {path}", soft_wrap=True)
 
 
 def prepare(

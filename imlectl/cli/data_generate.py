@@ -52,7 +52,7 @@ def loco(
     ] = 1_000_000,
     seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
     policies: Annotated[
-        Path | None, typer.Option(help="Folder of the expert/medium policies [$IMLECTL_SHARED_DATA/policies].")
+        Path | None, typer.Option(help="Folder of the expert/medium policies [$IMLECTL_DATA or data/, policies].")
     ] = None,
 ) -> None:
     """Roll out a behaviour policy's stochastic actions in MuJoCo and write a D4RL-style locomotion dataset."""

@@ -26,8 +26,8 @@ def _error(capsys: pytest.CaptureFixture, *args: str) -> str:
     return lines[0]
 
 
-def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_navigation_chain(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     run = tmp_path / "run"
     _ok("train", "--preset", "nav-h20", "--data", str(windows), "--out", str(run), *(f"--set={s}" for s in TINY_NAV))
     assert read_manifest(run, "checkpoint").config["step"] == 20
@@ -65,8 +65,8 @@ def test_navigation_chain(tmp_path_factory, shared_data: Path, tmp_path: Path, c
                                            "--dtype", "mixed", "--out", str(tmp_path / "x"))  # fmt: skip
 
 
-def test_cost_weights_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_cost_weights_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     common = ["eval", "--planner", "mppi", "--task", "ucy", "--data", str(windows), "--scenes", "2", "--threads", "1"]
     _ok(*common, "--out", str(tmp_path / "default"))
     _ok(*common, "--cost", "clearance_weight=0", "--cost", "cbf_weight=0", "--out", str(tmp_path / "blind"))
@@ -83,8 +83,8 @@ def test_cost_weights_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path
     assert "--task ucy" in _error(capsys, *maze)
 
 
-def test_mppi_settings_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_mppi_settings_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     common = ["--task", "ucy", "--data", str(windows), "--scenes", "2", "--threads", "1"]
     mppi = ["eval", "--planner", "mppi", *common]
     _ok(*mppi, "--out", str(tmp_path / "white"))
@@ -102,8 +102,8 @@ def test_mppi_settings_from_the_cli(tmp_path_factory, shared_data: Path, tmp_pat
     assert "has none" in _error(capsys, "eval", "--planner", "straight", *common, "--mppi", "iterations=2", *out)
 
 
-def test_pedestrian_rule_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_pedestrian_rule_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "4"]
     _ok(*common, "--pedestrians", "full-track", "--out", str(tmp_path / "full"))
     config = read_manifest(tmp_path / "full", "evaluation").config

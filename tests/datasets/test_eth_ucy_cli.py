@@ -17,15 +17,16 @@ SMALL = ["--train", "eth", "--test", "zara1", "--eval-scenes", "10", "--augment"
 
 
 @pytest.fixture(scope="module")
-def eth_ucy(shared_data: Path) -> Path:
-    return shared_data / "eth_ucy"
+def eth_ucy(project_data: Path) -> Path:
+    return project_data / "eth_ucy"
 
 
 @pytest.fixture(scope="module")
 def raw(eth_ucy: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("eth_ucy") / "raw"
-    result = CliRunner().invoke(app, ["data", "download", "eth-ucy", "--from", str(eth_ucy), "--out", str(out)])
+    result = CliRunner().invoke(app, ["data", "download", "eth-ucy", "--out", str(out)])  # from data/eth_ucy
     assert result.exit_code == 0, result.output
+    assert read_manifest(out, "raw-eth-ucy").config["origin"] == str(eth_ucy)
     return out
 
 
@@ -94,6 +95,8 @@ def test_missing_and_corrupt_raw_files(eth_ucy: Path, tmp_path: Path, capsys: py
     err = _fail(capsys, ["data", "download", "eth-ucy", "--from", str(corrupt), "--out", str(tmp_path / "b")])
     assert "sha256 mismatch" in err and "biwi_hotel.txt" in err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    both = ["data", "download", "eth-ucy", "--online", "--from", str(eth_ucy), "--out", str(tmp_path / "c")]
+    assert "--online and --from exclude each other" in _fail(capsys, both)
 
 
 def test_bad_prepare_input(raw: Path, eth_ucy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

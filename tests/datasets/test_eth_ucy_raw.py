@@ -1,23 +1,33 @@
-"""Row checks of the raw ETH/UCY files, and the checksums of the shared copy."""
+"""Row checks of the raw ETH/UCY files, the copy in data/eth_ucy against its catalogue, and the download."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 
 from imlectl.artifacts import file_sha256
 from imlectl.datasets.eth_ucy.raw import longest_track_s, parse_raw_file
-from imlectl.datasets.eth_ucy.source import RAW_FILES, RAW_ROWS
+from imlectl.datasets.eth_ucy.source import RAW_NAMES, raw_sources
 from imlectl.errors import DataError
 
 
-def test_shared_files_match_the_recorded_checksums_and_rows(shared_data: Path) -> None:
-    folder = shared_data / "eth_ucy"
-    for name, digest in RAW_FILES.items():
-        assert file_sha256(folder / name) == digest
+def test_data_files_match_the_catalogue_and_their_readme(project_data: Path) -> None:
+    folder = project_data / "eth_ucy"
+    readme = dict(
+        (name, digest)
+        for digest, name in re.findall(r"^([0-9a-f]{64})  (\S+)$", (folder / "README.md").read_text(), re.MULTILINE)
+    )
+    sources = raw_sources()
+    assert list(sources) == list(RAW_NAMES) and readme.keys() == set(RAW_NAMES)
+    for name, file in sources.items():
+        assert file_sha256(folder / name) == file.sha256 == readme[name]
+        assert (folder / name).stat().st_size == file.size
+        assert file.url.endswith(f"/experiments/pedestrians/raw/raw/all_data/{name}")
+    assert sources["biwi_eth.txt"].sha256.startswith("cf8d3fd342a15f40")  # as published with Trajectron++
     rows = parse_raw_file(folder / "biwi_eth.txt")
-    assert len(rows) == RAW_ROWS["biwi_eth.txt"] and rows[0, 0] == 780
+    assert len(rows) == 5492 and rows[0, 0] == 780
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -51,13 +61,11 @@ def test_rows_that_do_not_parse(tmp_path: Path, text: str, message: str) -> None
 
 
 @pytest.fixture
-def http_folder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
-    """Serve a folder over local HTTP and point the raw-file URLs at it; yields the folder to fill."""
+def http_folder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, project_data: Path):
+    """Serve a folder over local HTTP and point the catalogue's ETH/UCY URLs at it; yields the folder to fill."""
     import functools
     import threading
     from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
-
-    import imlectl.datasets.eth_ucy.raw as raw_module
 
     served = tmp_path / "served"
     served.mkdir()
@@ -67,22 +75,30 @@ def http_folder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path):
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     port = server.server_address[1]
-    monkeypatch.setattr(raw_module, "source_url", lambda file: f"http://127.0.0.1:{port}/{file}")
+    catalogue = (project_data / "sources.toml").read_text()
+    base = re.search(r'url = "(https://raw\.githubusercontent\.com/StanfordASL/[^"]+)/biwi_eth\.txt"', catalogue)
+    assert base is not None
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "sources.toml").write_text(catalogue.replace(base.group(1), f"http://127.0.0.1:{port}"))
+    monkeypatch.setenv("IMLECTL_DATA", str(data))
     yield served
     server.shutdown()
     server.server_close()
 
 
-def test_download_verifies_every_file(http_folder: Path, shared_data: Path, tmp_path: Path) -> None:
+def test_download_verifies_every_file(http_folder: Path, project_data: Path, tmp_path: Path) -> None:
     import shutil
 
     from imlectl.artifacts import read_manifest
     from imlectl.datasets.eth_ucy.raw import download_eth_ucy
 
-    for name in RAW_FILES:
-        shutil.copyfile(shared_data / "eth_ucy" / name, http_folder / name)
+    for name in RAW_NAMES:
+        shutil.copyfile(project_data / "eth_ucy" / name, http_folder / name)
     out = download_eth_ucy(tmp_path / "raw")
-    assert read_manifest(out, "raw-eth-ucy").files == RAW_FILES
+    manifest = read_manifest(out, "raw-eth-ucy")
+    assert manifest.files == {name: file_sha256(project_data / "eth_ucy" / name) for name in RAW_NAMES}
+    assert manifest.config["origin"].startswith("http://127.0.0.1:")
     with open(http_folder / "uni_examples.txt", "a") as handle:
         handle.write("1\n")
     with pytest.raises(DataError, match="uni_examples.txt: sha256 mismatch"):

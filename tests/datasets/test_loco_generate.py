@@ -3,6 +3,7 @@ policies' behaviour, and one clear error line for each kind of bad input."""
 
 from __future__ import annotations
 
+import shutil
 import warnings
 from pathlib import Path
 
@@ -24,8 +25,8 @@ _HOPPER_DT = 0.008  # Hopper-v4: timestep 0.002 x frame_skip 4
 
 
 @pytest.fixture(scope="module")
-def policies(shared_data: Path) -> Path:
-    return shared_data / "policies"
+def policies(project_data: Path) -> Path:
+    return project_data / "policies"
 
 
 def _generate(out: Path, *args: str) -> None:
@@ -34,11 +35,11 @@ def _generate(out: Path, *args: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def expert(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """hopper expert, through the CLI with --policies left to its IMLECTL_SHARED_DATA default."""
+def expert(project_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """hopper expert, through the CLI with --policies left to its default (the data folder's policies)."""
     out = tmp_path_factory.mktemp("loco") / "hopper-expert"
     with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("IMLECTL_SHARED_DATA", str(shared_data))
+        patch.setenv("IMLECTL_DATA", str(project_data))
         _generate(out, "--env", "hopper", "--steps", str(_STEPS), "--seed", "0")
     return out
 
@@ -197,11 +198,12 @@ def test_make_env_is_quiet(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
-def test_default_policies_dir(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("IMLECTL_SHARED_DATA", "/data/shared")
-    assert default_policies_dir() == Path("/data/shared/policies")
-    monkeypatch.delenv("IMLECTL_SHARED_DATA")
-    assert default_policies_dir() == Path("../shared/data/policies")
+def test_default_policies_dir(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.delenv("IMLECTL_DATA", raising=False)
+    assert default_policies_dir() == Path(__file__).resolve().parents[2] / "data" / "policies"
+    shutil.copyfile(default_policies_dir().parent / "sources.toml", tmp_path / "sources.toml")
+    monkeypatch.setenv("IMLECTL_DATA", str(tmp_path))
+    assert default_policies_dir() == tmp_path / "policies"
 
 
 def _bad_policies(folder: Path, policies: Path) -> dict[str, Path]:

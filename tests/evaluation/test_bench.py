@@ -134,23 +134,23 @@ def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path)
         bench_planning("loco", cases[:1], checkpoint=tiny_run, repeats=1, warmup=0, seed=0)
 
 
-def test_training_bench_on_given_windows(tmp_path_factory, shared_data: Path, umaze_windows: Path) -> None:
+def test_training_bench_on_given_windows(tmp_path_factory, project_data: Path, umaze_windows: Path) -> None:
     from nav_helpers import small_windows
 
     tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", "imle.select_size=8", "train.batch_size=4"]
     [nav] = bench_training(
         "nav-h20", "imle", ["fp32"], steps=2, warmup=1, seed=0, overrides=tiny,
-        data=small_windows(tmp_path_factory, shared_data),
+        data=small_windows(tmp_path_factory, project_data),
     )  # fmt: skip
     assert nav["preset"] == "nav-h20" and nav["steps"] == 2 and nav["steps_per_s"] > 0
     with pytest.raises(ConfigError, match="horizon 32, preset maze2d-umaze needs 128"):
         bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, data=umaze_windows)
 
 
-def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, shared_data: Path) -> None:
+def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, project_data: Path) -> None:
     from nav_helpers import small_windows, tiny_nav_run
 
-    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
     cases = [BenchCase(p, 4, "fp32") for p in ("straight", "mppi", "imle", "imle-mppi")]
     rows = bench_planning("nav", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
     assert rows["planner"] == ["straight", "mppi", "imle", "imle-mppi"] * 2
@@ -161,10 +161,10 @@ def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, 
         )
 
 
-def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_factory, shared_data: Path) -> None:
+def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_factory, project_data: Path) -> None:
     from nav_helpers import small_windows, tiny_nav_run
 
-    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
     bf16 = precision_error("nav", BenchCase("imle", 8, "bf16"), run, 0, windows)
     assert 1e-4 < bf16 < 0.2
     # the tiny network has no layer of WIDE_CHANNELS inputs: "mixed" multiplies it all in float32, exactly

@@ -25,10 +25,10 @@ VALUE = ["value.base_dim=8", "value.dim_mults=[1, 2]"]
 
 
 @pytest.fixture(scope="module")
-def hopper(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def hopper(project_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """3,000 steps of the TQC hopper, its windows, and tiny imle, diffuser and value runs on them."""
     root = tmp_path_factory.mktemp("hopper")
-    raw = write_loco_dataset(root / "raw", "hopper", "expert", shared_data / "policies", 3000, seed=0)
+    raw = write_loco_dataset(root / "raw", "hopper", "expert", project_data / "policies", 3000, seed=0)
     windows = prepare_d4rl_windows(raw, root / "windows", horizon=32, stride=2)
     runs = {"raw": raw, "windows": windows}
     for name, family, preset, extra in (

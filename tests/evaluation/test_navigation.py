@@ -31,8 +31,8 @@ PLANNERS = ("straight", "mppi", "imle", "imle-mppi")
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> tuple[Path, Path]:
-    return small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+def setup(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> tuple[Path, Path]:
+    return small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
 
 
 def _planner(name: str, run: Path, **kwargs: object):

@@ -37,9 +37,9 @@ def _ok(*args: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> dict[str, Path]:
+def runs(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> dict[str, Path]:
     """Tiny diffusion and cfm runs trained through `imlectl train` on the small windows."""
-    windows = small_windows(tmp_path_factory, shared_data)
+    windows = small_windows(tmp_path_factory, project_data)
     out = {}
     for family, (preset, extra) in RUN_SETTINGS.items():
         run = tmp_path_factory.mktemp(f"nav-{family}") / "run"
@@ -96,8 +96,8 @@ def test_guided_plan_timings_split(runs: dict[str, Path]) -> None:
 @pytest.mark.parametrize(
     ("planner", "family"), [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")]
 )
-def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, shared_data: Path, tmp_path: Path, planner, family) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, project_data: Path, tmp_path: Path, planner, family) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     out = tmp_path / planner
     _ok("eval", "--task", "ucy", "--planner", planner, "--checkpoint", str(runs[family]), "--data", str(windows),
         "--scenes", "2", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip

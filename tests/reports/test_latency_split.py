@@ -97,8 +97,8 @@ def _latency_table(report: str) -> dict[str, list[str]]:
 
 
 @pytest.fixture(scope="module")
-def nav_eval(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> Path:
-    windows = small_windows(tmp_path_factory, shared_data)
+def nav_eval(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> Path:
+    windows = small_windows(tmp_path_factory, project_data)
     results = evaluate_navigation(build_planner("mppi", None, num_candidates=8), windows, scenes=3, radius=0.5, seed=0)
     out = tmp_path_factory.mktemp("latency") / "nav-mppi"
     write_navigation_evaluation(out, results)

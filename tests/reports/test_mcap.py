@@ -15,8 +15,8 @@ from imlectl.planners.registry import build_planner
 from imlectl.reports.mcap_export import TOPICS, export_mcap
 
 
-def test_export_and_read_back(tmp_path_factory: pytest.TempPathFactory, shared_data: Path, tmp_path: Path) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_export_and_read_back(tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     results = evaluate_navigation(build_planner("mppi", None, num_candidates=8), windows, scenes=2, radius=0.5, seed=0)
     evaluation = tmp_path / "eval"
     write_navigation_evaluation(evaluation, results)

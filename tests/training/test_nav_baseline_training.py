@@ -19,8 +19,8 @@ TINY_BASELINE = [s for s in TINY_NAV if not s.startswith("imle.")] + ["train.ste
 
 
 @pytest.mark.parametrize(("family", "preset"), [("diffusion", "cobl-nav-h20"), ("cfm", "cfm-nav-h20")])
-def test_baseline_trains_on_nav_windows(tmp_path_factory, shared_data: Path, tmp_path: Path, family, preset) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_baseline_trains_on_nav_windows(tmp_path_factory, project_data: Path, tmp_path: Path, family, preset) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     config = resolve_preset(preset, TINY_BASELINE)
     section = config.diffusion if family == "diffusion" else config.flow
     assert section.film_condition and not section.inpaint and section.loss == "l1"
@@ -41,8 +41,8 @@ def test_baseline_trains_on_nav_windows(tmp_path_factory, shared_data: Path, tmp
     assert all(torch.isfinite(p).all() for p in model.parameters())
 
 
-def test_nav_windows_refuse_inpainting_presets(tmp_path_factory, shared_data: Path, tmp_path: Path) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_nav_windows_refuse_inpainting_presets(tmp_path_factory, project_data: Path, tmp_path: Path) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     with pytest.raises(ConfigError, match="inpaint false"):
         train_model(windows, tmp_path / "d", resolve_preset("nav-h20", TINY_NAV), seed=0, family="diffusion")
     with pytest.raises(ConfigError, match="film_condition"):

@@ -1,4 +1,4 @@
-"""Navigation training data and a tiny nav-h20 run on a small eth-ucy-windows artifact from ../shared/data."""
+"""Navigation training data and a tiny nav-h20 run on a small eth-ucy-windows artifact from data/eth_ucy."""
 
 from __future__ import annotations
 
@@ -37,8 +37,8 @@ def test_condition_layout_is_ego_centric_and_sorted() -> None:
     np.testing.assert_array_equal(padded[0, 9:], 0.0)  # absent slots: zeros and present = 0
 
 
-def test_tensors_from_the_train_split(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> None:
-    windows = small_windows(tmp_path_factory, shared_data)
+def test_tensors_from_the_train_split(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> None:
+    windows = small_windows(tmp_path_factory, project_data)
     data = load_nav_tensors(windows, 20)
     arrays = read_arrays(windows / "windows.hdf5")
     train = len(data)
@@ -56,8 +56,8 @@ def test_tensors_from_the_train_split(tmp_path_factory: pytest.TempPathFactory, 
         load_nav_tensors(windows, 40)
 
 
-def test_tiny_run_records_what_the_planner_needs(tmp_path_factory: pytest.TempPathFactory, shared_data: Path) -> None:
-    run = tiny_nav_run(tmp_path_factory, shared_data)
+def test_tiny_run_records_what_the_planner_needs(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> None:
+    run = tiny_nav_run(tmp_path_factory, project_data)
     info = read_checkpoint_info(run)
     assert info.env == "eth-ucy" and info.step == 20 and info.transition_dim == 2
     layout = NavLayout.from_dict(info.navigation["layout"])
@@ -66,7 +66,7 @@ def test_tiny_run_records_what_the_planner_needs(tmp_path_factory: pytest.TempPa
     model, _ = load_model(run)
     out = model.generate(torch.zeros(2, info.condition_dim), 3, torch.Generator().manual_seed(0))
     assert out.shape == (2, 3, 20, 2)
-    windows = small_windows(tmp_path_factory, shared_data)
+    windows = small_windows(tmp_path_factory, project_data)
     with pytest.raises(ConfigError, match="horizon"):
         train_model(windows, run.parent / "h40", resolve_preset("nav-h40"), seed=0)
     with pytest.raises(ConfigError, match="imle family only"):

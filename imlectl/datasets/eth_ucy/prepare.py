@@ -37,7 +37,7 @@ from imlectl.datasets.eth_ucy.config import PrepareConfig
 from imlectl.datasets.eth_ucy.extract import Windows, concatenate, draw_eval_windows, extract_windows, open_dataset
 from imlectl.datasets.eth_ucy.labels import ego_controls, label_windows, neighbour_prediction
 from imlectl.datasets.eth_ucy.raw import longest_track_s, parse_raw_file, read_raw_folder
-from imlectl.datasets.eth_ucy.source import RAW_FILES, SCENES
+from imlectl.datasets.eth_ucy.source import RAW_NAMES, SCENES
 from imlectl.errors import DataError
 
 WINDOWS_KIND: Final[str] = "eth-ucy-windows"
@@ -52,7 +52,7 @@ OnTotal = Callable[[int], None]
 def check_inputs(raw: Path, config: PrepareConfig) -> dict[str, str]:
     """Check the raw folder, every row and the track lengths; return each file's sha256."""
     folder = read_raw_folder(raw)
-    longest = {name: longest_track_s(parse_raw_file(folder / name)) for name in RAW_FILES}
+    longest = {name: longest_track_s(parse_raw_file(folder / name)) for name in RAW_NAMES}
     need = round((config.history + config.horizon) * config.dt_s, 6)
     for split, scenes in (("train", config.train_scenes), ("test", config.test_scenes)):
         files = [file for scene in scenes for file in SCENES[scene][1]]
@@ -62,7 +62,7 @@ def check_inputs(raw: Path, config: PrepareConfig) -> dict[str, str]:
                 f"--horizon {config.horizon} at --dt {config.dt_s:g} s with {config.history} history steps needs "
                 f"tracks of {need:g} s; the longest {split} track ({', '.join(scenes)}) lasts {found:g} s"
             )
-    return {name: file_sha256(folder / name) for name in RAW_FILES}
+    return {name: file_sha256(folder / name) for name in RAW_NAMES}
 
 
 def prepare_eth_ucy(

@@ -1,10 +1,11 @@
 """The `raw-eth-ucy` artifact: the eight ETH/UCY text files, checksummed, plus a manifest.
 
-`download_eth_ucy` fetches them from their public source (`source.SOURCE_URL`) with
-`imlectl.datasets.d4rl.download.download_file`; `import_eth_ucy` copies a local folder. Both verify every
-SHA-256 before anything is written and write the folder atomically. `read_raw_folder` resolves the
-`--raw` input of `data prepare eth-ucy` (such an artifact, or a plain folder holding the eight files) and
-`parse_raw_file` checks every row, so bad input fails here with its file and line, not inside trajdata.
+`download_eth_ucy` fetches them from their public URLs (data/sources.toml) with
+`imlectl.datasets.d4rl.download.download_file`; `import_eth_ucy` copies a local folder (by default the copy in
+data/eth_ucy). Both verify every SHA-256 (data/sources.toml) and write the folder atomically.
+`read_raw_folder` resolves the `--raw` input of `data prepare eth-ucy` (such an artifact, or a plain folder
+holding the eight files) and `parse_raw_file` checks every row, so bad input fails here with its file and
+line, not inside trajdata.
 """
 
 from __future__ import annotations
@@ -20,15 +21,8 @@ import numpy as np
 
 from imlectl.artifacts import Manifest, atomic_directory, file_sha256, read_manifest, write_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME, check_schema
-from imlectl.datasets.eth_ucy.source import (
-    FRAME_STEP,
-    RAW_DT_S,
-    RAW_FILES,
-    SOURCE_COMMIT,
-    SOURCE_FOLDER,
-    SOURCE_REPOSITORY,
-    source_url,
-)
+from imlectl.datasets.eth_ucy.source import DATASET, FRAME_STEP, RAW_DT_S, RAW_NAMES, raw_files, raw_sources
+from imlectl.datasets.sources import dataset
 from imlectl.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -39,58 +33,67 @@ FileProgress = Callable[[str], None]  # called with each file's name once it is 
 
 
 def _check_present(folder: Path) -> None:
-    missing = [name for name in RAW_FILES if not (folder / name).is_file()]
+    missing = [name for name in RAW_NAMES if not (folder / name).is_file()]
     if missing:
         raise DataError(f"{folder}: missing raw file(s) {', '.join(missing)} (ETH/UCY needs all eight)")
 
 
-def _check_checksums(folder: Path) -> None:
-    wrong = [name for name, digest in RAW_FILES.items() if file_sha256(folder / name) != digest]
+def _check_checksums(folder: Path, expected: dict[str, str]) -> None:
+    found = {name: file_sha256(folder / name) for name in expected}
+    wrong = [name for name, digest in expected.items() if found[name] != digest]
     if wrong:
-        details = "; ".join(
-            f"{name} expected {RAW_FILES[name][:12]}…, found {file_sha256(folder / name)[:12]}…" for name in wrong
-        )
+        details = "; ".join(f"{name} expected {expected[name][:12]}…, found {found[name][:12]}…" for name in wrong)
         raise DataError(f"{folder}: sha256 mismatch for {len(wrong)} file(s): {details}")
 
 
-def _raw_config(origin: str) -> dict[str, object]:
+def _raw_config(origin: str, sha256: dict[str, str]) -> dict[str, object]:
     return {
         "dataset": "eth-ucy",
         "origin": origin,
-        "source": f"github:{SOURCE_REPOSITORY}@{SOURCE_COMMIT}:{SOURCE_FOLDER}",
-        "sha256": dict(RAW_FILES),
+        "source": dataset(DATASET).source,
+        "sha256": sha256,
         "dt_s": RAW_DT_S,
         "units": "metres",
     }
 
 
-def import_eth_ucy(source: Path, out: Path, progress: FileProgress | None = None) -> Path:
-    """Verify the eight files in folder `source` and copy them into the raw artifact `out`."""
-    source = Path(source)
+def default_raw_dir() -> Path:
+    """The copy of the eight files in the data folder (data/eth_ucy, or $IMLECTL_DATA/eth_ucy)."""
+    return dataset(DATASET).folder
+
+
+def import_eth_ucy(source: Path | None, out: Path, progress: FileProgress | None = None) -> Path:
+    """Verify the eight files in folder `source` (default: `default_raw_dir()`) and copy them into `out`."""
+    source = default_raw_dir() if source is None else Path(source)
     if not source.is_dir():
         raise DataError(f"{source}: no such folder")
     _check_present(source)
-    _check_checksums(source)
+    expected = raw_files()
+    _check_checksums(source, expected)
+    config = _raw_config(str(source), expected)
     with atomic_directory(Path(out)) as tmp:
-        for name in RAW_FILES:
+        for name in RAW_NAMES:
             shutil.copyfile(source / name, tmp / name)
             if progress is not None:
                 progress(name)
-        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", _raw_config(str(source))))
+        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", config))
     return Path(out)
 
 
 def download_eth_ucy(out: Path, progress: FileProgress | None = None, timeout_s: float = 60.0) -> Path:
-    """Download the eight files from their public source, verify each, and write the raw artifact `out`."""
+    """Download the eight files from their public URLs, verify each, and write the raw artifact `out`."""
     from imlectl.datasets.d4rl.download import download_file
 
+    sources = raw_sources()
+    expected = {name: str(file.sha256) for name, file in sources.items()}
+    origin = sources[RAW_NAMES[0]].url.rsplit("/", 1)[0] + "/<file>"
+    config = _raw_config(origin, expected)
     with atomic_directory(Path(out)) as tmp:
-        for name, digest in RAW_FILES.items():
-            download_file(source_url(name), tmp / name, sha256=digest, timeout_s=timeout_s)
+        for name, file in sources.items():
+            download_file(file.url, tmp / name, sha256=file.sha256, timeout_s=timeout_s)
             if progress is not None:
                 progress(name)
-        origin = source_url("<file>")
-        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", _raw_config(origin)))
+        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", config))
     return Path(out)
 
 

@@ -1,19 +1,19 @@
 """The behaviour policies: SB3 SAC / TQC actors (RL Zoo) stored as .npz, run in numpy.
 
-The network (see ../shared/data/policies/README.md): two 256-unit ReLU layers, then a mean and a log-std
+The network (see data/policies/README.md): two 256-unit ReLU layers, then a mean and a log-std
 head (log-std clipped to [-20, 2]); actions are squashed by tanh. No observation normalisation.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from imlectl.datasets.sources import dataset
 from imlectl.errors import ConfigError, DataError
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp
@@ -30,18 +30,20 @@ WEIGHT_KEYS: tuple[str, ...] = (
 )
 # The named policy levels and the file prefix of each: TQC actors are expert level, SAC hopper medium.
 LEVELS = {"expert": "tqc", "medium": "sac"}
+POLICIES_DATASET = "policies"  # the name of the actors in data/sources.toml
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def default_policies_dir() -> Path:
-    """`$IMLECTL_SHARED_DATA/policies`, else `../shared/data/policies` (relative to the current directory)."""
-    return Path(os.environ.get("IMLECTL_SHARED_DATA") or "../shared/data") / "policies"
+    """The policies of the data folder: `$IMLECTL_DATA/policies`, else `data/policies` of the checkout."""
+    return dataset(POLICIES_DATASET).folder
 
 
 def resolve_policy(env: str, policy: str, policies_dir: Path) -> tuple[Path, str]:
     """The file and dataset level of `--policy`: expert / medium (a file in `policies_dir`) or a .npz path.
 
-    A path's level comes from its name as for the shared files (tqc_* expert, sac_* medium), else "custom".
+    A path's level comes from its name as for the files in data/policies (tqc_* expert, sac_* medium), else
+    "custom".
     """
     if policy in LEVELS:
         return Path(policies_dir) / f"{LEVELS[policy]}_{env}.npz", policy
