@@ -1,4 +1,5 @@
-"""`imlectl data download d4rl` and `imlectl data import d4rl`: D4RL HDF5 files -> raw artifacts."""
+"""`imlectl data download d4rl|policies` and `imlectl data import d4rl`: D4RL HDF5 files -> raw artifacts,
+RL Zoo model zips -> behaviour-policy .npz files."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from imlectl.cli.console import console
+from imlectl.cli.console import console, progress_bar
 
 download_app = typer.Typer(no_args_is_help=True)
 import_app = typer.Typer(no_args_is_help=True)
@@ -52,6 +53,38 @@ def download_d4rl_command(
             on_total=lambda total: progress.update(task, total=total),
         )
     _print_summary(path)
+
+
+@download_app.command("policies")
+def download_policies_command(
+    out: Annotated[Path, typer.Option("--out", help="Folder to write the .npz files into.")],
+    names: Annotated[
+        list[str] | None, typer.Argument(help="Catalogue policies, e.g. tqc_hopper sac_walker2d (default: all six).")
+    ] = None,
+    url: Annotated[
+        str | None, typer.Option("--url", help="Convert this SB3 SAC/TQC model zip instead (another env or level).")
+    ] = None,
+    name: Annotated[str | None, typer.Option("--name", help="File name for --url's actor, e.g. sac_ant.npz.")] = None,
+    sha256: Annotated[str | None, typer.Option("--sha256", help="Expected SHA-256 of --url's zip.")] = None,
+) -> None:
+    """Download RL Zoo actors (data/sources.toml, SHA-256-checked) and write them as policies .npz files."""
+    from imlectl.datasets.loco.zoo import catalogue_policies, download_policies
+    from imlectl.datasets.sources import SourceFile
+    from imlectl.errors import ConfigError
+
+    if url is None:
+        if name is not None or sha256 is not None:
+            raise ConfigError("--name and --sha256 go with --url")
+        files = catalogue_policies(names or ())
+    else:
+        if names:
+            raise ConfigError("give catalogue names or --url, not both")
+        if name is None or not name.endswith(".npz"):
+            raise ConfigError("--url needs --name <file>.npz")
+        files = [SourceFile("policies", name, url, sha256, None, "unknown")]
+    with progress_bar("policies", len(files)) as advance:
+        paths = download_policies(files, out, progress=lambda _: advance(1))
+    console.print(f"[green]converted[/green] {len(paths)} actor(s) -> {Path(out)}", soft_wrap=True)
 
 
 @import_app.command("d4rl")
