@@ -1,4 +1,4 @@
-"""Issue 4 end to end from the CLI: train nav-h20 (tiny), eval all four planners, closed loop, MCAP, report."""
+"""Navigation end to end from the CLI: train nav-h20 (tiny), eval all four planners, closed loop, MCAP, report."""
 
 from pathlib import Path
 
