@@ -30,6 +30,17 @@ TINY = [
 ]
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests marked bf16 count as slow on a CPU without bfloat16 kernels (AVX2 only), where bf16 is ~11x fp32."""
+    from imlectl.cpu_features import has_bf16_kernels
+
+    if has_bf16_kernels():
+        return
+    for item in items:
+        if item.get_closest_marker("bf16") is not None:
+            item.add_marker(pytest.mark.slow)
+
+
 def tiny_config(*extra: str) -> RunConfig:
     return resolve_preset("maze2d-umaze", [*TINY, *extra])
 

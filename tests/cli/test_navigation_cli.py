@@ -26,6 +26,7 @@ def _error(capsys: pytest.CaptureFixture, *args: str) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_navigation_chain(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
     windows = small_windows(tmp_path_factory, project_data)
     run = tmp_path / "run"

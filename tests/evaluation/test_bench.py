@@ -84,6 +84,7 @@ def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> N
         bench_cases(["imle"], [1], ["fp32"], ["frozen"], ["nhwc"])
 
 
+@pytest.mark.bf16
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
     args = ["bench", "--checkpoint", str(tiny_run), "--batch", "2", "--dtype", "fp32,bf16", "--repeats", "3"]
     with pytest.raises(SystemExit) as exit_info:

@@ -27,7 +27,7 @@ def test_frozen_forward_matches_eager_and_traces_once_per_shape(tiny_run: Path) 
     assert len(frozen._graphs) == 2
 
 
-@pytest.mark.parametrize("dtype", ["fp32", "bf16"])
+@pytest.mark.parametrize("dtype", ["fp32", pytest.param("bf16", marks=pytest.mark.bf16)])
 def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str) -> None:
     ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
     plans = [
@@ -38,6 +38,7 @@ def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str
     np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=tolerance)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
 @pytest.mark.parametrize("layout", ["channels-first", "channels-last"])
 def test_compiled_planner_gives_the_eager_plan(tiny_run: Path, layout: str) -> None:
@@ -49,6 +50,7 @@ def test_compiled_planner_gives_the_eager_plan(tiny_run: Path, layout: str) -> N
     np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
 def test_compiled_forward_freezes_the_weights_and_keeps_a_graph_per_signature(tiny_run: Path) -> None:
     model, info = load_model(tiny_run)

@@ -184,6 +184,7 @@ def test_cost_ignores_empty_pedestrian_slots() -> None:
     torch.testing.assert_close(nav_cost(controls, with_empty, config), nav_cost(controls, without, config))
 
 
+@pytest.mark.slow
 def test_compiled_cost_is_the_eager_cost() -> None:
     """graph "compiled" runs the cost through torch.compile (imlectl/models/frozen.py): same values, for masked,
     dense and single-pedestrian scenes (padded with empty slots) and with a previous plan."""

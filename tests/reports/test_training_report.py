@@ -10,6 +10,7 @@ from imlectl.reports.training import training_table
 from imlectl.training.run import train_model
 
 
+@pytest.mark.bf16
 def test_report_compares_training_runs_in_a_table_and_a_loss_plot(
     tiny_run: Path, umaze_windows: Path, tmp_path: Path
 ) -> None:

@@ -70,6 +70,7 @@ def test_learning_rate_warms_up_linearly() -> None:
     assert learning_rate(100, config) == config.lr
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(cpp_compiler() is None, reason="torch.compile on CPU needs a C++ compiler")
 def test_channels_last_compiled_training_matches_the_plain_run(
     tiny_run: Path, umaze_windows: Path, tmp_path: Path
