@@ -138,10 +138,10 @@ def test_url_mode_and_bad_zips(served: tuple[Path, str], tmp_path: Path, capsys:
     out = tmp_path / "out"
     _model_zip(folder / "Deep-v3.zip", _state_dict(extra_layer=True))
     args = ["data", "download", "policies", "--out", str(out), "--url", f"{base}/Deep-v3.zip", "--name", "sac_d.npz"]
-    assert "the actor has 3 hidden layer(s)" in _fail(capsys, args)
+    assert f"{base}/Deep-v3.zip: the actor has 3 hidden layer(s)" in _fail(capsys, args)
     _model_zip(folder / "Pickled-v3.zip", {"actor.mu.weight": NotATensor()})
     args[-3:] = [f"{base}/Pickled-v3.zip", "--name", "sac_p.npz"]
-    assert "policy.pth is not a plain tensor state dict" in _fail(capsys, args)
+    assert f"{base}/Pickled-v3.zip: policy.pth is not a plain tensor state dict" in _fail(capsys, args)
     (folder / "Text-v3.zip").write_text("not a zip")
     args[-3:] = [f"{base}/Text-v3.zip", "--name", "sac_t.npz"]
     assert "not a zip file" in _fail(capsys, args)

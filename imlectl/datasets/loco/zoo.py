@@ -38,42 +38,44 @@ STATE_KEYS: Final[dict[str, str]] = {key: _state_key(key) for key in WEIGHT_KEYS
 FileDone = Callable[[str], None]  # called with each .npz name once it is in place
 
 
-def actor_from_sb3_zip(path: Path) -> dict[str, np.ndarray]:
+def actor_from_sb3_zip(path: Path, source: str | None = None) -> dict[str, np.ndarray]:
     """The actor weights of an SB3 SAC / TQC model zip, as float32 arrays under the .npz keys.
 
-    Raises DataError naming the file when it is not a zip, has no policy.pth, holds anything but tensors and
-    plain containers, or is not an actor with two hidden layers and a mean and log-std head (no gSDE).
+    Raises DataError naming `source` (default: the file) when it is not a zip, has no policy.pth, holds
+    anything but tensors and plain containers, or is not an actor with two hidden layers and a mean and
+    log-std head (no gSDE).
     """
     path = Path(path)
+    where = source or str(path)
     try:
         with zipfile.ZipFile(path) as archive:
             if POLICY_MEMBER not in archive.namelist():
-                raise DataError(f"{path}: no {POLICY_MEMBER} inside (not an SB3 model zip)")
+                raise DataError(f"{where}: no {POLICY_MEMBER} inside (not an SB3 model zip)")
             payload = archive.read(POLICY_MEMBER)
     except (OSError, zipfile.BadZipFile):
-        raise DataError(f"{path}: not a zip file (an SB3 model zip holds {POLICY_MEMBER})") from None
-    state = _load_state_dict(path, payload)
+        raise DataError(f"{where}: not a zip file (an SB3 model zip holds {POLICY_MEMBER})") from None
+    state = _load_state_dict(where, payload)
     hidden = sorted({int(m.group(1)) for key in state if (m := re.fullmatch(r"actor\.latent_pi\.(\d+)\.weight", key))})
     if hidden and hidden != [0, 2]:
-        raise DataError(f"{path}: the actor has {len(hidden)} hidden layer(s); imlectl's behaviour actor has 2")
+        raise DataError(f"{where}: the actor has {len(hidden)} hidden layer(s); imlectl's behaviour actor has 2")
     missing = [state_key for state_key in STATE_KEYS.values() if state_key not in state]
     if missing:
         raise DataError(
-            f"{path}: {POLICY_MEMBER} lacks {', '.join(missing)} (an SB3 SAC or TQC actor without gSDE is needed)"
+            f"{where}: {POLICY_MEMBER} lacks {', '.join(missing)} (an SB3 SAC or TQC actor without gSDE is needed)"
         )
     return {key: state[state_key].detach().cpu().numpy().astype(np.float32) for key, state_key in STATE_KEYS.items()}
 
 
-def _load_state_dict(path: Path, payload: bytes) -> Mapping[str, object]:
+def _load_state_dict(where: str, payload: bytes) -> Mapping[str, object]:
     import torch
 
     try:
         state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as exc:
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DataError(f"{path}: {POLICY_MEMBER} is not a plain tensor state dict ({reason[:160]})") from None
+        raise DataError(f"{where}: {POLICY_MEMBER} is not a plain tensor state dict ({reason[:160]})") from None
     if not isinstance(state, Mapping) or not all(isinstance(value, torch.Tensor) for value in state.values()):
-        raise DataError(f"{path}: {POLICY_MEMBER} is not a state dict of tensors")
+        raise DataError(f"{where}: {POLICY_MEMBER} is not a state dict of tensors")
     return state
 
 
@@ -87,9 +89,9 @@ def write_actor_npz(arrays: Mapping[str, np.ndarray], dest: Path) -> Path:
     return dest
 
 
-def convert_zip(zip_path: Path, dest: Path) -> Path:
-    """Convert one SB3 model zip into the policies .npz `dest`."""
-    return write_actor_npz(actor_from_sb3_zip(zip_path), dest)
+def convert_zip(zip_path: Path, dest: Path, source: str | None = None) -> Path:
+    """Convert one SB3 model zip (downloaded from `source`, named in errors) into the policies .npz `dest`."""
+    return write_actor_npz(actor_from_sb3_zip(zip_path, source), dest)
 
 
 def catalogue_policies(names: Sequence[str] = ()) -> list[SourceFile]:
@@ -112,7 +114,7 @@ def download_policies(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    with tempfile.TemporaryDirectory(prefix=".zoo-download-", dir=out) as scratch:
+    with tempfile.TemporaryDirectory(prefix=".zoo-download.tmp-", dir=out) as scratch:
         for index, file in enumerate(files):
             if not file.name.endswith(".npz"):
                 raise ConfigError(f"policy file name must end in .npz, got {file.name!r}")
@@ -120,7 +122,7 @@ def download_policies(
             download_file(file.url, zip_path, sha256=file.sha256, timeout_s=timeout_s)
             if file.size is not None and zip_path.stat().st_size != file.size:
                 raise DataError(f"{file.url}: {zip_path.stat().st_size} bytes, the catalogue says {file.size}")
-            written.append(convert_zip(zip_path, out / file.name))
+            written.append(convert_zip(zip_path, out / file.name, source=file.url))
             if progress is not None:
                 progress(file.name)
     return written
