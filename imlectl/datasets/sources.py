@@ -37,10 +37,10 @@ class SourceFile:
 
 @dataclass(frozen=True)
 class Dataset:
-    """A dataset of the catalogue: its folder in data/, its source and its files in catalogue order."""
+    """A dataset of the catalogue: its folder in data/ (None: no local copy), its source, its files in order."""
 
     name: str
-    folder: Path
+    folder: Path | None
     source: str
     licence_note: str
     files: tuple[SourceFile, ...]
@@ -69,7 +69,7 @@ def data_dir() -> Path:
 
 
 def dataset(name: str) -> Dataset:
-    """The catalogue entry `name` (eth-ucy, policies) of the current data folder."""
+    """The catalogue entry `name` (eth-ucy, policies, d4rl) of the current data folder."""
     path = data_dir() / CATALOGUE_NAME
     datasets = load_catalogue(path)
     if name not in datasets:
@@ -103,10 +103,10 @@ def load_catalogue(path: Path) -> dict[str, Dataset]:
         where = f"{path}: [dataset.{name}]"
         if not isinstance(table, dict):
             raise ConfigError(f"{where}: must be a table")
-        folder = _string(where, table, "folder")
+        folder = _string(where, table, "folder") if "folder" in table else None
         result[name] = Dataset(
             name=name,
-            folder=path.parent / folder,
+            folder=None if folder is None else path.parent / folder,
             source=_string(where, table, "source"),
             licence_note=str(table.get("licence_note", "")),
             files=tuple(files[name]),
@@ -141,3 +141,10 @@ def _string(where: str, table: dict[str, object], key: str) -> str:
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{where}: {key!r} must be a non-empty string")
     return value
+
+
+def local_folder(entry: Dataset) -> Path:
+    """The folder of a dataset that has a local copy in data/; ConfigError for one that has none."""
+    if entry.folder is None:
+        raise ConfigError(f"dataset {entry.name!r} has no folder in the data folder; download it")
+    return entry.folder

@@ -244,3 +244,25 @@ def test_a_cached_file_with_a_wrong_checksum_is_replaced(server: FileServer, tmp
     url, digest = _url(server), _sha256(server.payload)
     download_d4rl("maze2d-umaze-v1", tmp_path / "raw", url=url, sha256=digest, cache_dir=cached.parent)
     assert cached.read_bytes() == server.payload and server.ranges == [None]
+
+
+def _catalogue(tmp_path: Path, url: str, sha256: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A data folder whose catalogue names maze2d-umaze-v1 at `url` with `sha256`, selected by IMLECTL_DATA."""
+    data = tmp_path / "data"
+    data.mkdir(parents=True)
+    entry = f'dataset = "d4rl"\nname = "maze2d-umaze-v1"\nurl = "{url}"\nsha256 = "{sha256}"\nlicence = "CC-BY-4.0"'
+    (data / "sources.toml").write_text(f'schema = 1\n[dataset.d4rl]\nsource = "test"\n\n[[file]]\n{entry}\n')
+    monkeypatch.setenv("IMLECTL_DATA", str(data))
+
+
+def test_the_catalogue_gives_the_url_and_checksum(
+    server: FileServer, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _catalogue(tmp_path, _url(server), _sha256(server.payload), monkeypatch)
+    out = download_d4rl("maze2d-umaze-v1", tmp_path / "raw")
+    manifest, _ = read_raw_artifact(out)
+    assert manifest.config["source"] == _url(server) and manifest.config["sha256"] == _sha256(server.payload)
+    _catalogue(tmp_path / "other", _url(server), "0" * 64, monkeypatch)
+    with pytest.raises(DataError, match="sha256 mismatch, expected 0{64}"):
+        download_d4rl("maze2d-umaze-v1", tmp_path / "again", cache_dir=tmp_path / "dl")
+    assert not (tmp_path / "again").exists()

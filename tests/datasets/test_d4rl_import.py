@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from imlectl.datasets.d4rl.catalog import D4RL_DATASETS, resolve
+from imlectl.datasets.d4rl.catalog import d4rl_sources, name_for_file, resolve
+from imlectl.datasets.d4rl.download import url_file_name
 from imlectl.datasets.d4rl.importer import import_d4rl, infer_env
 from imlectl.datasets.d4rl.schema import read_raw_artifact
 from imlectl.errors import ConfigError, DataError
@@ -95,9 +96,12 @@ def test_env_is_inferred_from_official_file_names() -> None:
 
 
 def test_catalog_resolves_official_names_and_mirrors() -> None:
-    assert len(D4RL_DATASETS) == 12
-    assert resolve("maze2d-medium-v1").endswith("/maze2d/maze2d-medium-sparse-v1.hdf5")
-    assert resolve("walker2d-medium-expert-v2").endswith("/gym_mujoco_v2/walker2d_medium_expert-v2.hdf5")
+    sources = d4rl_sources()
+    assert len(sources) == 12 and {file.licence for file in sources.values()} == {"CC-BY-4.0"}
+    base = "http://rail.eecs.berkeley.edu/datasets/offline_rl"
+    assert resolve("maze2d-medium-v1") == f"{base}/maze2d/maze2d-medium-sparse-v1.hdf5"
+    assert resolve("walker2d-medium-expert-v2") == f"{base}/gym_mujoco_v2/walker2d_medium_expert-v2.hdf5"
+    assert all(name_for_file(url_file_name(file.url)) == name for name, file in sources.items())
     assert resolve("my-data", url="https://mirror.example/x.hdf5") == "https://mirror.example/x.hdf5"
     with pytest.raises(ConfigError, match="unknown D4RL dataset 'maze2d-huge-v1'.*maze2d-umaze-v1"):
         resolve("maze2d-huge-v1")

@@ -8,7 +8,7 @@ import pytest
 
 from imlectl.artifacts import file_sha256
 from imlectl.datasets.loco import load_actor
-from imlectl.datasets.sources import DATA_ENV, data_dir, dataset, load_catalogue
+from imlectl.datasets.sources import DATA_ENV, data_dir, dataset, load_catalogue, local_folder
 from imlectl.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -37,8 +37,10 @@ def test_imlectl_data_overrides_and_a_missing_folder_says_what_to_set(
         data_dir()
     (tmp_path / "sources.toml").write_text((REPO / "data" / "sources.toml").read_text())
     assert data_dir() == tmp_path and dataset("policies").folder == tmp_path.resolve() / "policies"
-    with pytest.raises(ConfigError, match="no dataset 'd4rl'; it has eth-ucy, policies"):
-        dataset("d4rl")
+    with pytest.raises(ConfigError, match="no dataset 'atari'; it has eth-ucy, policies, d4rl"):
+        dataset("atari")
+    with pytest.raises(ConfigError, match="dataset 'd4rl' has no folder in the data folder"):
+        local_folder(dataset("d4rl"))
 
 
 def test_an_install_without_data_names_the_variable(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -55,8 +57,8 @@ def test_an_install_without_data_names_the_variable(monkeypatch: pytest.MonkeyPa
 
 def test_the_catalogue_lists_every_file_in_data(project_data: Path) -> None:
     catalogue = load_catalogue(project_data / "sources.toml")
-    assert set(catalogue) == {"eth-ucy", "policies"}
-    for entry in catalogue.values():
+    assert set(catalogue) == {"eth-ucy", "policies", "d4rl"} and catalogue["d4rl"].folder is None
+    for entry in (catalogue["eth-ucy"], catalogue["policies"]):
         listed = {file.name for file in entry.files}
         assert listed == {path.name for path in entry.folder.iterdir() if path.name != "README.md"}
         assert all(file.licence and file.sha256 and file.size for file in entry.files)
@@ -73,7 +75,8 @@ def test_the_catalogue_lists_every_file_in_data(project_data: Path) -> None:
     [
         ("schema = 2\n", "schema must be 1, found 2"),
         ("schema = 1\n", r"no \[dataset.<name>\] tables"),
-        ('schema = 1\n[dataset.demo]\nsource = "x"\n', "'folder' must be a non-empty string"),
+        ('schema = 1\n[dataset.demo]\nfolder = ""\nsource = "x"\n', "'folder' must be a non-empty string"),
+        ('schema = 1\n[dataset.demo]\nfolder = "d"\n', "'source' must be a non-empty string"),
         ("schema = 1\n[dataset.demo]\nfolder = 'd'\nsource = 'x'\n" + GOOD_FILE.format(sha="AB"), "sha256 must be 64"),
         (
             "schema = 1\n[dataset.demo]\nfolder = 'd'\nsource = 'x'\n"

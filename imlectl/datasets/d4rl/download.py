@@ -21,7 +21,7 @@ from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
 from imlectl.artifacts import file_sha256
-from imlectl.datasets.d4rl.catalog import resolve
+from imlectl.datasets.d4rl.catalog import d4rl_sources, resolve
 from imlectl.datasets.d4rl.importer import import_d4rl
 from imlectl.errors import ConfigError, DataError
 
@@ -95,10 +95,13 @@ def download_d4rl(
 ) -> Path:
     """Download D4RL dataset `name` (from `url`, a mirror, if given) and import it as the raw artifact `out`.
 
-    The HDF5 file is kept in `cache_dir` (default `out.parent / ".downloads"`) under the URL's file name; a
-    cached file is reused when it is complete and, with `sha256`, matches the checksum.
+    The URL and, where it records one, the sha256 come from data/sources.toml; `sha256` overrides it. The
+    HDF5 file is kept in `cache_dir` (default `out.parent / ".downloads"`) under the URL's file name; a
+    cached file is reused when it is complete and, with a sha256, matches the checksum.
     """
     source = resolve(name, url)
+    if sha256 is None and url is None:
+        sha256 = d4rl_sources()[name].sha256
     expected = _check_sha256(sha256)
     out = Path(out)
     file = Path(cache_dir or out.parent / ".downloads") / url_file_name(source)

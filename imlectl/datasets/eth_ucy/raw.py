@@ -22,7 +22,7 @@ import numpy as np
 from imlectl.artifacts import Manifest, atomic_directory, file_sha256, read_manifest, write_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME, check_schema
 from imlectl.datasets.eth_ucy.source import DATASET, FRAME_STEP, RAW_DT_S, RAW_NAMES, raw_files, raw_sources
-from imlectl.datasets.sources import dataset
+from imlectl.datasets.sources import dataset, local_folder
 from imlectl.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -59,7 +59,7 @@ def _raw_config(origin: str, sha256: dict[str, str]) -> dict[str, object]:
 
 def default_raw_dir() -> Path:
     """The copy of the eight files in the data folder (data/eth_ucy, or $IMLECTL_DATA/eth_ucy)."""
-    return dataset(DATASET).folder
+    return local_folder(dataset(DATASET))
 
 
 def import_eth_ucy(source: Path | None, out: Path, progress: FileProgress | None = None) -> Path:

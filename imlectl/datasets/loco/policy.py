@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imlectl.datasets.sources import dataset
+from imlectl.datasets.sources import dataset, local_folder
 from imlectl.errors import ConfigError, DataError
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp
@@ -36,7 +36,7 @@ _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 def default_policies_dir() -> Path:
     """The policies of the data folder: `$IMLECTL_DATA/policies`, else `data/policies` of the checkout."""
-    return dataset(POLICIES_DATASET).folder
+    return local_folder(dataset(POLICIES_DATASET))
 
 
 def resolve_policy(env: str, policy: str, policies_dir: Path) -> tuple[Path, str]:
