@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -68,6 +69,9 @@ def test_the_catalogue_lists_every_file_in_data(project_data: Path) -> None:
     hopper = load_actor(policies.folder / "tqc_hopper.npz")
     assert (hopper.obs_dim, hopper.act_dim) == (11, 3)  # Hopper-v4: 11 observations, 3 torques
     assert file_sha256(policies.folder / "tqc_hopper.npz").startswith("c204b191a80d7b69")
+    listed = re.findall(r"^([0-9a-f]{64})  (\S+\.npz)$", (policies.folder / "README.md").read_text(), re.MULTILINE)
+    assert sorted(name for _, name in listed) == sorted(file.name for file in policies.files)
+    assert all(file_sha256(policies.folder / name) == digest for digest, name in listed)
 
 
 @pytest.mark.parametrize(
