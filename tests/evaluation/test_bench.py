@@ -100,6 +100,7 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
     assert (tmp_path / "b" / "latency.png").stat().st_size > 0
 
 
+@pytest.mark.slow  # the full preset's network
 def test_training_bench_times_the_real_loop() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["fp32"], steps=2, warmup=1, seed=0)
     assert result["steps"] == 2 and result["steps_per_s"] > 0
@@ -107,6 +108,7 @@ def test_training_bench_times_the_real_loop() -> None:
         bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, overrides=["imle.nope=1"])
 
 
+@pytest.mark.slow  # the full preset's network
 def test_training_bench_reports_what_auto_resolved_to() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["auto"], steps=1, warmup=0, seed=0)
     assert result["precision"] == auto_precision()
@@ -121,6 +123,7 @@ def test_bench_rejects_unknown_planner_and_task() -> None:
         bench_planning("loco", [BenchCase("mppi", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
 
 
+@pytest.mark.slow  # the full preset's network
 def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path) -> None:
     from imlectl.evaluation.bench_loco import hopper_contexts
 
