@@ -45,10 +45,6 @@ class Dataset:
     licence_note: str
     files: tuple[SourceFile, ...]
 
-    def sha256s(self) -> dict[str, str]:
-        """File name -> SHA-256, for the files that have one."""
-        return {file.name: file.sha256 for file in self.files if file.sha256 is not None}
-
 
 def data_dir() -> Path:
     """The data folder: `$IMLECTL_DATA`, else `<checkout>/data`; ConfigError when it has no sources.toml."""
