@@ -30,6 +30,17 @@ TINY = [
 ]
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests marked bf16 count as slow on a CPU without bfloat16 kernels (AVX2 only), where bf16 is ~11x fp32."""
+    from imlectl.cpu_features import has_bf16_kernels
+
+    if has_bf16_kernels():
+        return
+    for item in items:
+        if item.get_closest_marker("bf16") is not None:
+            item.add_marker(pytest.mark.slow)
+
+
 def tiny_config(*extra: str) -> RunConfig:
     return resolve_preset("maze2d-umaze", [*TINY, *extra])
 
@@ -58,12 +69,8 @@ def tiny_run(umaze_windows: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """The public data kept beside the project (../shared/data); IMLECTL_SHARED_DATA overrides the path."""
-    import os
+def project_data() -> Path:
+    """The repository's data/ folder (ETH/UCY files, behaviour policies, sources.toml); IMLECTL_DATA overrides it."""
+    from imlectl.datasets.sources import data_dir
 
-    default = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-    path = Path(os.environ.get("IMLECTL_SHARED_DATA", default))
-    if not path.is_dir():
-        pytest.fail(f"shared data not found at {path}; set IMLECTL_SHARED_DATA")
-    return path
+    return data_dir()

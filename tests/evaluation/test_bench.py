@@ -84,6 +84,7 @@ def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> N
         bench_cases(["imle"], [1], ["fp32"], ["frozen"], ["nhwc"])
 
 
+@pytest.mark.bf16
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
     args = ["bench", "--checkpoint", str(tiny_run), "--batch", "2", "--dtype", "fp32,bf16", "--repeats", "3"]
     with pytest.raises(SystemExit) as exit_info:
@@ -99,6 +100,7 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
     assert (tmp_path / "b" / "latency.png").stat().st_size > 0
 
 
+@pytest.mark.slow  # the full preset's network
 def test_training_bench_times_the_real_loop() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["fp32"], steps=2, warmup=1, seed=0)
     assert result["steps"] == 2 and result["steps_per_s"] > 0
@@ -106,6 +108,7 @@ def test_training_bench_times_the_real_loop() -> None:
         bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, overrides=["imle.nope=1"])
 
 
+@pytest.mark.slow  # the full preset's network
 def test_training_bench_reports_what_auto_resolved_to() -> None:
     [result] = bench_training("maze2d-umaze", "imle", ["auto"], steps=1, warmup=0, seed=0)
     assert result["precision"] == auto_precision()
@@ -120,6 +123,7 @@ def test_bench_rejects_unknown_planner_and_task() -> None:
         bench_planning("loco", [BenchCase("mppi", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
 
 
+@pytest.mark.slow  # the full preset's network
 def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path) -> None:
     from imlectl.evaluation.bench_loco import hopper_contexts
 
@@ -134,23 +138,23 @@ def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path)
         bench_planning("loco", cases[:1], checkpoint=tiny_run, repeats=1, warmup=0, seed=0)
 
 
-def test_training_bench_on_given_windows(tmp_path_factory, shared_data: Path, umaze_windows: Path) -> None:
+def test_training_bench_on_given_windows(tmp_path_factory, project_data: Path, umaze_windows: Path) -> None:
     from nav_helpers import small_windows
 
     tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", "imle.select_size=8", "train.batch_size=4"]
     [nav] = bench_training(
         "nav-h20", "imle", ["fp32"], steps=2, warmup=1, seed=0, overrides=tiny,
-        data=small_windows(tmp_path_factory, shared_data),
+        data=small_windows(tmp_path_factory, project_data),
     )  # fmt: skip
     assert nav["preset"] == "nav-h20" and nav["steps"] == 2 and nav["steps_per_s"] > 0
     with pytest.raises(ConfigError, match="horizon 32, preset maze2d-umaze needs 128"):
         bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, data=umaze_windows)
 
 
-def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, shared_data: Path) -> None:
+def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, project_data: Path) -> None:
     from nav_helpers import small_windows, tiny_nav_run
 
-    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
     cases = [BenchCase(p, 4, "fp32") for p in ("straight", "mppi", "imle", "imle-mppi")]
     rows = bench_planning("nav", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
     assert rows["planner"] == ["straight", "mppi", "imle", "imle-mppi"] * 2
@@ -161,10 +165,10 @@ def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, 
         )
 
 
-def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_factory, shared_data: Path) -> None:
+def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_factory, project_data: Path) -> None:
     from nav_helpers import small_windows, tiny_nav_run
 
-    windows, run = small_windows(tmp_path_factory, shared_data), tiny_nav_run(tmp_path_factory, shared_data)
+    windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
     bf16 = precision_error("nav", BenchCase("imle", 8, "bf16"), run, 0, windows)
     assert 1e-4 < bf16 < 0.2
     # the tiny network has no layer of WIDE_CHANNELS inputs: "mixed" multiplies it all in float32, exactly
