@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Training-recipe A/B at equal wall-clock (docs/benchmarks.md "Training recipe A/B"): the paper's code's cIMLE
-# recipe (the preset's defaults) against imlectl's recipe before issue 20 (selection of 64 windows reused for 10
+# recipe (the preset's defaults) against imlectl's earlier recipe (selection of 64 windows reused for 10
 # steps, jitter 0.1, warm-up 500, clip 1.0, EMA every step, unsplit Maze2D windows), trained side by side with one
 # thread each for CHUNKS chunks of CHUNK seconds; after each chunk both runs are copied (RUN-after-Ns) and every
 # copy is evaluated on EPISODES episodes. A chunk that ends mid-way loses the steps since the last checkpoint
-# (every 100 steps) in both arms alike; --resume continues.
+# (every 100 steps) in both arms alike; --resume continues. Plain fp32 training (no torch.compile: its minutes
+# of compilation would be paid again at every chunk, and on a busy machine they can take a whole chunk).
 # Usage: bash pipelines/recipe-ab.sh [WORKDIR]
 #   (env: TASK=maze2d-umaze|medium|large, CHUNK=1200, CHUNKS=3, EPISODES=100, SET="key=value ..." for both)
 set -euo pipefail
@@ -33,8 +34,7 @@ case $task in
 esac
 before_train+=(--set imle.inner_steps=10 --set imle.select_size=64 --set train.accumulate=1
   --set train.warmup_steps=500 --set train.grad_clip=1.0 --set train.ema_every=1 --set train.ema_start=0)
-common=(--preset "$task" --seed 0 --threads 1 --resume --set train.checkpoint_every=100
-  --set train.layout=time-major --set train.compile=true "${sets[@]}")
+common=(--preset "$task" --seed 0 --threads 1 --resume --set train.checkpoint_every=100 "${sets[@]}")
 
 for ((i = 1; i <= chunks; i++)); do
   timeout "$chunk" imlectl train "${common[@]}" --data "$work/windows-authors" --out "$work/run-authors" \
@@ -43,6 +43,7 @@ for ((i = 1; i <= chunks; i++)); do
     --out "$work/run-before" >>"$work/train-before.log" 2>&1 &
   wait || true  # timeout exits 124 when it stops a chunk
   for arm in authors before; do
+    [ -d "$work/run-$arm" ] || { echo "recipe-ab: $arm wrote no checkpoint in $((i * chunk)) s" >&2 && exit 1; }
     rm -rf "$work/run-$arm-after-$((i * chunk))s"
     cp -r "$work/run-$arm" "$work/run-$arm-after-$((i * chunk))s"
   done

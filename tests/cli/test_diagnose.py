@@ -136,12 +136,12 @@ def test_the_same_seed_gives_the_same_table(tiny_run: Path, umaze_windows: Path)
 
 
 @pytest.fixture(scope="module")
-def hopper(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def hopper(project_data: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """3,000 steps of the TQC hopper (3 falls or timeouts: 4 episodes), its windows and a tiny IMLE run."""
     from imlectl.datasets.loco import write_loco_dataset
 
     root = tmp_path_factory.mktemp("diagnose-hopper")
-    raw = write_loco_dataset(root / "raw", "hopper", "expert", shared_data / "policies", 3000, seed=0)
+    raw = write_loco_dataset(root / "raw", "hopper", "expert", project_data / "policies", 3000, seed=0)
     windows = prepare_d4rl_windows(raw, root / "windows", horizon=32, stride=2)
     train_model(windows, root / "imle", resolve_preset("loco-hopper", TINY), seed=0)
     return {"windows": windows, "imle": root / "imle"}
@@ -167,8 +167,8 @@ def test_locomotion(capsys, hopper: dict[str, Path], tmp_path: Path) -> None:
     assert stdout.count("n/a") == 4  # value and note of: weight by step (no --weights), displacement
 
 
-def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, shared_data: Path, tmp_path: Path) -> None:
-    run, windows = tiny_nav_run(tmp_path_factory, shared_data), small_windows(tmp_path_factory, shared_data)
+def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path) -> None:
+    run, windows = tiny_nav_run(tmp_path_factory, project_data), small_windows(tmp_path_factory, project_data)
     out = tmp_path / "diag"
     args = ["--checkpoint", str(run), "--data", str(windows), "--windows", "4", "--candidates", "8"]
     code, stdout, _ = _diagnose(capsys, *args, "--out", str(out))
@@ -191,7 +191,7 @@ def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, shared_dat
 
 
 def test_bad_input_is_one_error_line(
-    capsys, tmp_path_factory, shared_data: Path, tiny_run: Path, umaze_raw: Path, umaze_windows: Path, tmp_path: Path
+    capsys, tmp_path_factory, project_data: Path, tiny_run: Path, umaze_raw: Path, umaze_windows: Path, tmp_path: Path
 ) -> None:
     short = prepare_d4rl_windows(umaze_raw, tmp_path / "short", horizon=16, stride=8)
     other_weights = write_weights(short, tmp_path / "other-weights", WeightConfig(scheme="none"))
@@ -200,7 +200,7 @@ def test_bad_input_is_one_error_line(
         "windows have horizon 16, preset maze2d-umaze needs 32": ["--data", str(short)],
         "expected an artifact of kind windows, found kind 'eth-ucy-windows'": [
             "--data",
-            str(small_windows(tmp_path_factory, shared_data)),
+            str(small_windows(tmp_path_factory, project_data)),
         ],
         "--windows must be > 0, got 0": ["--data", str(umaze_windows), "--windows", "0"],
         "expected an artifact of kind weights": ["--data", str(umaze_windows), "--weights", str(umaze_windows)],
