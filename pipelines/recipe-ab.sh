@@ -3,9 +3,9 @@
 # recipe (the preset's defaults) against imlectl's earlier recipe (selection of 64 windows reused for 10
 # steps, jitter 0.1, warm-up 500, clip 1.0, EMA every step, unsplit Maze2D windows), trained side by side with one
 # thread each for CHUNKS chunks of CHUNK seconds; after each chunk both runs are copied (RUN-after-Ns) and every
-# copy is evaluated on EPISODES episodes. A chunk that ends mid-way loses the steps since the last checkpoint
-# (every 100 steps) in both arms alike; --resume continues. Plain fp32 training (no torch.compile: its minutes
-# of compilation would be paid again at every chunk, and on a busy machine they can take a whole chunk).
+# copy is evaluated on EPISODES episodes. A chunk ends with SIGTERM, on which `imlectl train` saves a checkpoint
+# at its next step; --resume continues, and a rerun skips the chunks already copied. Plain fp32 training (no
+# torch.compile: its minutes of compilation would be paid again at every chunk).
 # Usage: bash pipelines/recipe-ab.sh [WORKDIR]
 #   (env: TASK=maze2d-umaze|medium|large, CHUNK=1200, CHUNKS=3, EPISODES=100, SET="key=value ..." for both)
 set -euo pipefail
@@ -34,14 +34,15 @@ case $task in
 esac
 before_train+=(--set imle.inner_steps=10 --set imle.select_size=64 --set train.accumulate=1
   --set train.warmup_steps=500 --set train.grad_clip=1.0 --set train.ema_every=1 --set train.ema_start=0)
-common=(--preset "$task" --seed 0 --threads 1 --resume --set train.checkpoint_every=100 "${sets[@]}")
+common=(--preset "$task" --seed 0 --threads 1 --resume --set train.checkpoint_every=500 "${sets[@]}")
 
 for ((i = 1; i <= chunks; i++)); do
-  timeout "$chunk" imlectl train "${common[@]}" --data "$work/windows-authors" --out "$work/run-authors" \
+  [ -d "$work/run-before-after-$((i * chunk))s" ] && continue
+  timeout -k 300 "$chunk" imlectl train "${common[@]}" --data "$work/windows-authors" --out "$work/run-authors" \
     >>"$work/train-authors.log" 2>&1 &
-  timeout "$chunk" imlectl train "${common[@]}" "${before_train[@]}" --data "$work/windows-before" \
+  timeout -k 300 "$chunk" imlectl train "${common[@]}" "${before_train[@]}" --data "$work/windows-before" \
     --out "$work/run-before" >>"$work/train-before.log" 2>&1 &
-  wait || true  # timeout exits 124 when it stops a chunk
+  wait  # (timeout exits 124 when it stops a chunk; wait without arguments returns 0)
   for arm in authors before; do
     [ -d "$work/run-$arm" ] || { echo "recipe-ab: $arm wrote no checkpoint in $((i * chunk)) s" >&2 && exit 1; }
     rm -rf "$work/run-$arm-after-$((i * chunk))s"

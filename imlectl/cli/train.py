@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from imlectl.cli.console import console, progress_bar
+from imlectl.cli.console import console, print_warning, progress_bar
 from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
 
 
@@ -25,7 +29,11 @@ def train(
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Train a generator (cIMLE: paper Algorithm 1) from a preset; kill it at any time and continue with --resume."""
+    """Train a generator (cIMLE: paper Algorithm 1) from a preset; kill it at any time and continue with --resume.
+
+    SIGTERM or Ctrl-C saves a checkpoint at the next step a resumed run continues from exactly, then exits
+    with 128 + the signal's number; a second one stops at once (the last checkpoint stays).
+    """
     from imlectl.config import resolve_preset
     from imlectl.training.run import train_model
 
@@ -33,7 +41,7 @@ def train(
     extra = [f"train.steps={steps}"] if steps is not None else []
     config = resolve_preset(preset, [*(overrides or []), *extra])
     warnings = slow_bf16_warnings(config.train.precision)
-    with progress_bar(f"training {preset}", config.train.steps, warnings) as advance:
+    with progress_bar(f"training {preset}", config.train.steps, warnings) as advance, stop_signals() as stopped:
         info = train_model(
             data,
             out,
@@ -44,8 +52,38 @@ def train(
             weights=weights,
             progress=advance,
             on_start=advance,
+            stop_requested=lambda: stopped.signal is not None,
         )
+    if stopped.signal is not None:
+        print_warning(f"stopped by {stopped.signal.name} at step {info.step}, checkpoint saved; --resume continues")
+        raise typer.Exit(128 + stopped.signal.value)
     console.print(f"[green]trained[/green] {preset} to step {info.step} -> {out}")
+
+
+@dataclass
+class _StopSignal:
+    signal: signal.Signals | None = None
+
+
+@contextlib.contextmanager
+def stop_signals() -> Iterator[_StopSignal]:
+    """While active, SIGTERM and SIGINT ask training to stop at its next resumable step (a second one stops
+    at once); the previous handlers come back on exit."""
+    stopped = _StopSignal()
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    def request_stop(signum: int, frame: object) -> None:
+        stopped.signal = signal.Signals(signum)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    for sig in previous:
+        signal.signal(sig, request_stop)
+    try:
+        yield stopped
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def register(app: typer.Typer) -> None:

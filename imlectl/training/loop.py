@@ -57,10 +57,14 @@ def update_ema(
 
 @dataclass
 class LoopCallbacks:
-    """Hooks the caller provides: save a checkpoint, and report progress (steps done since last call)."""
+    """Hooks the caller provides: save a checkpoint, report progress (steps done since last call), and ask
+    for a stop (checked after every step: the loop saves and returns at the next step divisible by
+    `stop_boundary`, where a resumed run continues exactly)."""
 
     save: Callable[[TrainingState], None]
     progress: Callable[[int], None] | None = None
+    stop_requested: Callable[[], bool] | None = None
+    stop_boundary: int = 1
 
 
 def run_loop(
@@ -119,6 +123,9 @@ def run_loop(
             }
             log.append(row)
             window_start, window_loss, window_steps = time.perf_counter(), 0.0, 0
-        if step % config.checkpoint_every == 0 or step == config.steps:
+        stopping = callbacks.stop_requested and callbacks.stop_requested() and step % callbacks.stop_boundary == 0
+        if step % config.checkpoint_every == 0 or step == config.steps or stopping:
             callbacks.save(snapshot())
+        if stopping:
+            break
     return snapshot()

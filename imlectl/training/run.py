@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -44,13 +45,16 @@ def train_model(
     weights: Path | None = None,
     progress: Callable[[int], None] | None = None,
     on_start: Callable[[int], None] | None = None,
+    stop_requested: Callable[[], bool] | None = None,
 ) -> CheckpointInfo:
     """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
     The data artifact's kind picks the path: `windows` (D4RL format) or `eth-ucy-windows` (navigation,
     imlectl/training/nav_data.py; the imle, diffusion and cfm families, the latter two FiLM-conditioned).
 
-    `on_start(first_step)` is called once the data is loaded, before the first step.
+    `on_start(first_step)` is called once the data is loaded, before the first step. When `stop_requested()`
+    turns true, training saves a checkpoint at the next step where a resumed run continues exactly (a cIMLE
+    selection boundary) and returns; the returned info's step is then below `train.steps`.
     """
     tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
@@ -68,8 +72,16 @@ def train_model(
 
     if on_start:
         on_start(state.step if state else 0)
-    final = run_loop(model, objective, config.train, generator, LoopCallbacks(save, progress), state)
+    boundary = resumable_step_multiple(config) if family == "imle" else 1
+    callbacks = LoopCallbacks(save, progress, stop_requested, boundary)
+    final = run_loop(model, objective, config.train, generator, callbacks, state)
     return replace(info, step=final.step)
+
+
+def resumable_step_multiple(config: RunConfig) -> int:
+    """The smallest number of optimizer steps that ends on a cIMLE selection boundary (mini-batches a multiple
+    of `imle.inner_steps`), where a checkpoint resumes exactly."""
+    return config.imle.inner_steps // math.gcd(config.imle.inner_steps, config.train.accumulate)
 
 
 def configure_network(model: nn.Module, config: TrainConfig) -> None:

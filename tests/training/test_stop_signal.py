@@ -1,0 +1,45 @@
+"""SIGTERM / SIGINT stop `imlectl train` at its next resumable step with a checkpoint; --resume continues exactly."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from conftest import TINY
+from safetensors.torch import load_file
+
+from imlectl.config import resolve_preset
+from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.training.run import resumable_step_multiple, train_model
+
+
+def test_the_resumable_step_multiple_ends_on_a_selection_boundary() -> None:
+    assert resumable_step_multiple(resolve_preset("maze2d-umaze", ["imle.inner_steps=10", "train.accumulate=2"])) == 5
+    assert resumable_step_multiple(resolve_preset("maze2d-umaze", ["imle.inner_steps=1", "train.accumulate=2"])) == 1
+    assert resumable_step_multiple(resolve_preset("maze2d-umaze", ["imle.inner_steps=4", "train.accumulate=1"])) == 4
+
+
+def test_sigterm_saves_a_checkpoint_that_resumes_exactly(umaze_windows: Path, tmp_path: Path) -> None:
+    sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1", "train.log_every=1"]
+    out = tmp_path / "run"
+    command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(umaze_windows)]
+    command += ["--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)]]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=os.environ | {"COLUMNS": "200"})
+    deadline = time.monotonic() + 120
+    while not (out / "manifest.json").exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)  # until the first checkpoint, at step 5
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 128 + signal.SIGTERM, stderr
+    assert "stopped by SIGTERM at step" in stderr and "--resume continues" in stderr
+    stopped_at = read_checkpoint_info(out).step
+    assert 5 <= stopped_at < 100_000
+    # the stopped run, resumed to a step beyond, equals a run that went there without a stop
+    target = stopped_at + 3
+    config = resolve_preset("maze2d-umaze", [*sets, f"train.steps={target}"])
+    train_model(umaze_windows, out, config, seed=0, resume=True)
+    train_model(umaze_windows, tmp_path / "straight", config, seed=0)
+    resumed, straight = load_file(out / "model.safetensors"), load_file(tmp_path / "straight" / "model.safetensors")
+    assert all((resumed[k] == straight[k]).all() for k in straight)
