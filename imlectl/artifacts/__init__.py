@@ -1,6 +1,6 @@
 """The on-disk contract: artifact folders with a manifest, HDF5 tensors and Parquet tables."""
 
-from imlectl.artifacts.atomic import atomic_directory, atomic_file
+from imlectl.artifacts.atomic import atomic_directory, atomic_file, check_output, check_output_file, claim_output
 from imlectl.artifacts.hdf5 import read_arrays, write_arrays
 from imlectl.artifacts.manifest import (
     Manifest,
@@ -15,6 +15,9 @@ __all__ = [
     "Manifest",
     "atomic_directory",
     "atomic_file",
+    "check_output",
+    "check_output_file",
+    "claim_output",
     "file_sha256",
     "input_record",
     "read_arrays",

@@ -105,7 +105,7 @@ def write_weights(windows: Path, out: Path, config: WeightConfig, seed: int = 0)
     source = read_window_returns(windows)
     ids, returns, column, offsets = source.ids, source.returns, source.column, source.episode_offsets
     result = compute_weights(returns, config)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), WEIGHTS_KIND, [windows]) as tmp:
         write_table(tmp / WEIGHTS_FILE, {"window_id": ids, "weight": result.weights, "return": returns})
         plot_histogram(tmp / HISTOGRAM_FILE, result.weights, returns, config, column, offsets)
         record = asdict(config) | {

@@ -127,7 +127,7 @@ def prepare_d4rl_windows(raw: Path, out: Path, horizon: int, stride: int = 1) ->
     env = str(manifest.config.get("env", "unknown"))
     built = build_windows(arrays, env, horizon, stride)
     conditioning = window_conditioning(env)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), WINDOWS_KIND, [raw]) as tmp:
         write_arrays(
             tmp / WINDOWS_FILE,
             {

@@ -70,7 +70,7 @@ def write_bench(
     plot_title: str | None = None,
 ) -> None:
     """Write the benchmark artifact atomically."""
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), BENCH_KIND) as tmp:
         write_table(tmp / "summary.parquet", {k: [s[k] for s in summary] for k in summary[0]})
         if rows is not None:
             write_table(tmp / "timings.parquet", rows)

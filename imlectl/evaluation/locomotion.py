@@ -112,7 +112,7 @@ def write_locomotion_evaluation(
         plan_ms[:, 3],
     ) | {"steps_mean": float(np.mean([r.steps for r in results])), "plans": len(plan_ms), "threads": config["threads"]}
     offsets = np.cumsum([0] + [len(r.path) for r in results])
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(
             tmp / "episodes.parquet",
             {

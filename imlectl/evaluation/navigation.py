@@ -449,7 +449,7 @@ def write_navigation_evaluation(
     }
     if results.results[0].tick_path is not None:
         rollouts["tick_paths"] = np.stack([r.tick_path for r in results.results]).astype(np.float32)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
         write_table(tmp / "scenes.parquet", per_scene)
         write_table(tmp / "latency.parquet", latency)

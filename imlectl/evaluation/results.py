@@ -71,7 +71,7 @@ def write_maze2d_evaluation(
         np.array([r.total_return for r in results]),
         np.array([r.plan.timings.total_ms for r in results]),
     ) | {"threads": config["threads"]}
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(
             tmp / "episodes.parquet",
             {

@@ -10,10 +10,11 @@ from typing import Any
 import torch
 
 from imlectl.artifacts import input_record
+from imlectl.artifacts.atomic import check_output
 from imlectl.devices import device_description, resolve_device
 from imlectl.errors import ConfigError
 from imlectl.evaluation.maze2d import evaluate_maze2d
-from imlectl.evaluation.results import write_maze2d_evaluation
+from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.planners.registry import build_planner, check_planner
 
@@ -51,6 +52,7 @@ def evaluate(
 ) -> dict[str, Any]:
     """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
     check_task_and_planner(task, planner, episodes)
+    check_output(out, EVALUATION_KIND, [checkpoint])
     if task not in MAZE2D_TASKS:
         raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
     if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
@@ -116,6 +118,7 @@ def evaluate_ucy(
     from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
 
     check_planner(planner)
+    check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
     torch.manual_seed(seed)
     built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
@@ -173,6 +176,7 @@ def evaluate_locomotion_task(
     check_task_and_planner(task, planner, episodes)
     if max_steps <= 0:
         raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
+    check_output(out, EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")

@@ -59,7 +59,7 @@ def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, 
         raise ConfigError(f"{run_dir}: a {info.family} checkpoint; ONNX export supports imle generators only")
     model, info = load_model(run_dir)
     content = onnx_model_bytes(model, info, num_candidates, opset, source=input_record(run_dir))
-    with atomic_file(out) as tmp:
+    with atomic_file(out, ".onnx", [run_dir]) as tmp:
         tmp.write_bytes(content)
     return out
 

@@ -95,7 +95,7 @@ def save_checkpoint(run_dir: Path, info: CheckpointInfo, state: TrainingState, i
     """Atomically (re)write the run folder with this state."""
     tensors, groups = _flatten_optimizer(state.optimizer)
     tensors["rng"] = state.rng
-    with atomic_directory(Path(run_dir)) as tmp:
+    with atomic_directory(Path(run_dir), CHECKPOINT_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         save_file(state.model, tmp / "model.safetensors")
         save_file(state.ema, tmp / "ema.safetensors")
         save_file(tensors, tmp / "optimizer.safetensors")

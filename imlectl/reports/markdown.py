@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from imlectl.artifacts import atomic_directory, input_record
+from imlectl.artifacts import atomic_directory, check_output, input_record
 from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
 from imlectl.evaluation.bench_results import BENCH_KIND
 from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
@@ -104,6 +104,7 @@ def _latency_sections(rows: list[LatencyRow], folder: Path) -> list[str]:
 def write_report(inputs: list[Path], out: Path) -> Path:
     """Read the evaluations (Maze2D, D4RL locomotion and UCY navigation), plan benchmarks and training runs, then write
     `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section."""
+    check_output(out, REPORT_KIND, inputs)
     kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND)) for path in inputs}
     runs = [path for path, m in kinds.items() if m.kind == CHECKPOINT_KIND]
     tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
@@ -112,7 +113,7 @@ def write_report(inputs: list[Path], out: Path) -> Path:
     locomotion = [ev for ev in scored if ev.config["task"] in LOCOMOTION_TASKS]
     evaluations = [ev for ev in scored if ev.config["task"] not in LOCOMOTION_TASKS]
     timings = latency_rows([path for path in inputs if path not in runs])
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), REPORT_KIND, inputs) as tmp:
         sections = ["# imlectl report", ""]
         if evaluations:
             sections += _maze2d_sections(evaluations, tmp)

@@ -23,6 +23,7 @@ import numpy as np
 from mcap.writer import Writer
 
 from imlectl.artifacts import atomic_file
+from imlectl.artifacts.atomic import check_output_file
 from imlectl.evaluation.navigation import read_navigation_evaluation
 
 SCENE_GAP_S: Final[float] = 1.0
@@ -154,6 +155,7 @@ def _json(record: dict[str, Any]) -> bytes:
 
 def export_mcap(evaluation_path: Path, out_file: Path) -> Path:
     """Write navigation evaluation `evaluation_path` as MCAP `out_file` (atomically); returns its path."""
+    check_output_file(Path(out_file), ".mcap", [evaluation_path])
     evaluation = read_navigation_evaluation(evaluation_path)
     roll = evaluation.rollouts
     dt = float(evaluation.config["dt_s"])
@@ -163,7 +165,7 @@ def export_mcap(evaluation_path: Path, out_file: Path) -> Path:
     scene_ns = int(round((horizon * dt + SCENE_GAP_S) * 1e9))
     step_ns = int(round(dt * 1e9))
     out_file = Path(out_file)
-    with atomic_file(out_file) as tmp, open(tmp, "wb") as stream:
+    with atomic_file(out_file, ".mcap", [evaluation_path]) as tmp, open(tmp, "wb") as stream:
         writer = Writer(stream)
         writer.start(profile="", library="imlectl")
         update = writer.register_schema("foxglove.SceneUpdate", "jsonschema", _json(SCENE_UPDATE_SCHEMA))

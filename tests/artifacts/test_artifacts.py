@@ -20,7 +20,7 @@ from imlectl.errors import ArtifactError
 
 
 def _write(path: Path, value: int) -> None:
-    with atomic_directory(path) as tmp:
+    with atomic_directory(path, "test") as tmp:
         write_arrays(tmp / "x.hdf5", {"x": np.full(3, value)})
         write_manifest(tmp, Manifest("test", 1, "test", {"value": value}))
 
@@ -30,7 +30,7 @@ def test_atomic_directory_replaces_and_keeps_old_on_failure(tmp_path: Path) -> N
     _write(out, 1)
     _write(out, 2)
     assert read_manifest(out, "test").config == {"value": 2}
-    with pytest.raises(RuntimeError), atomic_directory(out) as tmp:
+    with pytest.raises(RuntimeError), atomic_directory(out, "test") as tmp:
         (tmp / "partial").write_text("half")
         raise RuntimeError("killed")
     assert read_manifest(out, "test").config == {"value": 2}

@@ -187,7 +187,7 @@ def test_benchmarks_feed_the_split_with_ratios_at_the_same_batch(tmp_path: Path)
 
 
 def _bare_evaluation(out: Path, summary: dict, latency: dict) -> Path:
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, "evaluation") as tmp:
         write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
         write_table(tmp / "latency.parquet", latency)
         write_manifest(tmp, Manifest("evaluation", 1, "eval", {"task": "ucy", "planner": "imle", "batch": 4}))

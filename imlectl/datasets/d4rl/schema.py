@@ -86,7 +86,7 @@ def write_raw_artifact(
 ) -> Path:
     """Validate and atomically write a raw trajectories artifact; `config` must name the `env`."""
     clean = validate_d4rl_arrays(arrays, out)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND, [Path(r["path"]) for r in inputs or []]) as tmp:
         write_arrays(tmp / RAW_FILE, clean)
         manifest = Manifest(
             kind=RAW_KIND,

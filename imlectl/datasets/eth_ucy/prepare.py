@@ -173,7 +173,7 @@ def write_windows_artifact(
         "smoothed": transforms.smoothed,
         **columns,
     }
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, WINDOWS_KIND, [raw]) as tmp:
         write_arrays(tmp / WINDOWS_FILE, arrays, attrs={"dt_s": config.dt_s, "horizon": config.horizon})
         write_table(tmp / INDEX_FILE, index)
         stage = "data prepare eth-ucy"

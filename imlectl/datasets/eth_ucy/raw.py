@@ -71,7 +71,7 @@ def import_eth_ucy(source: Path, out: Path, progress: FileProgress | None = None
         raise DataError(f"{source}: no such folder")
     _check_present(source)
     _check_checksums(source)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND, [source]) as tmp:
         for name in RAW_FILES:
             shutil.copyfile(source / name, tmp / name)
             if progress is not None:
@@ -84,7 +84,7 @@ def download_eth_ucy(out: Path, progress: FileProgress | None = None, timeout_s:
     """Download the eight files from their public source, verify each, and write the raw artifact `out`."""
     from imlectl.datasets.d4rl.download import download_file
 
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND) as tmp:
         for name, digest in RAW_FILES.items():
             download_file(source_url(name), tmp / name, sha256=digest, timeout_s=timeout_s)
             if progress is not None:
