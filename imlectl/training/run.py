@@ -10,12 +10,13 @@ from typing import Any
 import torch
 from torch import nn
 
-from imlectl.artifacts import input_record, read_manifest
+from imlectl.artifacts import claim_output, input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig, TrainConfig
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import (
+    CHECKPOINT_KIND,
     CheckpointInfo,
     TrainingState,
     load_training_state,
@@ -50,8 +51,25 @@ def train_model(
     The data artifact's kind picks the path: `windows` (D4RL format) or `eth-ucy-windows` (navigation,
     imlectl/training/nav_data.py; the imle, diffusion and cfm families, the latter two FiLM-conditioned).
 
-    `on_start(first_step)` is called once the data is loaded, before the first step.
+    `on_start(first_step)` is called once the data is loaded, before the first step. The run holds `out`'s writer
+    lock throughout (a second `train` on it refuses), and first restores a run killed between its two renames.
     """
+    with claim_output(out, CHECKPOINT_KIND, [data] + ([weights] if weights else [])):
+        return _train(data, Path(out), config, seed, family, resume, weights, progress, on_start)
+
+
+def _train(
+    data: Path,
+    out: Path,
+    config: RunConfig,
+    seed: int,
+    family: str,
+    resume: bool,
+    weights: Path | None,
+    progress: Callable[[int], None] | None,
+    on_start: Callable[[int], None] | None,
+) -> CheckpointInfo:
+    """`train_model`'s work, while it owns `out`."""
     tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
     info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])

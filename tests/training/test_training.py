@@ -42,6 +42,20 @@ def test_resume_continues_exactly(tiny_run: Path, umaze_windows: Path, tmp_path:
     assert log["step"] == [5.0, 10.0, 15.0, 20.0]
 
 
+def test_resume_recovers_a_run_killed_between_its_two_renames(
+    tiny_run: Path, umaze_windows: Path, tmp_path: Path
+) -> None:
+    run = tmp_path / "interrupted"
+    train_model(umaze_windows, run, tiny_config("train.steps=10"), seed=0)
+    run.rename(tmp_path / ".interrupted.previous")  # killed after moving the step-10 run aside
+    first_steps = []
+    train_model(umaze_windows, run, tiny_config(), seed=0, resume=True, on_start=first_steps.append)
+    assert first_steps == [10]
+    resumed, straight = _weights(run), _weights(tiny_run)
+    assert all((resumed[k] == straight[k]).all() for k in straight)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["interrupted"]
+
+
 def test_resume_refuses_a_changed_architecture_or_seed(tiny_run: Path, umaze_windows: Path) -> None:
     with pytest.raises(ConfigError, match="saved model config differs"):
         train_model(umaze_windows, tiny_run, tiny_config("train.steps=30", "model.base_dim=16"), seed=0, resume=True)
