@@ -30,6 +30,14 @@ TINY = [
 ]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _hash_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Keep the sha256 cache of artifact reads (imlectl/artifacts/hash_cache.py) out of the user's cache folder."""
+    import os
+
+    os.environ["IMLECTL_CACHE_DIR"] = str(tmp_path_factory.mktemp("hash-cache"))
+
+
 def tiny_config(*extra: str) -> RunConfig:
     return resolve_preset("maze2d-umaze", [*TINY, *extra])
 

@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from imlectl import __version__
-from imlectl.artifacts.atomic import recover
+from imlectl.artifacts.atomic import MANIFEST_NAME, backup_path
+from imlectl.artifacts.hash_cache import cached_sha256, hash_file, remember
 from imlectl.errors import ArtifactError
 
-MANIFEST_NAME = "manifest.json"
 _CHUNK = 1 << 20
+_READ_ATTEMPTS = 20  # a read that meets a writer's renames tries again, 0.1 s apart
+_RETRY_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -53,19 +57,49 @@ def input_record(path: Path) -> dict[str, str]:
 def write_manifest(folder: Path, manifest: Manifest) -> None:
     """Hash every data file in `folder` into the manifest and write it there."""
     folder = Path(folder)
-    files = {
-        str(p.relative_to(folder)): file_sha256(p)
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != MANIFEST_NAME
-    }
+    files = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != MANIFEST_NAME:
+            files[str(p.relative_to(folder))] = digest = hash_file(p)
+            remember(p, digest)
     record = asdict(manifest) | {"files": files}
     (folder / MANIFEST_NAME).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
 
 
 def read_manifest(folder: Path, kind: str | tuple[str, ...] | None = None) -> Manifest:
-    """Read and check an artifact's manifest; raise ArtifactError with one line when it is wrong."""
+    """Read and check an artifact's manifest and verify its files' sha256; one-line ArtifactError when wrong.
+
+    Readers rename nothing: a read that meets a writer replacing the folder tries again; a folder left only as
+    `.NAME.previous` (a writer killed between its two renames) is refused until a writer restores it.
+    """
     folder = Path(folder)
-    recover(folder)
+    attempts = 0
+    while True:
+        identity = _identity(folder)
+        try:
+            return _read_checked(folder, kind)
+        except ArtifactError:
+            stranded = identity is None and backup_path(folder).exists()
+            attempts += 1
+            if attempts == _READ_ATTEMPTS or not (stranded or identity != _identity(folder)):
+                if stranded:
+                    raise ArtifactError(
+                        f"{folder}: missing, its previous version waits in {backup_path(folder).name} (a write was "
+                        "killed); rerun the command that writes it (train: with --resume) to restore it"
+                    ) from None
+                raise
+        time.sleep(_RETRY_S)
+
+
+def _identity(folder: Path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(folder)
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _read_checked(folder: Path, kind: str | tuple[str, ...] | None) -> Manifest:
     if not folder.exists():
         raise ArtifactError(f"{folder}: no such artifact folder")
     path = folder / MANIFEST_NAME
@@ -81,9 +115,19 @@ def read_manifest(folder: Path, kind: str | tuple[str, ...] | None = None) -> Ma
         raise ArtifactError(
             f"{folder}: expected an artifact of kind {' or '.join(wanted)!s}, found kind {manifest.kind!r}"
         )
-    for name in manifest.files:
-        if not (folder / name).is_file():
-            raise ArtifactError(f"{folder / name}: listed in the manifest but missing")
+    for name, sha256 in manifest.files.items():
+        file = folder / name
+        if not file.is_file():
+            raise ArtifactError(f"{file}: listed in the manifest but missing")
+        try:
+            actual = cached_sha256(file)
+        except OSError as exc:
+            raise ArtifactError(f"{file}: cannot be read ({exc.strerror})") from None
+        if actual != sha256:
+            raise ArtifactError(
+                f"{file}: corrupt, its sha256 differs from the one in {MANIFEST_NAME} (changed after it was "
+                "written); rewrite the artifact"
+            )
     return manifest
 
 
