@@ -9,9 +9,18 @@ import typer
 from imlectl.cli.console import print_error
 from imlectl.errors import ImlectlError
 
+HELP = """Real-time generative MPC with Implicit Maximum Likelihood Estimation.
+
+Every --out must be absent, an empty folder, or an artifact of the kind the command writes, which is then
+replaced atomically; never an input of the command, inside one or containing one, never a file or folder
+without an imlectl manifest.json. A writer holds the lock .NAME.lock beside its --out: a second writer of
+the same --out refuses. Every read verifies the sha256 of each file listed in the artifact's manifest. A
+refused or bad input is one red line and exit code 2, with nothing touched (docs/artifacts.md).
+"""
+
 app = typer.Typer(
     name="imlectl",
-    help="Real-time generative MPC with Implicit Maximum Likelihood Estimation.",
+    help=HELP,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

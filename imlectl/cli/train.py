@@ -19,7 +19,9 @@ def train(
         str, typer.Option("--model", help="Model family: imle, diffusion, cfm, or value (locomotion).")
     ] = "imle",
     steps: Annotated[int | None, typer.Option("--steps", help="Total gradient steps (default: the preset's).")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")] = False,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the run in --out from its last checkpoint (or .OUT.previous).")
+    ] = False,
     weights: Annotated[Path | None, typer.Option("--weights", help="Parquet of per-window weights.")] = None,
     overrides: Overrides = None,
     seed: Seed = 0,
