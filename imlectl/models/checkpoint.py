@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from imlectl.artifacts import Manifest, atomic_directory, read_manifest, read_table, write_manifest, write_table
@@ -120,16 +121,23 @@ def read_checkpoint_info(run_dir: Path) -> CheckpointInfo:
 def load_training_state(run_dir: Path) -> TrainingState:
     """The full training state of a checkpoint, for --resume."""
     run_dir = Path(run_dir)
-    state = json.loads((run_dir / "state.json").read_text())
-    tensors = load_file(run_dir / "optimizer.safetensors")
+    state_file = run_dir / "state.json"
+    try:
+        state = json.loads(state_file.read_text())
+        step, groups = int(state["step"]), state["param_groups"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ArtifactError(f"{state_file}: not a valid training state ({type(exc).__name__}: {exc})") from None
+    tensors = load_tensors(run_dir / "optimizer.safetensors")
+    if "rng" not in tensors:
+        raise ArtifactError(f"{run_dir / 'optimizer.safetensors'}: no 'rng' tensor; not a training state")
     rng = tensors.pop("rng")
     log_path = run_dir / "train_log.parquet"
     log = read_table(log_path).to_pylist() if log_path.exists() else []
     return TrainingState(
-        step=int(state["step"]),
-        model=load_file(run_dir / "model.safetensors"),
-        ema=load_file(run_dir / "ema.safetensors"),
-        optimizer=_unflatten_optimizer(tensors, state["param_groups"]),
+        step=step,
+        model=load_tensors(run_dir / "model.safetensors"),
+        ema=load_tensors(run_dir / "ema.safetensors"),
+        optimizer=_unflatten_optimizer(tensors, groups),
         rng=rng,
         log=log,
     )
@@ -137,7 +145,34 @@ def load_training_state(run_dir: Path) -> TrainingState:
 
 def load_ema_weights(run_dir: Path) -> dict[str, torch.Tensor]:
     """The EMA weights, the ones planning uses."""
-    return load_file(Path(run_dir) / "ema.safetensors")
+    return load_tensors(Path(run_dir) / "ema.safetensors")
+
+
+def load_tensors(file: Path) -> dict[str, torch.Tensor]:
+    """The tensors of a safetensors file; ArtifactError with one line when it is missing, truncated or corrupt."""
+    try:
+        return load_file(file)
+    except (SafetensorError, OSError) as exc:
+        raise ArtifactError(f"{file}: not a readable safetensors file ({exc})") from None
+
+
+def check_weights(model: torch.nn.Module, weights: dict[str, torch.Tensor], file: Path) -> None:
+    """Refuse, with one line, weights that do not fit `model` (a checkpoint of another architecture)."""
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(weights))
+    unexpected = sorted(set(weights) - set(expected))
+    resized = [name for name in expected if name in weights and weights[name].shape != expected[name].shape]
+    if not (missing or unexpected or resized):
+        return
+    if resized:
+        name = resized[0]
+        example = f"e.g. {name} is {tuple(weights[name].shape)}, the model needs {tuple(expected[name].shape)}"
+    else:
+        example = f"e.g. {(missing or unexpected)[0]}"
+    raise ArtifactError(
+        f"{file}: weights of another architecture than the model its manifest describes ({len(resized)} of "
+        f"another shape, {len(missing)} missing, {len(unexpected)} unexpected; {example})"
+    )
 
 
 def _flatten_optimizer(state_dict: dict[str, Any]) -> tuple[dict[str, torch.Tensor], list[dict[str, Any]]]:

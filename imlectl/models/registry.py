@@ -8,7 +8,7 @@ from pathlib import Path
 from torch import nn
 
 from imlectl.errors import ConfigError
-from imlectl.models.checkpoint import CheckpointInfo, load_ema_weights, read_checkpoint_info
+from imlectl.models.checkpoint import CheckpointInfo, check_weights, load_ema_weights, read_checkpoint_info
 from imlectl.models.diffusion import TemporalDenoiser
 from imlectl.models.flow import TemporalVelocityField
 from imlectl.models.imle import IMLEGenerator
@@ -33,5 +33,7 @@ def load_model(run_dir: Path) -> tuple[nn.Module, CheckpointInfo]:
     """The network of a run with its EMA weights (the ones planning uses), in eval mode."""
     info = read_checkpoint_info(run_dir)
     model = build_model(info)
-    model.load_state_dict(load_ema_weights(run_dir))
+    weights = load_ema_weights(run_dir)
+    check_weights(model, weights, Path(run_dir) / "ema.safetensors")
+    model.load_state_dict(weights)
     return model.eval(), info

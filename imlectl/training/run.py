@@ -19,6 +19,7 @@ from imlectl.models.checkpoint import (
     CHECKPOINT_KIND,
     CheckpointInfo,
     TrainingState,
+    check_weights,
     load_training_state,
     read_checkpoint_info,
     save_checkpoint,
@@ -77,6 +78,9 @@ def _train(
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     model = build_model(info)
+    if state:
+        check_weights(model, state.model, out / "model.safetensors")
+        check_weights(model, state.ema, out / "ema.safetensors")
     configure_network(model, config.train)
     objective = build_objective(family, model, tensors, config)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
