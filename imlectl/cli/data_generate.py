@@ -8,6 +8,7 @@ from typing import Annotated, Literal
 import typer
 
 from imlectl.cli.console import console, progress_bar
+from imlectl.cli.options import check_seed
 
 app = typer.Typer(help="Generate datasets with a simulator, as their authors did.", no_args_is_help=True)
 
@@ -22,7 +23,7 @@ def maze2d(
     out: Annotated[Path, typer.Option(help="Artifact folder to write (replaced atomically).")],
     maze: Annotated[Literal["umaze", "medium", "large"], typer.Option(help="D4RL layout.")] = "umaze",
     steps: Annotated[int | None, typer.Option(min=1, help="Steps (default: D4RL's 1M / 2M / 4M).")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
+    seed: Annotated[int, typer.Option(callback=check_seed, help="Seed of the single random generator.")] = 0,
 ) -> None:
     """Roll out D4RL's noisy waypoint controller in Maze2D (maze2d-*-v1) and write the dataset."""
     from imlectl.artifacts import read_arrays
@@ -50,7 +51,7 @@ def loco(
     steps: Annotated[
         int, typer.Option(help="Steps (per policy for medium-expert), in as many 1000-step episodes as needed.")
     ] = 1_000_000,
-    seed: Annotated[int, typer.Option(help="Seed of the single random generator.")] = 0,
+    seed: Annotated[int, typer.Option(callback=check_seed, help="Seed of the single random generator.")] = 0,
     policies: Annotated[
         Path | None, typer.Option(help="Folder of the expert/medium policies [$IMLECTL_SHARED_DATA/policies].")
     ] = None,

@@ -55,14 +55,19 @@ def _hdf5_datasets(file: Path) -> list[tuple[str, str, str]]:
     """(name, shape, dtype) of every dataset in an HDF5 file."""
     import h5py
 
+    from imlectl.errors import ArtifactError
+
     rows: list[tuple[str, str, str]] = []
 
     def visit(key: str, obj: object) -> None:
         if isinstance(obj, h5py.Dataset):
             rows.append((key, str(obj.shape), str(obj.dtype)))
 
-    with h5py.File(file, "r") as handle:
-        handle.visititems(visit)
+    try:
+        with h5py.File(file, "r") as handle:
+            handle.visititems(visit)
+    except OSError as exc:
+        raise ArtifactError(f"{file}: not a readable HDF5 file ({exc})") from None
     return rows
 
 

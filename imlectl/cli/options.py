@@ -6,7 +6,20 @@ from typing import Annotated
 
 import typer
 
-Seed = Annotated[int, typer.Option("--seed", help="Random seed; the same seed and inputs give the same artifact.")]
+
+def check_seed(seed: int) -> int:
+    """The --seed callback: a seed is a non-negative integer (numpy's generators refuse others)."""
+    if seed < 0:
+        from imlectl.errors import ConfigError
+
+        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    return seed
+
+
+Seed = Annotated[
+    int,
+    typer.Option("--seed", callback=check_seed, help="Random seed; the same seed and inputs give the same artifact."),
+]
 Threads = Annotated[int, typer.Option("--threads", help="torch CPU threads (0: torch's default).")]
 Overrides = Annotated[
     list[str] | None,

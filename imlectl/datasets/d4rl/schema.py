@@ -41,6 +41,9 @@ _FLOAT_KEYS = (
     "infos/action_log_probs",
 )
 
+# The rank of each per-step key whose rank is fixed (the others must be at least 1-D).
+_RANKS = {"observations": 2, "actions": 2, "next_observations": 2, "rewards": 1, "terminals": 1, "timeouts": 1}
+
 
 def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -> dict[str, np.ndarray]:
     """Check keys, shapes, dtypes and finiteness; return the arrays in canonical dtypes.
@@ -50,6 +53,12 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
     missing = [key for key in REQUIRED_KEYS if key not in arrays]
     if missing:
         raise DataError(f"{source}: missing D4RL key(s) {', '.join(missing)}")
+    for key in REQUIRED_KEYS + OPTIONAL_KEYS:
+        rank, wanted = np.ndim(arrays.get(key, ())), _RANKS.get(key)
+        if key in arrays and (rank == 0 or wanted not in (None, rank)):
+            raise DataError(
+                f"{source}: {key!r} must be {wanted or 'at least 1'}-D, found shape {np.shape(arrays[key])}"
+            )
     count = len(arrays["observations"])
     if count == 0:
         raise DataError(f"{source}: 'observations' is empty")
@@ -60,8 +69,6 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
         value = np.asarray(arrays[key])
         if value.shape[:1] != (count,):
             raise DataError(f"{source}: {key!r} has {value.shape[0]} rows, 'observations' has {count}")
-        if key in ("observations", "actions", "next_observations") and value.ndim != 2:
-            raise DataError(f"{source}: {key!r} must be 2-D (N, dim), found shape {value.shape}")
         if key in _FLOAT_KEYS:
             if not np.issubdtype(value.dtype, np.number):
                 raise DataError(f"{source}: {key!r} must be numeric, found dtype {value.dtype}")

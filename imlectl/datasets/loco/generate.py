@@ -24,8 +24,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from imlectl.artifacts import file_sha256
-from imlectl.datasets.d4rl.schema import write_raw_artifact
+from imlectl.artifacts import check_output, file_sha256
+from imlectl.datasets.d4rl.schema import RAW_KIND, write_raw_artifact
 from imlectl.datasets.loco.policy import Actor, load_actor, resolve_policy
 from imlectl.errors import ConfigError, DataError
 
@@ -147,6 +147,7 @@ def write_loco_dataset(
     """
     env_id = check_env(env)
     check_steps(steps)
+    check_output(out, RAW_KIND)
     parts = [resolve_policy(env, name, policies_dir) for name in MIXES.get(policy, (policy,))]
     level = policy if policy in MIXES else parts[0][1]
     halves = [generate_loco(env, load_actor(path), steps, seed, progress) for path, _ in parts]

@@ -1,0 +1,74 @@
+"""More inputs that used to print a traceback: each is one red line naming what was wrong, exit 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from imlectl.artifacts import file_sha256
+from imlectl.cli import main
+
+
+def _refused(capsys: pytest.CaptureFixture, expected: str, *args: str) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(list(args))
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert exit_info.value.code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("error: ") and expected in lines[0], lines[0]
+
+
+def _d4rl_file(path: Path, **scalars: float) -> Path:
+    n = 10
+    arrays = {
+        "observations": np.zeros((n, 4), np.float32),
+        "actions": np.zeros((n, 2), np.float32),
+        "rewards": np.zeros(n, np.float32),
+        "terminals": np.zeros(n, bool),
+        "timeouts": np.zeros(n, bool),
+    }
+    with h5py.File(path, "w") as handle:
+        for key, value in (arrays | {k: np.float32(v) for k, v in scalars.items()}).items():
+            handle[key] = value
+    return path
+
+
+@pytest.mark.parametrize(("key", "rank"), [("observations", 2), ("rewards", 1)])
+def test_scalar_datasets_in_import(capsys, tmp_path: Path, key: str, rank: int) -> None:
+    file = _d4rl_file(tmp_path / "scalar.hdf5", **{key: 1.0})
+    _refused(capsys, f"scalar.hdf5: '{key}' must be {rank}-D, found shape ()",
+             "data", "import", "d4rl", str(file), "--out", str(tmp_path / "raw"))  # fmt: skip
+    assert not (tmp_path / "raw").exists()
+
+
+def test_negative_seed(capsys, tiny_run: Path, tmp_path: Path) -> None:
+    raw = str(tmp_path / "raw")
+    _refused(capsys, "--seed must be >= 0, got -1",
+             "data", "generate", "maze2d", "--out", raw, "--steps", "100", "--seed", "-1")  # fmt: skip
+    _refused(capsys, "--seed must be >= 0, got -2", "eval", "--planner", "imle", "--task", "maze2d-umaze",
+             "--checkpoint", str(tiny_run), "--out", str(tmp_path / "ev"), "--seed", "-2")  # fmt: skip
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_inspect_a_truncated_hdf5(capsys, umaze_raw: Path, tmp_path: Path) -> None:
+    raw = shutil.copytree(umaze_raw, tmp_path / "raw")
+    with open(raw / "data.hdf5", "r+b") as handle:
+        handle.truncate(2000)
+    manifest = json.loads((raw / "manifest.json").read_text())  # a manifest that matches the damaged file
+    manifest["files"]["data.hdf5"] = file_sha256(raw / "data.hdf5")
+    (raw / "manifest.json").write_text(json.dumps(manifest))
+    _refused(capsys, "data.hdf5: not a readable HDF5 file", "data", "inspect", str(raw))
+
+
+@pytest.mark.parametrize("out", [".", "..", "file/raw"])
+def test_out_that_cannot_be_an_artifact(capsys, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, out: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "file").write_text("mine\n")
+    expected = "file is a file, not a folder" if out == "file/raw" else f"--out {out}: name the artifact to write"
+    _refused(capsys, expected, "data", "generate", "maze2d", "--out", out, "--steps", "100")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
