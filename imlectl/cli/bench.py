@@ -77,11 +77,13 @@ def bench(
     threads: Threads = 0,
 ) -> None:
     """Time planners in-process (warm-up, interleaved repetitions, median and p95), or training steps/s."""
+    from imlectl.artifacts import check_output
     from imlectl.devices import device_description, resolve_device
     from imlectl.evaluation import bench as lib
-    from imlectl.evaluation.bench_results import write_bench
+    from imlectl.evaluation.bench_results import BENCH_KIND, write_bench
 
     configure_compute(threads)
+    check_output(out, BENCH_KIND, [path for path in (checkpoint, data) if path])
     dtypes = _split(dtype)
     if train:
         if device != "cpu":

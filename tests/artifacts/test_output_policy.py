@@ -171,3 +171,11 @@ def test_an_empty_folder_or_an_artifact_of_the_same_kind_is_replaced(tmp_path: P
     assert read_manifest(tmp_path / "empty", "test").kind == "test"
     with pytest.raises(ArtifactError, match="holds a 'test' artifact, this command writes 'windows'"):
         _write(tmp_path / "empty", kind="windows")
+
+
+def test_bench_refuses_an_artifact_of_another_kind_before_timing(capsys, umaze_raw: Path, tmp_path: Path) -> None:
+    raw = shutil.copytree(umaze_raw, tmp_path / "raw")
+    before = _snapshot(tmp_path)
+    _refused(capsys, "raw: holds a 'trajectories' artifact, this command writes 'benchmark'",
+             "bench", "--out", str(raw), "--batch", "1", "--repeats", "2", "--warmup", "1")  # fmt: skip
+    assert _snapshot(tmp_path) == before
