@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -27,12 +28,12 @@ def _write(path: Path, value: int = 1) -> None:
         write_manifest(tmp, Manifest("test", 1, "test", {"value": value}))
 
 
-def _wait_for(path: Path, process: subprocess.Popen, timeout_s: float = 120.0) -> None:
+def _wait_for(path: Path, process: subprocess.Popen, timeout_s: float = 120.0, poll_s: float = 0.05) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists():
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < deadline, f"{path} never appeared"
-        time.sleep(0.05)
+        time.sleep(poll_s)
 
 
 def _python(code: str) -> subprocess.Popen:
@@ -109,3 +110,28 @@ def test_readers_never_restore_a_backup(tmp_path: Path) -> None:
     assert not out.exists() and backup_path(out).is_dir()
     _write(out, 2)  # the next writer restores it, then replaces it
     assert read_manifest(out).config == {"value": 2} and not backup_path(out).exists()
+
+
+def test_train_killed_at_random_points_then_resumed_is_exact(
+    tiny_run: Path, umaze_windows: Path, tmp_path: Path
+) -> None:
+    from safetensors.torch import load_file
+
+    out = tmp_path / "run"
+    sets = [arg for item in [*TINY, "train.checkpoint_every=5"] for arg in ("--set", item)]
+    args = ["train", "--preset", "maze2d-umaze", "--data", str(umaze_windows), "--out", str(out), "--resume", *sets]
+    delays = random.Random(0)
+    for _ in range(3):
+        run = _python(f"from imlectl.cli import main; main({args!r})")
+        _wait_for(out.with_name(f".run.tmp-{run.pid}"), run, poll_s=0.01)  # its first save: training is under way
+        time.sleep(delays.uniform(0.0, 0.2))  # then anywhere in the next few steps or saves
+        run.send_signal(signal.SIGKILL)
+        if run.wait() == 0:
+            break  # it finished first (a fast machine): the run is complete
+    else:
+        with pytest.raises(SystemExit) as exit_info:
+            main(args)
+        assert exit_info.value.code in (0, None)
+    resumed, straight = load_file(out / "model.safetensors"), load_file(tiny_run / "model.safetensors")
+    assert all((resumed[k] == straight[k]).all() for k in straight)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # backups, temporaries and the lock cleaned
