@@ -28,6 +28,7 @@ from imlectl.errors import ArtifactError
 
 MANIFEST_NAME = "manifest.json"
 
+_TEMPORARY_ROLES = ("tmp", "scratch")  # `.NAME.ROLE-PID`: a writer's temporary artifact and its scratch folder
 _held_locks: dict[Path, tuple[int, int]] = {}  # lock file -> (fd, depth): the locks this process holds
 
 
@@ -100,14 +101,30 @@ def recover(path: Path) -> None:
 
 
 def clean_stale_temporaries(path: Path) -> None:
-    """Remove `.NAME.tmp-PID` left by writers of `path` that were killed (their PID is gone)."""
-    for tmp in Path(path).parent.glob(f".{glob.escape(Path(path).name)}.tmp-*"):
-        pid = tmp.name.rsplit("-", 1)[1]
-        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+    """Remove `.NAME.tmp-PID` and `.NAME.scratch-PID` left by writers of `path` that were killed (PID gone)."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*-*"):
+        role, _, pid = tmp.name[len(path.name) + 2 :].rpartition("-")
+        if role in _TEMPORARY_ROLES and pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
             if tmp.is_dir() and not tmp.is_symlink():
                 shutil.rmtree(tmp, ignore_errors=True)
             else:
                 tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def scratch_directory(path: Path) -> Iterator[Path]:
+    """An empty scratch folder `.NAME.scratch-PID` beside output `path` for the block (hold `claim_output` first).
+
+    Removed when the block exits; if the process is killed, the next writer of `path` removes it.
+    """
+    scratch = Path(path).with_name(f".{Path(path).name}.scratch-{os.getpid()}")
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir()
+    try:
+        yield scratch
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def check_output(path: Path, kind: str, inputs: Iterable[Path] = ()) -> None:

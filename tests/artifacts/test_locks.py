@@ -93,9 +93,11 @@ def test_stale_temporaries_of_dead_writers_are_removed(tmp_path: Path) -> None:
     try:
         (tmp_path / f".a.tmp-{dead.pid}").mkdir()
         (tmp_path / f".a.tmp-{dead.pid}" / "half.hdf5").write_bytes(b"x")
+        (tmp_path / f".a.scratch-{dead.pid}").mkdir()  # a killed data prepare eth-ucy's trajdata cache
         (tmp_path / f".a.tmp-{alive.pid}").mkdir()
+        (tmp_path / f".b.tmp-{dead.pid}").mkdir()  # another output's: not this writer's to remove
         _write(tmp_path / "a")
-        assert sorted(p.name for p in tmp_path.iterdir()) == [f".a.tmp-{alive.pid}", "a"]
+        assert sorted(p.name for p in tmp_path.iterdir()) == [f".a.tmp-{alive.pid}", f".b.tmp-{dead.pid}", "a"]
     finally:
         alive.kill()
         alive.wait()

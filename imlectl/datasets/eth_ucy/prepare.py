@@ -14,7 +14,6 @@ windows are not stored.
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Callable
 from dataclasses import replace
 from importlib import metadata
@@ -26,12 +25,14 @@ import numpy as np
 from imlectl.artifacts import (
     Manifest,
     atomic_directory,
+    claim_output,
     file_sha256,
     input_record,
     write_arrays,
     write_manifest,
     write_table,
 )
+from imlectl.artifacts.atomic import scratch_directory
 from imlectl.datasets.eth_ucy.augment import Transforms, augment_windows, identity_transforms
 from imlectl.datasets.eth_ucy.config import PrepareConfig
 from imlectl.datasets.eth_ucy.extract import Windows, concatenate, draw_eval_windows, extract_windows, open_dataset
@@ -77,53 +78,53 @@ def prepare_eth_ucy(
     """Write the `eth-ucy-windows` artifact `out` from the raw files in `raw` (see the module docstring)."""
     raw, out = Path(raw), Path(out)
     checksums = check_inputs(raw, config)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.trajdata-cache-") as cache:
-        train_set = open_dataset(raw, config.train_scenes, config, Path(cache))
-        test_set = open_dataset(raw, config.test_scenes, config, Path(cache))
-        if on_total is not None:
-            on_total(len(train_set) + config.eval_scenes)
-        if len(train_set) == 0:
-            raise DataError(f"no train window of {config.horizon} steps in {', '.join(config.train_scenes)}")
-        train = extract_windows(train_set, range(len(train_set)), config, progress)
-        test, candidates = draw_eval_windows(
-            test_set, config.eval_scenes, np.random.default_rng([seed, 0]), config, progress
+    with claim_output(out, WINDOWS_KIND, [raw]):  # the lock, held from the first read to the write
+        with scratch_directory(out) as cache:  # trajdata's cache
+            train_set = open_dataset(raw, config.train_scenes, config, cache)
+            test_set = open_dataset(raw, config.test_scenes, config, cache)
+            if on_total is not None:
+                on_total(len(train_set) + config.eval_scenes)
+            if len(train_set) == 0:
+                raise DataError(f"no train window of {config.horizon} steps in {', '.join(config.train_scenes)}")
+            train = extract_windows(train_set, range(len(train_set)), config, progress)
+            test, candidates = draw_eval_windows(
+                test_set, config.eval_scenes, np.random.default_rng([seed, 0]), config, progress
+            )
+        if test is None or len(test) < config.eval_scenes:
+            found = 0 if test is None else len(test)
+            raise DataError(
+                f"--eval-scenes {config.eval_scenes}: the test scenes ({', '.join(config.test_scenes)}) have only "
+                f"{found} window(s) with a neighbour, none closer than {config.eval_start_clearance_m:g} m at the "
+                f"start (of {candidates})"
+            )
+        augmented, transforms = augment_windows(train, config, np.random.default_rng([seed, 1]))
+        windows = concatenate([augmented, test])
+        test_transforms = identity_transforms(len(test))
+        all_transforms = Transforms(
+            **{k: np.concatenate([v, vars(test_transforms)[k]]) for k, v in vars(transforms).items()}
         )
-    if test is None or len(test) < config.eval_scenes:
-        found = 0 if test is None else len(test)
-        raise DataError(
-            f"--eval-scenes {config.eval_scenes}: the test scenes ({', '.join(config.test_scenes)}) have only "
-            f"{found} window(s) with a neighbour, none closer than {config.eval_start_clearance_m:g} m at the "
-            f"start (of {candidates})"
-        )
-    augmented, transforms = augment_windows(train, config, np.random.default_rng([seed, 1]))
-    windows = concatenate([augmented, test])
-    test_transforms = identity_transforms(len(test))
-    all_transforms = Transforms(
-        **{k: np.concatenate([v, vars(test_transforms)[k]]) for k, v in vars(transforms).items()}
-    )
-    # window ids of the originals: train copies follow their original, test windows come after the train split
-    ids = np.concatenate([transforms.source * (config.augment + 1), len(augmented) + test_transforms.source])
-    all_transforms = replace(all_transforms, source=ids)
-    split = np.array(["train"] * len(augmented) + ["test"] * len(test))
-    counts = {
-        "num_windows": len(windows),
-        "num_train": len(augmented),
-        "num_train_original": len(train),
-        "num_test": len(test),
-        "num_test_candidates": candidates,
-    }
-    record = {
-        "dataset": "eth-ucy",
-        "preset": preset,
-        **config.as_dict(),
-        **counts,
-        "seed": seed,
-        "frame": "world (metres), as recorded; augmented copies rotated about the ego's current position",
-        "raw_sha256": checksums,
-        "trajdata_version": metadata.version("trajdata"),
-    }
-    write_windows_artifact(out, windows, all_transforms, split, config, record, raw)
+        # window ids of the originals: train copies follow their original, test windows come after the train split
+        ids = np.concatenate([transforms.source * (config.augment + 1), len(augmented) + test_transforms.source])
+        all_transforms = replace(all_transforms, source=ids)
+        split = np.array(["train"] * len(augmented) + ["test"] * len(test))
+        counts = {
+            "num_windows": len(windows),
+            "num_train": len(augmented),
+            "num_train_original": len(train),
+            "num_test": len(test),
+            "num_test_candidates": candidates,
+        }
+        record = {
+            "dataset": "eth-ucy",
+            "preset": preset,
+            **config.as_dict(),
+            **counts,
+            "seed": seed,
+            "frame": "world (metres), as recorded; augmented copies rotated about the ego's current position",
+            "raw_sha256": checksums,
+            "trajdata_version": metadata.version("trajdata"),
+        }
+        write_windows_artifact(out, windows, all_transforms, split, config, record, raw)
     return out
 
 
