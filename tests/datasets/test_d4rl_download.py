@@ -28,7 +28,9 @@ class FileServer(ThreadingHTTPServer):
     payload: bytes = b""
     honour_range: bool = True  # False: answer 200 with the whole file, as servers without range support do
     drop_after: int | None = None  # send only this many body bytes once, then close the connection
+    etag: str | None = None  # sent as ETag; a Range whose If-Range differs gets the whole file (RFC 9110)
     ranges: list[str | None]
+    if_ranges: list[str | None]
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -39,6 +41,9 @@ class _Handler(BaseHTTPRequestHandler):
         server = self.server
         requested = self.headers.get("Range")
         server.ranges.append(requested)
+        server.if_ranges.append(self.headers.get("If-Range"))
+        if requested and self.headers.get("If-Range") not in (None, server.etag):
+            requested = None  # the file changed since the client's first response: send it whole
         if self.path != f"/{FILE_NAME}":
             self.send_error(404)
             return
@@ -56,6 +61,8 @@ class _Handler(BaseHTTPRequestHandler):
         else:
             self.send_response(200)
         body = data[start:]
+        if server.etag is not None:
+            self.send_header("ETag", server.etag)
         self.send_header("Content-Type", "application/octet-stream")
         self.send_header("Content-Length", str(len(body)))
         self.end_headers()
@@ -89,6 +96,7 @@ def server(tmp_path: Path) -> Iterator[FileServer]:
     httpd = FileServer(("127.0.0.1", 0), _Handler)
     httpd.payload = _d4rl_bytes(tmp_path / "source.hdf5")
     httpd.ranges = []
+    httpd.if_ranges = []
     thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True)
     thread.start()
     yield httpd
@@ -174,6 +182,30 @@ def test_dropped_connection_leaves_a_part_for_the_next_run(server: FileServer, t
     download_file(_url(server), dest, sha256=_sha256(server.payload))
     assert server.ranges == [None, f"bytes={half}-"]
     assert _sha256(dest.read_bytes()) == _sha256(server.payload)
+
+
+def test_a_file_changed_on_the_server_is_downloaded_again_not_spliced(server: FileServer, tmp_path: Path) -> None:
+    dest = tmp_path / FILE_NAME
+    half = len(server.payload) // 2
+    server.etag, server.drop_after = '"v1"', half
+    with pytest.raises(DataError, match="connection closed"):
+        download_file(_url(server), dest, chunk_size=4096)
+    server.payload, server.etag = bytes(reversed(server.payload)), '"v2"'  # replaced on the server meanwhile
+    download_file(_url(server), dest, sha256=_sha256(server.payload))
+    assert server.ranges == [None, f"bytes={half}-"] and server.if_ranges == [None, '"v1"']
+    assert dest.read_bytes() == server.payload and not list(tmp_path.glob("*.part*"))
+
+
+def test_an_unchanged_file_resumes_with_if_range(server: FileServer, tmp_path: Path) -> None:
+    dest = tmp_path / FILE_NAME
+    half = len(server.payload) // 2
+    server.etag, server.drop_after = '"v1"', half
+    with pytest.raises(DataError, match="connection closed"):
+        download_file(_url(server), dest, chunk_size=4096)
+    chunks: list[int] = []
+    download_file(_url(server), dest, sha256=_sha256(server.payload), progress=chunks.append)
+    assert server.if_ranges == [None, '"v1"'] and chunks[0] == half  # resumed: only the second half sent
+    assert dest.read_bytes() == server.payload
 
 
 def test_ctrl_c_leaves_the_part_for_resume_and_no_dest(server: FileServer, tmp_path: Path) -> None:

@@ -4,8 +4,11 @@ HTTP goes through the standard library's `urllib.request`: one GET with an optio
 streamed body is all a resumable download needs, so no extra dependency (requests, httpx) is pulled in.
 
 The bytes go to `<dest>.part` first. A run that is interrupted (Ctrl-C, a kill, a dropped connection)
-leaves the `.part` behind, and the next run resumes it with `Range: bytes=N-`. Only a complete file that
-passed its checksum is renamed to `dest`, so `dest` is never partial or corrupt.
+leaves the `.part` behind, and the next run resumes it with `Range: bytes=N-` and `If-Range` with the ETag
+(or Last-Modified) of the response that began it, kept in `<dest>.part.validator`: if the server's file
+changed, the server sends the new file whole and the download starts again from zero instead of splicing two
+files. Only a complete file that passed its checksum is renamed to `dest`, so `dest` is never partial or
+corrupt.
 """
 
 from __future__ import annotations
@@ -37,6 +40,11 @@ _CONTENT_RANGE = re.compile(r"bytes (\d+)-\d+/(\d+|\*)")
 def partial_path(dest: Path) -> Path:
     """Where the bytes of `dest` accumulate until the download is complete."""
     return dest.with_name(dest.name + ".part")
+
+
+def validator_path(part: Path) -> Path:
+    """Where the ETag (or Last-Modified) of the response that began `part` is kept, for `If-Range`."""
+    return part.with_name(part.name + ".validator")
 
 
 def url_file_name(url: str) -> str:
@@ -76,9 +84,11 @@ def download_file(
         found = file_sha256(part)
         if found != expected:
             part.unlink()
+            validator_path(part).unlink(missing_ok=True)
             raise DataError(f"{url}: sha256 mismatch, expected {expected}, found {found}; download deleted")
     _fsync(part)
     os.replace(part, dest)
+    validator_path(part).unlink(missing_ok=True)
     _fsync_directory(dest.parent)
     return dest
 
@@ -133,8 +143,16 @@ def _transfer(
     chunk_size: int,
     timeout_s: float,
 ) -> bool:
-    """Fetch `url` into `part` from byte `offset`; False when `part` does not match the server's file."""
+    """Fetch `url` into `part` from byte `offset`; False when `part` does not match the server's file.
+
+    A resumed request carries `If-Range` with the validator of the response that began `part`, so a server
+    whose file changed since answers 200 with the whole new file, which then replaces `part`.
+    """
+    validator_file = validator_path(part)
+    validator = validator_file.read_text() if offset and validator_file.is_file() else None
     headers = {"Range": f"bytes={offset}-"} if offset else {}
+    if validator:
+        headers["If-Range"] = validator
     request = urllib.request.Request(url, headers=headers)
     try:
         response = urllib.request.urlopen(request, timeout=timeout_s)
@@ -157,12 +175,15 @@ def _transfer(
             match = _CONTENT_RANGE.fullmatch(response.headers.get("Content-Range", "").strip())
             if match is None or int(match.group(1)) != offset:
                 return False
+            if validator and validator.startswith('"') and response.headers.get("ETag", validator) != validator:
+                return False  # a server that ignored If-Range: the bytes are of another file
             total = int(match.group(2)) if match.group(2) != "*" else None
             logger.info("%s: resuming at byte %d", url, offset)
         else:  # 200: a fresh download, or a server that ignored the Range header
             if offset:
                 logger.info("%s: the server ignored the Range header; starting from zero", url)
             offset, total = 0, length
+            _keep_validator(validator_file, response.headers)
         _report(on_total, progress, total, offset)
         received = _stream(
             url,
@@ -206,6 +227,16 @@ def _stream(
                 f"{url}: {_reason(exc, timeout_s)} after {received} bytes; run again to resume from {part}"
             ) from None
     return received
+
+
+def _keep_validator(file: Path, headers: http.client.HTTPMessage) -> None:
+    """Record the response's strong ETag, else its Last-Modified, for a later `If-Range` (none: nothing kept)."""
+    etag = headers.get("ETag", "")
+    validator = etag if etag.startswith('"') else headers.get("Last-Modified", "")  # If-Range takes no weak ETag
+    if validator:
+        file.write_text(validator)
+    else:
+        file.unlink(missing_ok=True)
 
 
 def _report(on_total: OnTotal | None, progress: Progress | None, total: int | None, done: int) -> None:
