@@ -8,6 +8,7 @@ listing the valid ones) and returns a `RunConfig`, whose `as_dict()` goes into e
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
@@ -351,6 +352,8 @@ def _coerce(value: Any, hint: Any, key: str, source: str) -> Any:
         raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if hint is float and isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{source}: {key} must be a finite number, got {value!r}")
     if hint in (int, float, str) and not isinstance(value, hint) or isinstance(value, bool) and hint is not bool:
         raise ConfigError(f"{source}: {key} must be {hint.__name__}, got {value!r}")
     return value

@@ -72,3 +72,10 @@ def test_out_that_cannot_be_an_artifact(capsys, tmp_path: Path, monkeypatch: pyt
     expected = "file is a file, not a folder" if out == "file/raw" else f"--out {out}: name the artifact to write"
     _refused(capsys, expected, "data", "generate", "maze2d", "--out", out, "--steps", "100")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_a_non_finite_number_in_set(capsys, umaze_windows: Path, tmp_path: Path, value: str) -> None:
+    _refused(capsys, f"train.lr must be a finite number, got {float(value)!r}", "train", "--preset", "maze2d-umaze",
+             "--data", str(umaze_windows), "--out", str(tmp_path / "run"), "--set", f"train.lr={value}")  # fmt: skip
+    assert not (tmp_path / "run").exists()
