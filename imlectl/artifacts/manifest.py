@@ -131,6 +131,15 @@ def _read_checked(folder: Path, kind: str | tuple[str, ...] | None) -> Manifest:
     return manifest
 
 
+def config_value(folder: Path, manifest: Manifest, key: str, kind: type) -> Any:
+    """`manifest.config[key]`, which must be a `kind` (int: not a bool or float); one-line ArtifactError if not."""
+    value = manifest.config.get(key)
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        found = "missing" if key not in manifest.config else f"{value!r}"
+        raise ArtifactError(f"{Path(folder) / MANIFEST_NAME}: config {key!r} must be {kind.__name__}, found {found}")
+    return value
+
+
 def check_schema(folder: Path, manifest: Manifest, supported: int) -> None:
     """Refuse an artifact written with a schema this version cannot read."""
     if manifest.schema_version != supported:

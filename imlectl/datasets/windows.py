@@ -34,7 +34,7 @@ from imlectl.artifacts import (
     write_manifest,
     write_table,
 )
-from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.manifest import check_schema, config_value
 from imlectl.datasets.d4rl.schema import read_raw_artifact
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError, DataError
@@ -182,10 +182,10 @@ def load_windows(path: Path, weights: Path | None = None) -> WindowSet:
     return WindowSet(
         trajectories=arrays["trajectories"],
         starts=starts,
-        horizon=int(manifest.config["horizon"]),
-        observation_dim=int(manifest.config["observation_dim"]),
+        horizon=config_value(path, manifest, "horizon", int),
+        observation_dim=config_value(path, manifest, "observation_dim", int),
         normalizer=LimitsNormalizer(arrays["normalizer/low"], arrays["normalizer/high"]),
-        env=str(manifest.config["env"]),
+        env=config_value(path, manifest, "env", str),
         weights=per_window,
         conditioning=conditioning,
         returns=returns,

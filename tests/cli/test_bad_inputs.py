@@ -79,3 +79,17 @@ def test_a_non_finite_number_in_set(capsys, umaze_windows: Path, tmp_path: Path,
     _refused(capsys, f"train.lr must be a finite number, got {float(value)!r}", "train", "--preset", "maze2d-umaze",
              "--data", str(umaze_windows), "--out", str(tmp_path / "run"), "--set", f"train.lr={value}")  # fmt: skip
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("horizon", "found"), [(None, "missing"), ("32", "'32'"), (32.5, "32.5")])
+def test_a_windows_manifest_without_an_integer_horizon(
+    capsys, umaze_windows: Path, tmp_path: Path, horizon: object, found: str
+) -> None:
+    windows = shutil.copytree(umaze_windows, tmp_path / "windows")
+    manifest = json.loads((windows / "manifest.json").read_text())
+    manifest["config"].pop("horizon")
+    if horizon is not None:
+        manifest["config"]["horizon"] = horizon
+    (windows / "manifest.json").write_text(json.dumps(manifest))
+    _refused(capsys, f"manifest.json: config 'horizon' must be int, found {found}",
+             "train", "--preset", "maze2d-umaze", "--data", str(windows), "--out", str(tmp_path / "run"))  # fmt: skip
