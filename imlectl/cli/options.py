@@ -18,7 +18,9 @@ def check_seed(seed: int) -> int:
 
 Seed = Annotated[
     int,
-    typer.Option("--seed", callback=check_seed, help="Random seed; the same seed and inputs give the same artifact."),
+    typer.Option(
+        "--seed", callback=check_seed, help="Random seed; the same seed and inputs give the same bytes, timings aside."
+    ),
 ]
 Threads = Annotated[int, typer.Option("--threads", help="torch CPU threads (0: torch's default).")]
 Overrides = Annotated[
