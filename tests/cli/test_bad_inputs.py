@@ -93,3 +93,19 @@ def test_a_windows_manifest_without_an_integer_horizon(
     (windows / "manifest.json").write_text(json.dumps(manifest))
     _refused(capsys, f"manifest.json: config 'horizon' must be int, found {found}",
              "train", "--preset", "maze2d-umaze", "--data", str(windows), "--out", str(tmp_path / "run"))  # fmt: skip
+
+
+def test_nan_in_terminals_and_a_one_row_file_are_refused(capsys, tmp_path: Path) -> None:
+    file = _d4rl_file(tmp_path / "flags.hdf5")
+    with h5py.File(file, "a") as handle:
+        del handle["terminals"]
+        handle["terminals"] = np.array([0, 1, np.nan, 0, 0, 0, 0, 0, 0, 0], np.float32)  # NaN used to become True
+    _refused(capsys, "flags.hdf5: 'terminals' must be boolean or 0/1, found nan at row 2",
+             "data", "import", "d4rl", str(file), "--out", str(tmp_path / "raw"))  # fmt: skip
+    short = tmp_path / "short.hdf5"
+    with h5py.File(short, "w") as handle:
+        handle["observations"], handle["actions"] = np.zeros((1, 4), np.float32), np.zeros((1, 2), np.float32)
+        handle["rewards"], handle["terminals"], handle["timeouts"] = np.zeros(1), np.zeros(1, bool), np.zeros(1, bool)
+    _refused(capsys, "short.hdf5: 'observations' has 1 row(s); a dataset needs at least 2 steps",
+             "data", "import", "d4rl", str(short), "--out", str(tmp_path / "raw"))  # fmt: skip
+    assert not (tmp_path / "raw").exists()

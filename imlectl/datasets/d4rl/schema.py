@@ -60,8 +60,8 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
                 f"{source}: {key!r} must be {wanted or 'at least 1'}-D, found shape {np.shape(arrays[key])}"
             )
     count = len(arrays["observations"])
-    if count == 0:
-        raise DataError(f"{source}: 'observations' is empty")
+    if count < 2:
+        raise DataError(f"{source}: 'observations' has {count} row(s); a dataset needs at least 2 steps")
     out: dict[str, np.ndarray] = {}
     for key in REQUIRED_KEYS + OPTIONAL_KEYS:
         if key not in arrays:
@@ -78,6 +78,11 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
                 row = int(np.argwhere(bad)[0][0])
                 raise DataError(f"{source}: {key!r} has {int(bad.sum())} NaN/inf value(s), first at row {row}")
         else:
+            if value.dtype != bool:
+                flags = np.issubdtype(value.dtype, np.number) and np.isin(value, (0, 1))
+                if not np.all(flags):
+                    row = 0 if np.ndim(flags) == 0 else int(np.argwhere(~flags)[0][0])
+                    raise DataError(f"{source}: {key!r} must be boolean or 0/1, found {value[row]} at row {row}")
             value = value.astype(bool, copy=False)
         out[key] = value
     return out
