@@ -134,7 +134,7 @@ def _read_checked(folder: Path, kind: str | tuple[str, ...] | None) -> Manifest:
 def config_value(folder: Path, manifest: Manifest, key: str, kind: type) -> Any:
     """`manifest.config[key]`, which must be a `kind` (int: not a bool or float); one-line ArtifactError if not."""
     value = manifest.config.get(key)
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
         found = "missing" if key not in manifest.config else f"{value!r}"
         raise ArtifactError(f"{Path(folder) / MANIFEST_NAME}: config {key!r} must be {kind.__name__}, found {found}")
     return value
