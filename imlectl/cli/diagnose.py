@@ -42,9 +42,12 @@ def diagnose(
 ) -> None:
     """Candidate spread, min-of-K distance to the data, first-action error at episode starts, weight by episode step
     and (Maze2D) the largest per-step displacement of plans and data; n/a where a quantity does not apply."""
-    from imlectl.diagnostics.generator import prepare_diagnosis, run_diagnosis
+    from imlectl.artifacts import check_output
+    from imlectl.diagnostics.generator import DIAGNOSTICS_KIND, prepare_diagnosis, run_diagnosis
 
     configure_compute(threads)
+    if out is not None:
+        check_output(out, DIAGNOSTICS_KIND, [checkpoint, data, *([weights] if weights else [])])
     diagnosis = prepare_diagnosis(checkpoint, data, weights=weights, seed=seed, windows=windows, candidates=candidates)
     warnings = []
     if diagnosis.num_candidates == 1:

@@ -44,7 +44,7 @@ from imlectl.artifacts import (
     write_manifest,
     write_table,
 )
-from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.manifest import check_schema, config_value
 from imlectl.datasets.d4rl.schema import read_raw_artifact
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d.layouts import goal_cell, parse_layout
@@ -208,7 +208,7 @@ def prepare_d4rl_windows(
     env = str(manifest.config.get("env", "unknown"))
     built = build_windows(arrays, env, horizon, stride, options)
     conditioning = window_conditioning(env)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), WINDOWS_KIND, [raw]) as tmp:
         write_arrays(
             tmp / WINDOWS_FILE,
             {
@@ -263,10 +263,10 @@ def load_windows(path: Path, weights: Path | None = None) -> WindowSet:
     return WindowSet(
         trajectories=arrays["trajectories"],
         starts=starts,
-        horizon=int(manifest.config["horizon"]),
-        observation_dim=int(manifest.config["observation_dim"]),
+        horizon=config_value(path, manifest, "horizon", int),
+        observation_dim=config_value(path, manifest, "observation_dim", int),
         normalizer=LimitsNormalizer(arrays["normalizer/low"], arrays["normalizer/high"]),
-        env=str(manifest.config["env"]),
+        env=config_value(path, manifest, "env", str),
         weights=per_window,
         conditioning=conditioning,
         returns=returns,

@@ -381,7 +381,7 @@ def _write(
     step in its episode, its weight), for the plot's weight-by-step panel."""
     from imlectl.diagnostics.plot import plot_diagnostics
 
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, DIAGNOSTICS_KIND, [Path(record["path"]) for record in inputs]) as tmp:
         write_table(tmp / TABLE_FILE, table)
         plot_diagnostics(tmp / PLOT_FILE, table, config, weight_curve)
         manifest = Manifest(DIAGNOSTICS_KIND, DIAGNOSTICS_SCHEMA_VERSION, "diagnose", config, inputs)

@@ -104,7 +104,7 @@ def write_maze2d_evaluation(
             "target_y": [float(r.target[1]) for r in results],
         }
     )
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(tmp / "episodes.parquet", episodes)
         write_table(tmp / START_CELLS_FILE, start_cell_scores(episodes))
         write_table(

@@ -11,14 +11,16 @@ from typing import Any
 import torch
 from torch import nn
 
-from imlectl.artifacts import input_record, read_manifest
+from imlectl.artifacts import claim_output, input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig, TrainConfig
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.models.checkpoint import (
+    CHECKPOINT_KIND,
     CheckpointInfo,
     TrainingState,
+    check_weights,
     load_training_state,
     read_checkpoint_info,
     save_checkpoint,
@@ -54,8 +56,27 @@ def train_model(
 
     `on_start(first_step)` is called once the data is loaded, before the first step. When `stop_requested()`
     turns true, training saves a checkpoint at the next step where a resumed run continues exactly (a cIMLE
-    selection boundary) and returns; the returned info's step is then below `train.steps`.
+    selection boundary) and returns; the returned info's step is then below `train.steps`. The run holds `out`'s
+    writer lock throughout (a second `train` on it refuses), and first restores a run killed between its two
+    renames.
     """
+    with claim_output(out, CHECKPOINT_KIND, [data] + ([weights] if weights else [])):
+        return _train(data, Path(out), config, seed, family, resume, weights, progress, on_start, stop_requested)
+
+
+def _train(
+    data: Path,
+    out: Path,
+    config: RunConfig,
+    seed: int,
+    family: str,
+    resume: bool,
+    weights: Path | None,
+    progress: Callable[[int], None] | None,
+    on_start: Callable[[int], None] | None,
+    stop_requested: Callable[[], bool] | None,
+) -> CheckpointInfo:
+    """`train_model`'s work, while it owns `out`."""
     tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
     info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])
@@ -63,6 +84,9 @@ def train_model(
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     model = build_model(info)
+    if state:
+        check_weights(model, state.model, out / "model.safetensors")
+        check_weights(model, state.ema, out / "ema.safetensors")
     configure_network(model, config.train)
     objective = build_objective(family, model, tensors, config)
     inputs = [data_record] + ([input_record(weights)] if weights else [])

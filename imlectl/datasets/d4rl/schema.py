@@ -41,6 +41,9 @@ _FLOAT_KEYS = (
     "infos/action_log_probs",
 )
 
+# The rank of each per-step key whose rank is fixed (the others must be at least 1-D).
+_RANKS = {"observations": 2, "actions": 2, "next_observations": 2, "rewards": 1, "terminals": 1, "timeouts": 1}
+
 
 def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -> dict[str, np.ndarray]:
     """Check keys, shapes, dtypes and finiteness; return the arrays in canonical dtypes.
@@ -50,9 +53,15 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
     missing = [key for key in REQUIRED_KEYS if key not in arrays]
     if missing:
         raise DataError(f"{source}: missing D4RL key(s) {', '.join(missing)}")
+    for key in REQUIRED_KEYS + OPTIONAL_KEYS:
+        rank, wanted = np.ndim(arrays.get(key, ())), _RANKS.get(key)
+        if key in arrays and (rank == 0 or wanted not in (None, rank)):
+            raise DataError(
+                f"{source}: {key!r} must be {wanted or 'at least 1'}-D, found shape {np.shape(arrays[key])}"
+            )
     count = len(arrays["observations"])
-    if count == 0:
-        raise DataError(f"{source}: 'observations' is empty")
+    if count < 2:
+        raise DataError(f"{source}: 'observations' has {count} row(s); a dataset needs at least 2 steps")
     out: dict[str, np.ndarray] = {}
     for key in REQUIRED_KEYS + OPTIONAL_KEYS:
         if key not in arrays:
@@ -60,8 +69,6 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
         value = np.asarray(arrays[key])
         if value.shape[:1] != (count,):
             raise DataError(f"{source}: {key!r} has {value.shape[0]} rows, 'observations' has {count}")
-        if key in ("observations", "actions", "next_observations") and value.ndim != 2:
-            raise DataError(f"{source}: {key!r} must be 2-D (N, dim), found shape {value.shape}")
         if key in _FLOAT_KEYS:
             if not np.issubdtype(value.dtype, np.number):
                 raise DataError(f"{source}: {key!r} must be numeric, found dtype {value.dtype}")
@@ -71,6 +78,11 @@ def validate_d4rl_arrays(arrays: Mapping[str, np.ndarray], source: Path | str) -
                 row = int(np.argwhere(bad)[0][0])
                 raise DataError(f"{source}: {key!r} has {int(bad.sum())} NaN/inf value(s), first at row {row}")
         else:
+            if value.dtype != bool:
+                flags = np.issubdtype(value.dtype, np.number) and np.isin(value, (0, 1))
+                if not np.all(flags):
+                    row = 0 if np.ndim(flags) == 0 else int(np.argwhere(~flags)[0][0])
+                    raise DataError(f"{source}: {key!r} must be boolean or 0/1, found {value[row]} at row {row}")
             value = value.astype(bool, copy=False)
         out[key] = value
     return out
@@ -86,7 +98,7 @@ def write_raw_artifact(
 ) -> Path:
     """Validate and atomically write a raw trajectories artifact; `config` must name the `env`."""
     clean = validate_d4rl_arrays(arrays, out)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND, [Path(r["path"]) for r in inputs or []]) as tmp:
         write_arrays(tmp / RAW_FILE, clean)
         manifest = Manifest(
             kind=RAW_KIND,

@@ -71,7 +71,7 @@ def import_eth_ucy(source: Path | None, out: Path, progress: FileProgress | None
     expected = raw_files()
     _check_checksums(source, expected)
     config = _raw_config(str(source), expected)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND, [source]) as tmp:
         for name in RAW_NAMES:
             shutil.copyfile(source / name, tmp / name)
             if progress is not None:
@@ -88,7 +88,7 @@ def download_eth_ucy(out: Path, progress: FileProgress | None = None, timeout_s:
     expected = {name: str(file.sha256) for name, file in sources.items()}
     origin = sources[RAW_NAMES[0]].url.rsplit("/", 1)[0] + "/<file>"
     config = _raw_config(origin, expected)
-    with atomic_directory(Path(out)) as tmp:
+    with atomic_directory(Path(out), RAW_KIND) as tmp:
         for name, file in sources.items():
             download_file(file.url, tmp / name, sha256=file.sha256, timeout_s=timeout_s)
             if progress is not None:
