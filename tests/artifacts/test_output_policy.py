@@ -109,12 +109,12 @@ def test_report_replaces_its_own_earlier_report(capsys, tiny_run: Path, tmp_path
 
 
 def test_export_mcap_refuses_a_file_inside_its_evaluation(
-    capsys, tmp_path_factory: pytest.TempPathFactory, shared_data: Path, tmp_path: Path
+    capsys, tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path
 ) -> None:
     from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
     from imlectl.planners.registry import build_planner
 
-    windows = small_windows(tmp_path_factory, shared_data)
+    windows = small_windows(tmp_path_factory, project_data)
     results = evaluate_navigation(build_planner("mppi", None, num_candidates=8), windows, scenes=1, radius=0.5, seed=0)
     ev = tmp_path / "eval"
     write_navigation_evaluation(ev, results)
