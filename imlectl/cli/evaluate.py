@@ -43,6 +43,14 @@ def evaluate(
     data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
     scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
     radius: Annotated[float, typer.Option("--radius", help="ucy: safety radius of the planning cost (m).")] = 0.5,
+    protocol: Annotated[
+        str,
+        typer.Option(
+            "--protocol",
+            help="ucy: open-loop (one plan per scene, executed in full) or replan (a plan per data step toward "
+            "the fixed goal, its first control executed, as the CFM-MPPI evaluation does).",
+        ),
+    ] = "open-loop",
     closed_loop: Annotated[
         bool, typer.Option("--closed-loop", help="ucy: replan at --rate on replayed scenes.")
     ] = False,
@@ -97,13 +105,14 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph, layout=layout,
-                device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, progress=advance,
+                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
+                layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
-    if cost or mppi or pedestrians != "present":
-        flag = "--cost" if cost else "--mppi" if mppi else "--pedestrians"
+    if cost or mppi or pedestrians != "present" or protocol != "open-loop":
+        flags = {"--cost": cost, "--mppi": mppi, "--pedestrians": pedestrians != "present"}
+        flag = next((name for name, given in flags.items() if given), "--protocol")
         raise ConfigError(f"{flag} is a navigation setting; --task {task} has no scenes (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")
@@ -142,6 +151,8 @@ def _navigation_line(summary: dict) -> str:
         f"{summary['plans_per_s']:.1f} plans/s, latency p50 {summary['latency_median_ms']:.2f} ms "
         f"p99 {summary['latency_p99_ms']:.2f} ms"
     )
+    if summary.get("protocol") == "replan":
+        line += ", replanned at every data step"
     if summary["closed_loop"]:
         line += f", achieved {summary['achieved_rate_hz']:.1f} Hz, {summary['deadline_misses']} deadline misses"
     return line

@@ -72,6 +72,9 @@ class NavScene:
     radius_m: float  # safety radius r, set at inference
     dt_s: float  # seconds per step
     previous: torch.Tensor | None = None  # (B, T, 2) the previous plan's controls shifted to now, or None
+    # steps that count (the replan protocol: the steps left to the fixed end, the goal at the last of them);
+    # None: all T. Later steps are padding that the cost ignores.
+    steps: int | None = None
     # every slot holds a pedestrian, so the cost needs no mask; set here, outside any compiled cost graph
     dense: bool = field(init=False)
 
@@ -98,6 +101,15 @@ def padded_obstacles(scene: NavScene, minimum: int) -> NavScene:
     )
 
 
+def remaining_steps(controls: torch.Tensor, scene: NavScene) -> tuple[torch.Tensor, NavScene]:
+    """The first `scene.steps` steps of `controls` (..., T, 2) and of the previous plan, with a scene that counts
+    every step it is given: the cost of the steps left to the goal."""
+    if scene.steps is None:
+        return controls, scene
+    previous = None if scene.previous is None else scene.previous[:, : scene.steps]
+    return controls[..., : scene.steps, :], replace(scene, previous=previous, steps=None)
+
+
 def rollout(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:
     """Single integrator p_t = p_0 + dt sum_{s<t} u_s: (..., 2), (..., T, 2) -> p_1..p_T (..., T, 2)."""
     return position[..., None, :] + dt * controls.cumsum(-2)
@@ -114,7 +126,9 @@ def nav_cost_terms(controls: torch.Tensor, scene: NavScene, config: NavCostConfi
 
     The CBF residual is computed here from one shared robot-obstacle difference tensor (the same formula as
     imlectl.control.cbf.cbf_residual, which tests compare against): the cost runs on 2,048 samples per plan.
+    With `scene.steps` set, only the first `steps` steps count and the terminal goal distance is at p_steps.
     """
+    controls, scene = remaining_steps(controls, scene)
     batch, count, steps, _ = controls.shape
     dt = scene.dt_s
     p0 = scene.position[:, None, None]  # (B, 1, 1, 2)

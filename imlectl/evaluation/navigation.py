@@ -12,6 +12,13 @@ previous plan (shifted); the very first plan is always used. Controls are piecew
 dt steps and integrated exactly. Reported: achieved rate (plans on time per simulated second), latency
 p50 / p99, deadline misses, and the same metrics on the path sampled at the data steps.
 
+Replan (`protocol="replan"`, the loop of the CFM-MPPI evaluation code, m-kazuki/cfm_mppi
+`evaluation/eval_cfm_mppi_doubleintegrator.py`): at every data step t = 0..H-1 the robot plans from its own
+state toward the fixed goal, which is due at the end of the window (H - t steps later); the first control is
+executed for one dt, and the pedestrians move to their recorded positions. The planners keep their H-step
+plans: steps past the window's end are padding that the cost ignores (NavPlanContext.steps_left). The
+previous step's plan, shifted by dt, is the warm start. Collisions are checked on the executed path.
+
 Deviation: the paper does not describe its evaluation loop; time is simulated (the robot does not move
 while a plan is computed), so latency affects only which plan is executed, not where the robot is.
 Artifact (kind `evaluation`, task "ucy"): `summary.parquet` (one row), `scenes.parquet` (one row per
@@ -55,6 +62,7 @@ TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
 WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
 PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pedestrians a scene keeps
+PROTOCOLS: Final[tuple[str, ...]] = ("open-loop", "replan")  # one plan per scene, or one per data step
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,14 @@ class NavScenes:
     neighbour_future_mask: np.ndarray  # (E, M, H) bool
     horizon: int
     dt_s: float
+
+    def __post_init__(self) -> None:
+        recorded = self.neighbour_future.shape[2]
+        if recorded < self.horizon:
+            raise ConfigError(
+                f"horizon H {self.horizon} is longer than the scenes: their pedestrians are recorded for "
+                f"{recorded} future steps"
+            )
 
     def __len__(self) -> int:
         return len(self.window_id)
@@ -166,8 +182,10 @@ def scene_context(
     step: int = 0,
     previous: Plan | None = None,
     shift_s: float = 0.0,
+    steps_left: int | None = None,
 ) -> NavPlanContext:
-    """Context of scene i with the pedestrians as observed at data step `step` (0: the window's current step)."""
+    """Context of scene i with the pedestrians as observed at data step `step` (0: the window's current step);
+    `steps_left`: the steps left to the goal (replan), None for the full horizon."""
     peds, mask = scenes.pedestrians()
     state = scenes.ego_history[i, -1] if state is None else state
     return NavPlanContext(
@@ -181,6 +199,7 @@ def scene_context(
         horizon=scenes.horizon,
         dt_s=scenes.dt_s,
         previous_shift_s=shift_s,
+        steps_left=steps_left,
     )
 
 
@@ -202,6 +221,34 @@ def run_open_loop(
     plan, wall = _timed_plan(planner, scene_context(scenes, i, radius), generator)
     path = np.concatenate([scenes.ego_history[i, -1:, :2], plan.trajectory[0, :, :2]])
     return SceneResult(path, plan, [_record(plan, wall, True)])
+
+
+def run_replan(planner: Planner, scenes: NavScenes, i: int, radius: float, generator: torch.Generator) -> SceneResult:
+    """One plan per data step toward the fixed goal over the steps left, its first control executed (see the
+    module docstring); the previous plan, shifted by one step, is the warm start."""
+    dt, horizon = scenes.dt_s, scenes.horizon
+    state = scenes.ego_history[i, -1].astype(np.float64).copy()
+    history = list(scenes.ego_history[i].astype(np.float64))
+    path = [state[:2].copy()]
+    records: list[PlanRecord] = []
+    plan: Plan | None = None
+    first: Plan | None = None
+    for t in range(horizon):
+        hist = np.asarray(history[-scenes.ego_history.shape[1] :], np.float32)
+        ctx = scene_context(
+            scenes, i, radius, state=state.astype(np.float32), history=hist, step=t, previous=plan,
+            shift_s=dt, steps_left=horizon - t,
+        )  # fmt: skip
+        plan, wall = _timed_plan(planner, ctx, generator)
+        records.append(_record(plan, wall, True))
+        first = first or plan
+        u = plan.trajectory[0, 0, 2:4].astype(np.float64)
+        state[:2] += dt * u
+        state[2:] = u
+        path.append(state[:2].copy())
+        history.append(state.copy())
+    assert first is not None
+    return SceneResult(np.asarray(path), first, records)
 
 
 def _control_at(plan: Plan, elapsed: float, dt: float) -> np.ndarray:
@@ -289,36 +336,30 @@ def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None
         planner.plan(replace(ctx, previous=cold, previous_shift_s=data.dt_s), generator=warm)
 
 
-def evaluate_navigation(
+def check_protocol(protocol: str, closed_loop: bool = False) -> None:
+    """ConfigError for an unknown protocol, or replan asked together with the closed loop."""
+    if protocol not in PROTOCOLS:
+        raise ConfigError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    if closed_loop and protocol != "open-loop":
+        raise ConfigError(
+            f"--closed-loop replans at --rate on its own; it cannot be combined with --protocol {protocol}"
+        )
+
+
+def run_scenes(
     planner: Planner,
-    windows_path: Path,
+    data: NavScenes,
     *,
-    scenes: int | Sequence[int],
     radius: float,
     seed: int,
+    protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
-    batch: int | None = None,
-    pedestrians: str = "present",
     progress: Callable[[int], None] | None = None,
-) -> NavigationResults:
-    """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
-
-    scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
-    of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. batch: trajectory
-    samples per plan (the planner's K; None keeps the planner's own). pedestrians: which pedestrians a scene
-    keeps (load_eval_scenes). Scene i draws from the seed (seed, i).
-    """
-    if not radius > 0:
-        raise ConfigError(f"--radius must be > 0, got {radius}")
-    if closed_loop and (rate_hz is None or not rate_hz > 0):
-        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
-    if batch is not None:
-        if batch <= 0:
-            raise ConfigError(f"--batch must be > 0, got {batch}")
-        if planner.name != "straight":
-            planner.num_candidates = batch
-    data = load_eval_scenes(Path(windows_path), scenes, pedestrians)
+) -> list[SceneResult]:
+    """Warm up, then run every scene of `data` under the protocol (open loop, replan, or closed loop at
+    `rate_hz`); scene i draws from the seed (seed, i)."""
+    check_protocol(protocol, closed_loop)
     _check_planner(planner, data)
     planner.reset()
     warm_up(planner, data, radius, seed)
@@ -329,13 +370,20 @@ def evaluate_navigation(
         if closed_loop:
             assert rate_hz is not None
             results.append(run_closed_loop(planner, data, i, radius, rate_hz, generator))
+        elif protocol == "replan":
+            results.append(run_replan(planner, data, i, radius, generator))
         else:
             results.append(run_open_loop(planner, data, i, radius, generator))
         if progress is not None:
             progress(1)
+    return results
+
+
+def navigation_metrics(data: NavScenes, results: Sequence[SceneResult], radius: float) -> SceneMetrics:
+    """The metrics of the executed paths against the ground-truth pedestrians, at 0.5 m, 0.7 m and `radius`."""
     peds, mask = data.pedestrians()
     radii = tuple(sorted({*COLLISION_RADII_M, float(radius)}))
-    metrics = scene_metrics(
+    return scene_metrics(
         np.stack([r.path for r in results]),
         data.ego_history[:, -1, 2:4],
         data.goal,
@@ -344,6 +392,46 @@ def evaluate_navigation(
         data.dt_s,
         radii,
     )
+
+
+def evaluate_navigation(
+    planner: Planner,
+    windows_path: Path,
+    *,
+    scenes: int | Sequence[int],
+    radius: float,
+    seed: int,
+    protocol: str = "open-loop",
+    closed_loop: bool = False,
+    rate_hz: float | None = None,
+    batch: int | None = None,
+    pedestrians: str = "present",
+    progress: Callable[[int], None] | None = None,
+) -> NavigationResults:
+    """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
+
+    scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
+    of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. protocol:
+    `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). batch: trajectory
+    samples per plan (the planner's K; None keeps the planner's own). pedestrians: which pedestrians a scene
+    keeps (load_eval_scenes). Scene i draws from the seed (seed, i).
+    """
+    check_protocol(protocol, closed_loop)
+    if not radius > 0:
+        raise ConfigError(f"--radius must be > 0, got {radius}")
+    if closed_loop and (rate_hz is None or not rate_hz > 0):
+        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
+    if batch is not None:
+        if batch <= 0:
+            raise ConfigError(f"--batch must be > 0, got {batch}")
+        if planner.name != "straight":
+            planner.num_candidates = batch
+    data = load_eval_scenes(Path(windows_path), scenes, pedestrians)
+    results = run_scenes(
+        planner, data, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop, rate_hz=rate_hz,
+        progress=progress,
+    )  # fmt: skip
+    metrics = navigation_metrics(data, results, radius)
     config = {
         "task": TASK,
         "planner": planner.name,
@@ -351,9 +439,12 @@ def evaluate_navigation(
         "radius_m": float(radius),
         "seed": seed,
         "scenes": len(data),
+        "protocol": "closed-loop" if closed_loop else protocol,
         "closed_loop": closed_loop,
         "rate_hz": rate_hz,
         "pedestrians": pedestrians,
+        # scenes left with no pedestrian to meet (full-track drops all of some): none can collide
+        "scenes_without_pedestrians": int((~data.neighbour_mask.any(axis=1)).sum()),
         "batch": planner.num_candidates,
         "horizon": data.horizon,
         "dt_s": data.dt_s,
@@ -378,8 +469,10 @@ def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
         "radius_m": c["radius_m"],
         "scenes": c["scenes"],
         "batch": c["batch"],
+        "protocol": c["protocol"],
         "closed_loop": c["closed_loop"],
         "pedestrians": c["pedestrians"],
+        "scenes_without_pedestrians": c["scenes_without_pedestrians"],
         "collision_rate": float(m.collision[c["radius_m"]].mean()),
         **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},
     }

@@ -95,6 +95,7 @@ def evaluate_ucy(
     radius: float,
     seed: int,
     out: Path,
+    protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
     batch: int | None = None,
@@ -111,11 +112,13 @@ def evaluate_ucy(
 
     `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
     `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
+    `protocol`: open-loop or replan (imlectl/evaluation/navigation.py).
     """
     from imlectl.control.nav_cost import cost_config
-    from imlectl.evaluation.navigation import evaluate_navigation, write_navigation_evaluation
+    from imlectl.evaluation.navigation import check_protocol, evaluate_navigation, write_navigation_evaluation
 
     check_planner(planner)
+    check_protocol(protocol, closed_loop)
     torch.manual_seed(seed)
     built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
     if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
@@ -123,8 +126,8 @@ def evaluate_ucy(
     if mppi:
         _set_mppi(built, planner, mppi)
     results = evaluate_navigation(
-        built, data, scenes=scenes, radius=radius, seed=seed, closed_loop=closed_loop, rate_hz=rate_hz,
-        batch=batch, pedestrians=pedestrians, progress=progress,
+        built, data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop,
+        rate_hz=rate_hz, batch=batch, pedestrians=pedestrians, progress=progress,
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)

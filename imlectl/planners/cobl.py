@@ -36,7 +36,7 @@ from torch import nn
 
 from imlectl.control.cbf import cbf_penalty, cbf_residual, constant_velocity_prediction
 from imlectl.control.clf import CLF_RATE, clf_penalty, clf_residual
-from imlectl.control.nav_cost import NavScene
+from imlectl.control.nav_cost import NavScene, remaining_steps
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step, sampling_timesteps
@@ -63,7 +63,9 @@ class GuidanceConfig:
 def guidance_costs(
     controls: torch.Tensor, scene: NavScene, config: GuidanceConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """CoBL's CBF and CLF costs (minus the rewards, >= 0) of world controls (B, K, H, 2) -> two (B, K)."""
+    """CoBL's CBF and CLF costs (minus the rewards, >= 0) of world controls (B, K, H, 2) -> two (B, K); with
+    `scene.steps` set (the replan protocol), of its first `steps` steps only."""
+    controls, scene = remaining_steps(controls, scene)
     steps = controls.shape[-2]
     positions = scene.position[:, None, None] + scene.dt_s * controls.cumsum(-2)  # p_1..p_H (B, K, H, 2)
     obstacles = constant_velocity_prediction(scene.obstacles, scene.obstacle_velocities, steps, scene.dt_s)

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, padded_obstacles
+from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, padded_obstacles, remaining_steps
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
@@ -49,10 +49,12 @@ def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]
 def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:
     """nav_cost through torch.compile, its graphs shared by every number of candidates and pedestrians (scenes
     with fewer than MIN_COMPILED_OBSTACLES get empty slots): four in all, with or without empty slots and with
-    or without a previous plan (imlectl.evaluation.navigation.warm_up plans through each)."""
+    or without a previous plan (imlectl.evaluation.navigation.warm_up plans through each). The steps left of
+    the replan protocol are cut off outside the graph: a shorter horizon is a new input shape."""
     compiled = compiled_function(nav_cost)
 
     def cost(controls: torch.Tensor, scene: NavScene, config: NavCostConfig) -> torch.Tensor:
+        controls, scene = remaining_steps(controls, scene)
         scene = padded_obstacles(scene, MIN_COMPILED_OBSTACLES)
         for tensor in (scene.obstacles, scene.obstacle_velocities, scene.obstacle_mask, controls):
             torch._dynamo.maybe_mark_dynamic(tensor, 1)  # pedestrians M, candidates K; the horizon stays static

@@ -32,12 +32,22 @@ class NavPlanContext(PlanContext):
     horizon: int = 20  # H steps to plan
     dt_s: float = 0.4  # seconds per step
     previous_shift_s: float = 0.0  # seconds since `previous` was planned (its controls are shifted by this)
+    # steps left to the fixed end (the replan protocol): the goal is due at step `steps_left`, later steps of
+    # the H planned are padding that the cost ignores; None: the goal is due at step H
+    steps_left: int | None = None
 
     def __post_init__(self) -> None:
         if self.goal is None or self.neighbours is None or self.neighbour_mask is None:
             raise ValueError("a navigation context needs goal, neighbours and neighbour_mask")
         if not self.radius_m > 0:
             raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
+        if self.steps_left is not None and not 0 < self.steps_left <= self.horizon:
+            raise ConfigError(f"steps left must be in 1..{self.horizon} (the horizon), got {self.steps_left}")
+
+    @property
+    def goal_step(self) -> int:
+        """The step at which the goal is due: steps_left, or the horizon."""
+        return self.horizon if self.steps_left is None else self.steps_left
 
 
 def shifted_controls(previous: Plan, shift_s: float, dt: float, horizon: int) -> np.ndarray:
@@ -70,13 +80,16 @@ def cost_scene(ctx: NavPlanContext) -> NavScene:
         radius_m=ctx.radius_m,
         dt_s=ctx.dt_s,
         previous=previous,
+        steps=ctx.steps_left,
     )
 
 
 def straight_controls(ctx: NavPlanContext) -> np.ndarray:
-    """Constant-velocity line from the robot to the goal, arriving after H steps: (B, H, 2)."""
-    velocity = (np.asarray(ctx.goal)[:, :2] - ctx.observation[:, :2]) / (ctx.horizon * ctx.dt_s)
-    return np.repeat(velocity[:, None].astype(np.float32), ctx.horizon, axis=1)
+    """Constant-velocity line from the robot to the goal, arriving at step `ctx.goal_step` and resting there
+    for the rest of the H steps: (B, H, 2)."""
+    velocity = (np.asarray(ctx.goal)[:, :2] - ctx.observation[:, :2]) / (ctx.goal_step * ctx.dt_s)
+    moving = (np.arange(ctx.horizon) < ctx.goal_step)[None, :, None]
+    return np.where(moving, velocity[:, None], 0.0).astype(np.float32)
 
 
 def nav_trajectories(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:

@@ -70,9 +70,11 @@ def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bo
 
 
 def planner_label(summary: dict[str, Any]) -> str:
-    """The column name of an evaluation: its planner, with the replanning rate when it ran closed loop and the
-    pedestrian rule when it kept only full tracks."""
+    """The column name of an evaluation: its planner, with the replanning rate when it ran closed loop, `replan`
+    when it replanned at every data step, and the pedestrian rule when it kept only full tracks."""
     notes = [f"closed loop {float(summary['rate_hz']):g} Hz"] if summary.get("closed_loop") else []
+    if summary.get("protocol") == "replan":
+        notes.append("replan")
     if summary.get("pedestrians", "present") != "present":
         notes.append(f"{summary['pedestrians']} pedestrians")
     return str(summary["planner"]) + (f" ({', '.join(notes)})" if notes else "")

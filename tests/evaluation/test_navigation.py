@@ -157,6 +157,9 @@ def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[P
     kept = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0, pedestrians="full-track")
     every = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0)
     assert kept.summary["pedestrians"] == "full-track" and every.summary["pedestrians"] == "present"
+    # a scene with nobody recorded at every step stays in the set (as in CFM-MPPI's code) and is counted
+    assert kept.summary["scenes_without_pedestrians"] == int((~expected.any(axis=1)).sum()) > 0
+    assert every.summary["scenes_without_pedestrians"] == 0
     # the same path, checked against a subset of the pedestrians: never more collisions, never less clearance
     np.testing.assert_array_equal(np.stack([r.path for r in kept.results]), np.stack([r.path for r in every.results]))
     assert (kept.metrics.min_clearance_m >= every.metrics.min_clearance_m).all()
@@ -191,3 +194,28 @@ def test_compiled_planners_also_warm_up_warm_started(setup: tuple[Path, Path]) -
     busiest = int(data.neighbour_mask.sum(axis=1).max())
     assert compiled.seen == [int(data.neighbour_mask[0].sum())] * WARMUP_PLANS + [busiest, busiest, 1, 1]
     assert compiled.warm_started == 2 and plain.warm_started == 0 and len(plain.seen) == WARMUP_PLANS
+
+
+def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    windows, run = setup
+    outs = []
+    for name in PLANNERS:
+        results = evaluate_navigation(_planner(name, run), windows, scenes=2, radius=0.5, seed=0, protocol="replan")
+        out = tmp_path / name
+        summary = write_navigation_evaluation(out, results)
+        back = read_navigation_evaluation(out)
+        assert back.config["protocol"] == summary["protocol"] == "replan" and not summary["closed_loop"]
+        assert summary["plans"] == 2 * 20 and back.latency.num_rows == 40  # one plan per data step
+        paths = back.rollouts["paths"]
+        assert paths.shape == (2, 21, 2) and np.isfinite(paths).all()
+        np.testing.assert_allclose(paths[:, 0], back.rollouts["start_states"][:, :2])
+        # the first executed step is the first plan's first step; the rest were replanned
+        np.testing.assert_allclose(paths[:, 1], back.rollouts["plans"][:, 0, :2], atol=1e-5)
+        outs.append(out)
+    assert read_navigation_evaluation(outs[0]).summary["goal_error_m"] < 1e-4  # the line still ends on the goal
+    columns = " | ".join(f"{p} (replan)" for p in PLANNERS)
+    assert navigation_table(outs).splitlines()[0] == f"| Metric | {columns} |"
+    open_loop = evaluate_navigation(_planner("straight", run), windows, scenes=2, radius=0.5, seed=0)
+    assert open_loop.summary["protocol"] == "open-loop" and planner_label(open_loop.summary) == "straight"
+    with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan"):
+        evaluate_navigation(_planner("straight", run), windows, scenes=1, radius=0.5, seed=0, protocol="mpc")

@@ -6,6 +6,7 @@ presets (5 DDIM steps) and 8 samples so that the whole file stays within seconds
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from nav_helpers import TINY_NAV, small_windows
 from imlectl.artifacts import read_manifest
 from imlectl.cli import main
 from imlectl.errors import ConfigError
+from imlectl.evaluation.navigation import evaluate_navigation
 from imlectl.models.registry import load_model
 from imlectl.planners.cfm_nav import CFMNavPlanner
 from imlectl.planners.cobl import CoBLPlanner, GuidanceConfig, guidance_costs
@@ -103,6 +105,25 @@ def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, shared_data: Path, tm
         "--scenes", "2", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
     summary = read_manifest(out, "evaluation").config["summary"]
     assert summary["planner"] == planner and summary["scenes"] == 2 and 0 <= summary["collision_rate_0p5m"] <= 1
+
+
+@pytest.mark.parametrize(
+    ("planner", "family"), [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")]
+)
+def test_replan(runs: dict[str, Path], tmp_path_factory, shared_data: Path, planner: str, family: str) -> None:
+    windows = small_windows(tmp_path_factory, shared_data)
+    built = build_planner(planner, runs[family], num_candidates=8)
+    results = evaluate_navigation(built, windows, scenes=1, radius=0.5, seed=0, protocol="replan")
+    assert results.summary["protocol"] == "replan" and results.summary["plans"] == 20
+    assert np.isfinite(results.results[0].path).all()
+
+
+def test_guidance_counts_only_the_steps_left() -> None:
+    controls = torch.zeros(1, 2, 20, 2, requires_grad=True)
+    scene = cost_scene(replace(_blocked_scene(), steps_left=6))
+    cbf, clf = guidance_costs(controls, scene, GuidanceConfig())
+    (grad,) = torch.autograd.grad((cbf + clf).sum(), controls)
+    assert grad[..., :6, :].abs().sum() > 0 and (grad[..., 6:, :] == 0).all()
 
 
 def test_planner_refuses_other_family(runs: dict[str, Path]) -> None:
