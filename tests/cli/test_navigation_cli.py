@@ -115,3 +115,35 @@ def test_pedestrian_rule_from_the_cli(tmp_path_factory, shared_data: Path, tmp_p
     maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--pedestrians", "full-track"]
     maze += ["--out", str(tmp_path)]
     assert "--pedestrians is a navigation setting" in _error(capsys, *maze)
+
+
+def test_protocol_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Path, capsys) -> None:
+    from imlectl.datasets.eth_ucy.config import build_config
+    from imlectl.datasets.eth_ucy.prepare import prepare_eth_ucy
+
+    windows = small_windows(tmp_path_factory, shared_data)
+    common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "2"]
+    _ok(*common, "--protocol", "replan", "--out", str(tmp_path / "replan"))
+    config = read_manifest(tmp_path / "replan", "evaluation").config
+    assert config["protocol"] == config["summary"]["protocol"] == "replan" and config["summary"]["plans"] == 40
+    capsys.readouterr()
+    out = ["--out", str(tmp_path / "x")]
+    unknown = _error(capsys, *common, "--protocol", "mpc", *out)
+    assert "--protocol must be one of open-loop, replan, got 'mpc'" in unknown
+    assert "cannot be combined with --protocol replan" in _error(
+        capsys, *common, "--protocol", "replan", "--closed-loop", "--rate", "5", *out
+    )
+    maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--protocol", "replan", *out]
+    assert "--protocol is a navigation setting" in _error(capsys, *maze)
+    # a checkpoint whose horizon (H 20, 8 s) is longer than the scenes (H 10, 4 s)
+    short = tmp_path / "short-windows"
+    config = build_config(
+        "nav-h20", train_scenes=("eth",), test_scenes=("zara1",), eval_scenes=2, max_neighbours=6, horizon=10
+    )
+    prepare_eth_ucy(shared_data / "eth_ucy", short, config, seed=0, preset="nav-h20")
+    run = tmp_path / "run"
+    _ok("train", "--preset", "nav-h20", "--data", str(windows), "--out", str(run), *(f"--set={s}" for s in TINY_NAV))
+    capsys.readouterr()
+    line = _error(capsys, "eval", "--planner", "imle", "--checkpoint", str(run), "--task", "ucy", "--data", str(short),
+                  "--scenes", "2", "--protocol", "replan", *out)  # fmt: skip
+    assert "trained for H 20 at dt 0.4 s, the scenes have H 10 at dt 0.4 s" in line
