@@ -88,6 +88,20 @@ def evaluate(
             "those recorded at every step, as the CFM-MPPI evaluation keeps them).",
         ),
     ] = "present",
+    observe: Annotated[
+        str,
+        typer.Option(
+            "--observe",
+            help="ucy: current (a plan at data step t sees the pedestrians at t) or next (at t + 1, the CFM-MPPI "
+            "evaluation's indexing).",
+        ),
+    ] = "current",
+    start: Annotated[
+        str,
+        typer.Option(
+            "--start", help="ucy: recorded (the ego's recorded velocity and history) or rest (at rest, as CFM-MPPI)."
+        ),
+    ] = "recorded",
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -106,13 +120,21 @@ def evaluate(
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
-                layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, progress=advance,
+                layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, observe=observe,
+                start=start, progress=advance,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
-    if cost or mppi or pedestrians != "present" or protocol != "open-loop":
-        flags = {"--cost": cost, "--mppi": mppi, "--pedestrians": pedestrians != "present"}
-        flag = next((name for name, given in flags.items() if given), "--protocol")
+    flags = {
+        "--cost": bool(cost),
+        "--mppi": bool(mppi),
+        "--pedestrians": pedestrians != "present",
+        "--protocol": protocol != "open-loop",
+        "--observe": observe != "current",
+        "--start": start != "recorded",
+    }
+    flag = next((name for name, given in flags.items() if given), None)
+    if flag is not None:
         raise ConfigError(f"{flag} is a navigation setting; --task {task} has no scenes (use --task ucy)")
     if checkpoint is None:
         raise ConfigError(f"--task {task} needs --checkpoint")

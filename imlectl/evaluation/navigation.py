@@ -63,6 +63,8 @@ WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off st
 WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
 PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pedestrians a scene keeps
 PROTOCOLS: Final[tuple[str, ...]] = ("open-loop", "replan")  # one plan per scene, or one per data step
+OBSERVATIONS: Final[tuple[str, ...]] = ("current", "next")  # the pedestrians a plan at step t sees: t, or t + 1
+STARTS: Final[tuple[str, ...]] = ("recorded", "rest")  # the robot starts with its recorded velocity, or at rest
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,7 @@ class NavScenes:
     neighbour_future_mask: np.ndarray  # (E, M, H) bool
     horizon: int
     dt_s: float
+    observe_ahead: int = 0  # a plan at data step t sees the pedestrians at step t + observe_ahead (at most H)
 
     def __post_init__(self) -> None:
         recorded = self.neighbour_future.shape[2]
@@ -101,15 +104,30 @@ class NavScenes:
         return states, mask
 
 
-def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: str = "present") -> NavScenes:
+def load_eval_scenes(
+    windows: Path,
+    scenes: int | Sequence[int],
+    pedestrians: str = "present",
+    observe: str = "current",
+    start: str = "recorded",
+) -> NavScenes:
     """The evaluation set's first `scenes` windows (its seeded order), or the windows with these window ids.
 
     pedestrians: `present` keeps every pedestrian present at the window's current step, each counted while it
     is recorded; `full-track` keeps only those recorded at every step of the horizon, the rule of the CFM-MPPI
     evaluation code (it drops each obstacle with a missing step), for planning and collisions alike.
+    observe: `current`, a plan at data step t sees the pedestrians' recorded states at t; `next`, at t + 1 (the
+    CFM-MPPI evaluation's indexing: its obstacle column t is checked against the robot at t + 1).
+    start: `recorded`, the robot starts with the ego's recorded velocity and history; `rest`, at rest, its
+    history standing at the start (CFM-MPPI's robot starts at rest at the origin).
     """
-    if pedestrians not in PEDESTRIAN_RULES:
-        raise ConfigError(f"--pedestrians must be one of {', '.join(PEDESTRIAN_RULES)}, got {pedestrians!r}")
+    for flag, value, known in (
+        ("--pedestrians", pedestrians, PEDESTRIAN_RULES),
+        ("--observe", observe, OBSERVATIONS),
+        ("--start", start, STARTS),
+    ):
+        if value not in known:
+            raise ConfigError(f"{flag} must be one of {', '.join(known)}, got {value!r}")
     arrays, index, config = read_nav_windows(windows, "test")
     ids = index.window_id.to_numpy()
     if isinstance(scenes, int | np.integer):
@@ -129,11 +147,14 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: st
     future_mask = arrays["neighbours/future_mask"][rows].astype(bool)
     if pedestrians == "full-track":
         mask &= future_mask.all(axis=-1)
+    ego = arrays["ego/history"][rows]
+    if start == "rest":
+        ego = np.concatenate([np.broadcast_to(ego[:, -1:, :2], ego[..., :2].shape), np.zeros_like(ego[..., 2:])], -1)
     return NavScenes(
         window_id=ids[rows].astype(np.int64),
         scene=index.scene.to_numpy()[rows].astype(str),
         scene_set=index.scene_set.to_numpy()[rows].astype(str),
-        ego_history=arrays["ego/history"][rows],
+        ego_history=ego,
         goal=arrays["ego/goal"][rows],
         neighbour_history=arrays["neighbours/history"][rows],
         neighbour_mask=mask,
@@ -141,6 +162,7 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: st
         neighbour_future_mask=future_mask,
         horizon=int(config["horizon"]),
         dt_s=float(config["dt_s"]),
+        observe_ahead=OBSERVATIONS.index(observe),
     )
 
 
@@ -184,16 +206,17 @@ def scene_context(
     shift_s: float = 0.0,
     steps_left: int | None = None,
 ) -> NavPlanContext:
-    """Context of scene i with the pedestrians as observed at data step `step` (0: the window's current step);
-    `steps_left`: the steps left to the goal (replan), None for the full horizon."""
+    """Context of scene i planned at data step `step` (0: the window's current step), its pedestrians as
+    observed at step + scenes.observe_ahead; `steps_left`: the steps left to the goal (replan), None for all H."""
     peds, mask = scenes.pedestrians()
+    seen = min(step + scenes.observe_ahead, scenes.horizon)
     state = scenes.ego_history[i, -1] if state is None else state
     return NavPlanContext(
         observation=state[None].astype(np.float32),
         goal=scenes.goal[i][None],
         previous=previous,
-        neighbours=peds[i, :, step][None],
-        neighbour_mask=mask[i, :, step][None],
+        neighbours=peds[i, :, seen][None],
+        neighbour_mask=mask[i, :, seen][None],
         ego_history=(scenes.ego_history[i] if history is None else history)[None],
         radius_m=radius,
         horizon=scenes.horizon,
@@ -406,6 +429,8 @@ def evaluate_navigation(
     rate_hz: float | None = None,
     batch: int | None = None,
     pedestrians: str = "present",
+    observe: str = "current",
+    start: str = "recorded",
     progress: Callable[[int], None] | None = None,
 ) -> NavigationResults:
     """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
@@ -413,8 +438,8 @@ def evaluate_navigation(
     scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
     of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. protocol:
     `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). batch: trajectory
-    samples per plan (the planner's K; None keeps the planner's own). pedestrians: which pedestrians a scene
-    keeps (load_eval_scenes). Scene i draws from the seed (seed, i).
+    samples per plan (the planner's K; None keeps the planner's own). pedestrians, observe, start: the scene
+    options (load_eval_scenes). Scene i draws from the seed (seed, i).
     """
     check_protocol(protocol, closed_loop)
     if not radius > 0:
@@ -426,7 +451,7 @@ def evaluate_navigation(
             raise ConfigError(f"--batch must be > 0, got {batch}")
         if planner.name != "straight":
             planner.num_candidates = batch
-    data = load_eval_scenes(Path(windows_path), scenes, pedestrians)
+    data = load_eval_scenes(Path(windows_path), scenes, pedestrians, observe, start)
     results = run_scenes(
         planner, data, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop, rate_hz=rate_hz,
         progress=progress,
@@ -443,6 +468,8 @@ def evaluate_navigation(
         "closed_loop": closed_loop,
         "rate_hz": rate_hz,
         "pedestrians": pedestrians,
+        "observe": observe,
+        "start": start,
         # scenes left with no pedestrian to meet (full-track drops all of some): none can collide
         "scenes_without_pedestrians": int((~data.neighbour_mask.any(axis=1)).sum()),
         "batch": planner.num_candidates,
@@ -472,6 +499,8 @@ def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
         "protocol": c["protocol"],
         "closed_loop": c["closed_loop"],
         "pedestrians": c["pedestrians"],
+        "observe": c["observe"],
+        "start": c["start"],
         "scenes_without_pedestrians": c["scenes_without_pedestrians"],
         "collision_rate": float(m.collision[c["radius_m"]].mean()),
         **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},

@@ -106,13 +106,16 @@ def evaluate_ucy(
     cost: list[str] | None = None,
     mppi: list[str] | None = None,
     pedestrians: str = "present",
+    observe: str = "current",
+    start: str = "recorded",
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
     `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
     `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
-    `protocol`: open-loop or replan (imlectl/evaluation/navigation.py).
+    `protocol`: open-loop or replan; `pedestrians`, `observe`, `start`: the scene options
+    (imlectl/evaluation/navigation.py).
     """
     from imlectl.control.nav_cost import cost_config
     from imlectl.evaluation.navigation import check_protocol, evaluate_navigation, write_navigation_evaluation
@@ -127,7 +130,7 @@ def evaluate_ucy(
         _set_mppi(built, planner, mppi)
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop,
-        rate_hz=rate_hz, batch=batch, pedestrians=pedestrians, progress=progress,
+        rate_hz=rate_hz, batch=batch, pedestrians=pedestrians, observe=observe, start=start, progress=progress,
     )  # fmt: skip
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)

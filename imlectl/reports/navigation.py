@@ -71,12 +71,17 @@ def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bo
 
 def planner_label(summary: dict[str, Any]) -> str:
     """The column name of an evaluation: its planner, with the replanning rate when it ran closed loop, `replan`
-    when it replanned at every data step, and the pedestrian rule when it kept only full tracks."""
+    when it replanned at every data step, and the scene options that are not the defaults (full tracks only,
+    pedestrians seen one step ahead, a start at rest)."""
     notes = [f"closed loop {float(summary['rate_hz']):g} Hz"] if summary.get("closed_loop") else []
     if summary.get("protocol") == "replan":
         notes.append("replan")
     if summary.get("pedestrians", "present") != "present":
         notes.append(f"{summary['pedestrians']} pedestrians")
+    if summary.get("observe", "current") != "current":
+        notes.append("pedestrians seen at t + dt")
+    if summary.get("start", "recorded") != "recorded":
+        notes.append("start at rest")
     return str(summary["planner"]) + (f" ({', '.join(notes)})" if notes else "")
 
 

@@ -123,9 +123,11 @@ def test_protocol_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Pa
 
     windows = small_windows(tmp_path_factory, shared_data)
     common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "2"]
-    _ok(*common, "--protocol", "replan", "--out", str(tmp_path / "replan"))
+    _ok(*common, "--protocol", "replan", "--observe", "next", "--start", "rest", "--out", str(tmp_path / "replan"))
     config = read_manifest(tmp_path / "replan", "evaluation").config
     assert config["protocol"] == config["summary"]["protocol"] == "replan" and config["summary"]["plans"] == 40
+    assert (config["observe"], config["start"]) == (config["summary"]["observe"], config["summary"]["start"])
+    assert (config["observe"], config["start"]) == ("next", "rest")
     capsys.readouterr()
     out = ["--out", str(tmp_path / "x")]
     unknown = _error(capsys, *common, "--protocol", "mpc", *out)
@@ -135,6 +137,7 @@ def test_protocol_from_the_cli(tmp_path_factory, shared_data: Path, tmp_path: Pa
     )
     maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--protocol", "replan", *out]
     assert "--protocol is a navigation setting" in _error(capsys, *maze)
+    assert "--observe must be one of current, next" in _error(capsys, *common, "--observe", "later", *out)
     # a checkpoint whose horizon (H 20, 8 s) is longer than the scenes (H 10, 4 s)
     short = tmp_path / "short-windows"
     config = build_config(

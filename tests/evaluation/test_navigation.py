@@ -219,3 +219,22 @@ def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path:
     assert open_loop.summary["protocol"] == "open-loop" and planner_label(open_loop.summary) == "straight"
     with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan"):
         evaluate_navigation(_planner("straight", run), windows, scenes=1, radius=0.5, seed=0, protocol="mpc")
+
+
+def test_scene_options_start_at_rest_and_observe_next(setup: tuple[Path, Path]) -> None:
+    windows, _ = setup
+    recorded, rest = load_eval_scenes(windows, 3), load_eval_scenes(windows, 3, start="rest")
+    assert (rest.ego_history[..., 2:] == 0).all() and np.abs(recorded.ego_history[:, -1, 2:]).sum() > 0
+    np.testing.assert_array_equal(rest.ego_history[..., :2], np.repeat(recorded.ego_history[:, -1:, :2], 9, 1))
+    assert load_eval_scenes(windows, 3, observe="next").observe_ahead == 1 and recorded.observe_ahead == 0
+    straight = build_planner("straight", None)
+    results = evaluate_navigation(straight, windows, scenes=3, radius=0.5, seed=0, start="rest", observe="next")
+    assert (results.summary["start"], results.summary["observe"]) == ("rest", "next")
+    # from rest the first step's change of velocity is the line's whole speed
+    speed = np.linalg.norm(recorded.goal - recorded.ego_history[:, -1, :2], axis=-1) / (20 * 0.4)
+    np.testing.assert_allclose(results.metrics.smoothness_mps, speed, rtol=1e-4)
+    assert planner_label(results.summary) == "straight (pedestrians seen at t + dt, start at rest)"
+    with pytest.raises(ConfigError, match="--observe must be one of current, next"):
+        load_eval_scenes(windows, 1, observe="later")
+    with pytest.raises(ConfigError, match="--start must be one of recorded, rest"):
+        load_eval_scenes(windows, 1, start="moving")

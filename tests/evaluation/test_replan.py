@@ -4,6 +4,8 @@ plan does not. Real planners (straight, mppi), no checkpoint."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -103,6 +105,12 @@ def test_replan_plans_over_the_steps_left_on_the_recorded_pedestrians() -> None:
     assert planner.steps_left == list(range(H, 0, -1))
     np.testing.assert_allclose(planner.observed_y, 0.4 * (np.arange(H) - CROSSING_STEP), atol=1e-6)
     assert planner.warm == [(False, DT)] + [(True, DT)] * (H - 1)  # the previous plan, shifted one step
+
+
+def test_observe_next_sees_the_pedestrians_one_step_ahead() -> None:
+    planner = _Recording("straight")
+    run_scenes(planner, replace(crossing(), observe_ahead=1), radius=0.5, seed=0, protocol="replan")
+    np.testing.assert_allclose(planner.observed_y, 0.4 * (np.arange(1, H + 1) - CROSSING_STEP), atol=1e-6)
 
 
 def _context(steps_left: int | None) -> NavPlanContext:
