@@ -31,6 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Final
 
@@ -96,7 +97,12 @@ class NavScenes:
         return len(self.window_id)
 
     def pedestrians(self) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-truth pedestrian states at t = 0..H (E, M, H+1, 4) and their mask (E, M, H+1)."""
+        """Ground-truth pedestrian states at t = 0..H (E, M, H+1, 4) and their mask (E, M, H+1); built once
+        (every plan's context reads them), so treat them as read-only."""
+        return self._pedestrians
+
+    @cached_property
+    def _pedestrians(self) -> tuple[np.ndarray, np.ndarray]:
         states = np.concatenate([self.neighbour_history[:, :, -1:], self.neighbour_future], axis=2)
         mask = np.concatenate(
             [self.neighbour_mask[..., None], self.neighbour_future_mask & self.neighbour_mask[..., None]], 2

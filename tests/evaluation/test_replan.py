@@ -147,4 +147,4 @@ def test_bad_input() -> None:
         _context(0)
     scene = crossing()
     with pytest.raises(ConfigError, match="horizon H 30 is longer than the scenes"):
-        NavScenes(**{**vars(scene), "horizon": 30})
+        replace(scene, horizon=30)
