@@ -12,6 +12,13 @@ previous plan (shifted); the very first plan is always used. Controls are piecew
 dt steps and integrated exactly. Reported: achieved rate (plans on time per simulated second), latency
 p50 / p99, deadline misses, and the same metrics on the path sampled at the data steps.
 
+Replan (`protocol="replan"`, the loop of the CFM-MPPI evaluation code, m-kazuki/cfm_mppi
+`evaluation/eval_cfm_mppi_doubleintegrator.py`): at every data step t = 0..H-1 the robot plans from its own
+state toward the fixed goal, which is due at the end of the window (H - t steps later); the first control is
+executed for one dt, and the pedestrians move to their recorded positions. The planners keep their H-step
+plans: steps past the window's end are padding that the cost ignores (NavPlanContext.steps_left). The
+previous step's plan, shifted by dt, is the warm start. Collisions are checked on the executed path.
+
 Deviation: the paper does not describe its evaluation loop; time is simulated (the robot does not move
 while a plan is computed), so latency affects only which plan is executed, not where the robot is.
 Artifact (kind `evaluation`, task "ucy"): `summary.parquet` (one row), `scenes.parquet` (one row per
@@ -24,6 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Final
 
@@ -55,6 +63,9 @@ TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
 WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
 PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pedestrians a scene keeps
+PROTOCOLS: Final[tuple[str, ...]] = ("open-loop", "replan")  # one plan per scene, or one per data step
+OBSERVATIONS: Final[tuple[str, ...]] = ("current", "next")  # the pedestrians a plan at step t sees: t, or t + 1
+STARTS: Final[tuple[str, ...]] = ("recorded", "rest")  # the robot starts with its recorded velocity, or at rest
 
 
 @dataclass(frozen=True)
@@ -72,12 +83,26 @@ class NavScenes:
     neighbour_future_mask: np.ndarray  # (E, M, H) bool
     horizon: int
     dt_s: float
+    observe_ahead: int = 0  # a plan at data step t sees the pedestrians at step t + observe_ahead (at most H)
+
+    def __post_init__(self) -> None:
+        recorded = self.neighbour_future.shape[2]
+        if recorded < self.horizon:
+            raise ConfigError(
+                f"horizon H {self.horizon} is longer than the scenes: their pedestrians are recorded for "
+                f"{recorded} future steps"
+            )
 
     def __len__(self) -> int:
         return len(self.window_id)
 
     def pedestrians(self) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-truth pedestrian states at t = 0..H (E, M, H+1, 4) and their mask (E, M, H+1)."""
+        """Ground-truth pedestrian states at t = 0..H (E, M, H+1, 4) and their mask (E, M, H+1); built once
+        (every plan's context reads them), so treat them as read-only."""
+        return self._pedestrians
+
+    @cached_property
+    def _pedestrians(self) -> tuple[np.ndarray, np.ndarray]:
         states = np.concatenate([self.neighbour_history[:, :, -1:], self.neighbour_future], axis=2)
         mask = np.concatenate(
             [self.neighbour_mask[..., None], self.neighbour_future_mask & self.neighbour_mask[..., None]], 2
@@ -85,15 +110,30 @@ class NavScenes:
         return states, mask
 
 
-def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: str = "present") -> NavScenes:
+def load_eval_scenes(
+    windows: Path,
+    scenes: int | Sequence[int],
+    pedestrians: str = "present",
+    observe: str = "current",
+    start: str = "recorded",
+) -> NavScenes:
     """The evaluation set's first `scenes` windows (its seeded order), or the windows with these window ids.
 
     pedestrians: `present` keeps every pedestrian present at the window's current step, each counted while it
     is recorded; `full-track` keeps only those recorded at every step of the horizon, the rule of the CFM-MPPI
     evaluation code (it drops each obstacle with a missing step), for planning and collisions alike.
+    observe: `current`, a plan at data step t sees the pedestrians' recorded states at t; `next`, at t + 1 (the
+    CFM-MPPI evaluation's indexing: its obstacle column t is checked against the robot at t + 1).
+    start: `recorded`, the robot starts with the ego's recorded velocity and history; `rest`, at rest, its
+    history standing at the start (CFM-MPPI's robot starts at rest at the origin).
     """
-    if pedestrians not in PEDESTRIAN_RULES:
-        raise ConfigError(f"--pedestrians must be one of {', '.join(PEDESTRIAN_RULES)}, got {pedestrians!r}")
+    for flag, value, known in (
+        ("--pedestrians", pedestrians, PEDESTRIAN_RULES),
+        ("--observe", observe, OBSERVATIONS),
+        ("--start", start, STARTS),
+    ):
+        if value not in known:
+            raise ConfigError(f"{flag} must be one of {', '.join(known)}, got {value!r}")
     arrays, index, config = read_nav_windows(windows, "test")
     ids = index.window_id.to_numpy()
     if isinstance(scenes, int | np.integer):
@@ -113,11 +153,14 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: st
     future_mask = arrays["neighbours/future_mask"][rows].astype(bool)
     if pedestrians == "full-track":
         mask &= future_mask.all(axis=-1)
+    ego = arrays["ego/history"][rows]
+    if start == "rest":
+        ego = np.concatenate([np.broadcast_to(ego[:, -1:, :2], ego[..., :2].shape), np.zeros_like(ego[..., 2:])], -1)
     return NavScenes(
         window_id=ids[rows].astype(np.int64),
         scene=index.scene.to_numpy()[rows].astype(str),
         scene_set=index.scene_set.to_numpy()[rows].astype(str),
-        ego_history=arrays["ego/history"][rows],
+        ego_history=ego,
         goal=arrays["ego/goal"][rows],
         neighbour_history=arrays["neighbours/history"][rows],
         neighbour_mask=mask,
@@ -125,6 +168,7 @@ def load_eval_scenes(windows: Path, scenes: int | Sequence[int], pedestrians: st
         neighbour_future_mask=future_mask,
         horizon=int(config["horizon"]),
         dt_s=float(config["dt_s"]),
+        observe_ahead=OBSERVATIONS.index(observe),
     )
 
 
@@ -166,21 +210,25 @@ def scene_context(
     step: int = 0,
     previous: Plan | None = None,
     shift_s: float = 0.0,
+    steps_left: int | None = None,
 ) -> NavPlanContext:
-    """Context of scene i with the pedestrians as observed at data step `step` (0: the window's current step)."""
+    """Context of scene i planned at data step `step` (0: the window's current step), its pedestrians as
+    observed at step + scenes.observe_ahead; `steps_left`: the steps left to the goal (replan), None for all H."""
     peds, mask = scenes.pedestrians()
+    seen = min(step + scenes.observe_ahead, scenes.horizon)
     state = scenes.ego_history[i, -1] if state is None else state
     return NavPlanContext(
         observation=state[None].astype(np.float32),
         goal=scenes.goal[i][None],
         previous=previous,
-        neighbours=peds[i, :, step][None],
-        neighbour_mask=mask[i, :, step][None],
+        neighbours=peds[i, :, seen][None],
+        neighbour_mask=mask[i, :, seen][None],
         ego_history=(scenes.ego_history[i] if history is None else history)[None],
         radius_m=radius,
         horizon=scenes.horizon,
         dt_s=scenes.dt_s,
         previous_shift_s=shift_s,
+        steps_left=steps_left,
     )
 
 
@@ -202,6 +250,34 @@ def run_open_loop(
     plan, wall = _timed_plan(planner, scene_context(scenes, i, radius), generator)
     path = np.concatenate([scenes.ego_history[i, -1:, :2], plan.trajectory[0, :, :2]])
     return SceneResult(path, plan, [_record(plan, wall, True)])
+
+
+def run_replan(planner: Planner, scenes: NavScenes, i: int, radius: float, generator: torch.Generator) -> SceneResult:
+    """One plan per data step toward the fixed goal over the steps left, its first control executed (see the
+    module docstring); the previous plan, shifted by one step, is the warm start."""
+    dt, horizon = scenes.dt_s, scenes.horizon
+    state = scenes.ego_history[i, -1].astype(np.float64).copy()
+    history = list(scenes.ego_history[i].astype(np.float64))
+    path = [state[:2].copy()]
+    records: list[PlanRecord] = []
+    plan: Plan | None = None
+    first: Plan | None = None
+    for t in range(horizon):
+        hist = np.asarray(history[-scenes.ego_history.shape[1] :], np.float32)
+        ctx = scene_context(
+            scenes, i, radius, state=state.astype(np.float32), history=hist, step=t, previous=plan,
+            shift_s=dt, steps_left=horizon - t,
+        )  # fmt: skip
+        plan, wall = _timed_plan(planner, ctx, generator)
+        records.append(_record(plan, wall, True))
+        first = first or plan
+        u = plan.trajectory[0, 0, 2:4].astype(np.float64)
+        state[:2] += dt * u
+        state[2:] = u
+        path.append(state[:2].copy())
+        history.append(state.copy())
+    assert first is not None
+    return SceneResult(np.asarray(path), first, records)
 
 
 def _control_at(plan: Plan, elapsed: float, dt: float) -> np.ndarray:
@@ -289,36 +365,30 @@ def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None
         planner.plan(replace(ctx, previous=cold, previous_shift_s=data.dt_s), generator=warm)
 
 
-def evaluate_navigation(
+def check_protocol(protocol: str, closed_loop: bool = False) -> None:
+    """ConfigError for an unknown protocol, or replan asked together with the closed loop."""
+    if protocol not in PROTOCOLS:
+        raise ConfigError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    if closed_loop and protocol != "open-loop":
+        raise ConfigError(
+            f"--closed-loop replans at --rate on its own; it cannot be combined with --protocol {protocol}"
+        )
+
+
+def run_scenes(
     planner: Planner,
-    windows_path: Path,
+    data: NavScenes,
     *,
-    scenes: int | Sequence[int],
     radius: float,
     seed: int,
+    protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
-    batch: int | None = None,
-    pedestrians: str = "present",
     progress: Callable[[int], None] | None = None,
-) -> NavigationResults:
-    """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
-
-    scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
-    of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. batch: trajectory
-    samples per plan (the planner's K; None keeps the planner's own). pedestrians: which pedestrians a scene
-    keeps (load_eval_scenes). Scene i draws from the seed (seed, i).
-    """
-    if not radius > 0:
-        raise ConfigError(f"--radius must be > 0, got {radius}")
-    if closed_loop and (rate_hz is None or not rate_hz > 0):
-        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
-    if batch is not None:
-        if batch <= 0:
-            raise ConfigError(f"--batch must be > 0, got {batch}")
-        if planner.name != "straight":
-            planner.num_candidates = batch
-    data = load_eval_scenes(Path(windows_path), scenes, pedestrians)
+) -> list[SceneResult]:
+    """Warm up, then run every scene of `data` under the protocol (open loop, replan, or closed loop at
+    `rate_hz`); scene i draws from the seed (seed, i)."""
+    check_protocol(protocol, closed_loop)
     _check_planner(planner, data)
     planner.reset()
     warm_up(planner, data, radius, seed)
@@ -329,13 +399,20 @@ def evaluate_navigation(
         if closed_loop:
             assert rate_hz is not None
             results.append(run_closed_loop(planner, data, i, radius, rate_hz, generator))
+        elif protocol == "replan":
+            results.append(run_replan(planner, data, i, radius, generator))
         else:
             results.append(run_open_loop(planner, data, i, radius, generator))
         if progress is not None:
             progress(1)
+    return results
+
+
+def navigation_metrics(data: NavScenes, results: Sequence[SceneResult], radius: float) -> SceneMetrics:
+    """The metrics of the executed paths against the ground-truth pedestrians, at 0.5 m, 0.7 m and `radius`."""
     peds, mask = data.pedestrians()
     radii = tuple(sorted({*COLLISION_RADII_M, float(radius)}))
-    metrics = scene_metrics(
+    return scene_metrics(
         np.stack([r.path for r in results]),
         data.ego_history[:, -1, 2:4],
         data.goal,
@@ -344,6 +421,48 @@ def evaluate_navigation(
         data.dt_s,
         radii,
     )
+
+
+def evaluate_navigation(
+    planner: Planner,
+    windows_path: Path,
+    *,
+    scenes: int | Sequence[int],
+    radius: float,
+    seed: int,
+    protocol: str = "open-loop",
+    closed_loop: bool = False,
+    rate_hz: float | None = None,
+    batch: int | None = None,
+    pedestrians: str = "present",
+    observe: str = "current",
+    start: str = "recorded",
+    progress: Callable[[int], None] | None = None,
+) -> NavigationResults:
+    """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
+
+    scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
+    of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. protocol:
+    `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). batch: trajectory
+    samples per plan (the planner's K; None keeps the planner's own). pedestrians, observe, start: the scene
+    options (load_eval_scenes). Scene i draws from the seed (seed, i).
+    """
+    check_protocol(protocol, closed_loop)
+    if not radius > 0:
+        raise ConfigError(f"--radius must be > 0, got {radius}")
+    if closed_loop and (rate_hz is None or not rate_hz > 0):
+        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
+    if batch is not None:
+        if batch <= 0:
+            raise ConfigError(f"--batch must be > 0, got {batch}")
+        if planner.name != "straight":
+            planner.num_candidates = batch
+    data = load_eval_scenes(Path(windows_path), scenes, pedestrians, observe, start)
+    results = run_scenes(
+        planner, data, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop, rate_hz=rate_hz,
+        progress=progress,
+    )  # fmt: skip
+    metrics = navigation_metrics(data, results, radius)
     config = {
         "task": TASK,
         "planner": planner.name,
@@ -351,9 +470,14 @@ def evaluate_navigation(
         "radius_m": float(radius),
         "seed": seed,
         "scenes": len(data),
+        "protocol": "closed-loop" if closed_loop else protocol,
         "closed_loop": closed_loop,
         "rate_hz": rate_hz,
         "pedestrians": pedestrians,
+        "observe": observe,
+        "start": start,
+        # scenes left with no pedestrian to meet (full-track drops all of some): none can collide
+        "scenes_without_pedestrians": int((~data.neighbour_mask.any(axis=1)).sum()),
         "batch": planner.num_candidates,
         "horizon": data.horizon,
         "dt_s": data.dt_s,
@@ -378,8 +502,12 @@ def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
         "radius_m": c["radius_m"],
         "scenes": c["scenes"],
         "batch": c["batch"],
+        "protocol": c["protocol"],
         "closed_loop": c["closed_loop"],
         "pedestrians": c["pedestrians"],
+        "observe": c["observe"],
+        "start": c["start"],
+        "scenes_without_pedestrians": c["scenes_without_pedestrians"],
         "collision_rate": float(m.collision[c["radius_m"]].mean()),
         **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},
     }

@@ -157,6 +157,9 @@ def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[P
     kept = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0, pedestrians="full-track")
     every = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0)
     assert kept.summary["pedestrians"] == "full-track" and every.summary["pedestrians"] == "present"
+    # a scene with nobody recorded at every step stays in the set (as in CFM-MPPI's code) and is counted
+    assert kept.summary["scenes_without_pedestrians"] == int((~expected.any(axis=1)).sum()) > 0
+    assert every.summary["scenes_without_pedestrians"] == 0
     # the same path, checked against a subset of the pedestrians: never more collisions, never less clearance
     np.testing.assert_array_equal(np.stack([r.path for r in kept.results]), np.stack([r.path for r in every.results]))
     assert (kept.metrics.min_clearance_m >= every.metrics.min_clearance_m).all()
@@ -191,3 +194,47 @@ def test_compiled_planners_also_warm_up_warm_started(setup: tuple[Path, Path]) -
     busiest = int(data.neighbour_mask.sum(axis=1).max())
     assert compiled.seen == [int(data.neighbour_mask[0].sum())] * WARMUP_PLANS + [busiest, busiest, 1, 1]
     assert compiled.warm_started == 2 and plain.warm_started == 0 and len(plain.seen) == WARMUP_PLANS
+
+
+def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path: Path) -> None:
+    windows, run = setup
+    outs = []
+    for name in PLANNERS:
+        results = evaluate_navigation(_planner(name, run), windows, scenes=2, radius=0.5, seed=0, protocol="replan")
+        out = tmp_path / name
+        summary = write_navigation_evaluation(out, results)
+        back = read_navigation_evaluation(out)
+        assert back.config["protocol"] == summary["protocol"] == "replan" and not summary["closed_loop"]
+        assert summary["plans"] == 2 * 20 and back.latency.num_rows == 40  # one plan per data step
+        paths = back.rollouts["paths"]
+        assert paths.shape == (2, 21, 2) and np.isfinite(paths).all()
+        np.testing.assert_allclose(paths[:, 0], back.rollouts["start_states"][:, :2])
+        # the first executed step is the first plan's first step; the rest were replanned
+        np.testing.assert_allclose(paths[:, 1], back.rollouts["plans"][:, 0, :2], atol=1e-5)
+        outs.append(out)
+    assert read_navigation_evaluation(outs[0]).summary["goal_error_m"] < 1e-4  # the line still ends on the goal
+    columns = " | ".join(f"{p} (replan)" for p in PLANNERS)
+    assert navigation_table(outs).splitlines()[0] == f"| Metric | {columns} |"
+    open_loop = evaluate_navigation(_planner("straight", run), windows, scenes=2, radius=0.5, seed=0)
+    assert open_loop.summary["protocol"] == "open-loop" and planner_label(open_loop.summary) == "straight"
+    with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan"):
+        evaluate_navigation(_planner("straight", run), windows, scenes=1, radius=0.5, seed=0, protocol="mpc")
+
+
+def test_scene_options_start_at_rest_and_observe_next(setup: tuple[Path, Path]) -> None:
+    windows, _ = setup
+    recorded, rest = load_eval_scenes(windows, 3), load_eval_scenes(windows, 3, start="rest")
+    assert (rest.ego_history[..., 2:] == 0).all() and np.abs(recorded.ego_history[:, -1, 2:]).sum() > 0
+    np.testing.assert_array_equal(rest.ego_history[..., :2], np.repeat(recorded.ego_history[:, -1:, :2], 9, 1))
+    assert load_eval_scenes(windows, 3, observe="next").observe_ahead == 1 and recorded.observe_ahead == 0
+    straight = build_planner("straight", None)
+    results = evaluate_navigation(straight, windows, scenes=3, radius=0.5, seed=0, start="rest", observe="next")
+    assert (results.summary["start"], results.summary["observe"]) == ("rest", "next")
+    # from rest the first step's change of velocity is the line's whole speed
+    speed = np.linalg.norm(recorded.goal - recorded.ego_history[:, -1, :2], axis=-1) / (20 * 0.4)
+    np.testing.assert_allclose(results.metrics.smoothness_mps, speed, rtol=1e-4)
+    assert planner_label(results.summary) == "straight (pedestrians seen at t + dt, start at rest)"
+    with pytest.raises(ConfigError, match="--observe must be one of current, next"):
+        load_eval_scenes(windows, 1, observe="later")
+    with pytest.raises(ConfigError, match="--start must be one of recorded, rest"):
+        load_eval_scenes(windows, 1, start="moving")
