@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # A newcomer's first run, on the embedded default (Maze2D umaze generated locally, no download):
 # set up a virtual environment, generate D4RL's 1M-step umaze dataset, train the umaze preset for a short
-# budget, evaluate on 20 episodes and write a report. About 15 minutes on 2 CPU cores.
-# Usage: bash pipelines/quickstart.sh [WORKDIR]   (env: STEPS=N training steps, default 2500)
+# budget, evaluate on 20 episodes and write a report. About 15 minutes on 2 CPU cores: 500 steps of the paper's
+# code's recipe (64 fresh windows a step; 102 +- 6 on 100 episodes at that budget, docs/benchmarks.md).
+# Usage: bash pipelines/quickstart.sh [WORKDIR]   (env: STEPS=N training steps, default 500)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work=${1:-runs/quickstart}
-steps=${STEPS:-2500}
+steps=${STEPS:-500}
 
 if [ ! -x .venv/bin/imlectl ]; then
   python3 -m venv .venv
