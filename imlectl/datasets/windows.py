@@ -247,30 +247,74 @@ def prepare_d4rl_windows(
 
 
 def load_windows(path: Path, weights: Path | None = None) -> WindowSet:
-    """Read a windows artifact (and optionally a weights table keyed by window_id)."""
+    """Read a windows artifact (and optionally a weights table keyed by window_id); DataError, naming the file,
+    for contents that break the artifact's invariants (`check_window_contents`)."""
     path = Path(path)
     manifest = read_manifest(path, WINDOWS_KIND)
     check_schema(path, manifest, WINDOWS_SCHEMA_VERSION)
     arrays = read_arrays(path / WINDOWS_FILE, ["trajectories", "starts", "normalizer/low", "normalizer/high"])
+    horizon = config_value(path, manifest, "horizon", int)
+    observation_dim = config_value(path, manifest, "observation_dim", int)
+    check_window_contents(path / WINDOWS_FILE, arrays, horizon, observation_dim)
     starts = arrays["starts"]
-    per_window = None if weights is None else load_window_weights(weights, len(starts))
     conditioning = str(manifest.config.get("conditioning", "start-goal"))  # older artifacts: Maze2D only
     if conditioning not in CONDITIONINGS:
         raise DataError(f"{path}: unknown conditioning {conditioning!r}; known: {', '.join(CONDITIONINGS)}")
-    index = read_table(path / INDEX_FILE, required=("window_id", "return_to_go"))
-    returns = np.empty(len(starts), dtype=np.float32)
-    returns[index.column("window_id").to_numpy()] = index.column("return_to_go").to_numpy()
+    returns = _window_returns(path / INDEX_FILE, len(starts))
+    per_window = None if weights is None else load_window_weights(weights, len(starts))
     return WindowSet(
         trajectories=arrays["trajectories"],
         starts=starts,
-        horizon=config_value(path, manifest, "horizon", int),
-        observation_dim=config_value(path, manifest, "observation_dim", int),
+        horizon=horizon,
+        observation_dim=observation_dim,
         normalizer=LimitsNormalizer(arrays["normalizer/low"], arrays["normalizer/high"]),
         env=config_value(path, manifest, "env", str),
         weights=per_window,
         conditioning=conditioning,
         returns=returns,
     )
+
+
+def check_window_contents(file: Path, arrays: dict[str, np.ndarray], horizon: int, observation_dim: int) -> None:
+    """DataError naming `file` unless: trajectories are a finite float (T, D) array with D > observation_dim >= 1,
+    starts an integer (N,) array, N >= 1, with every window [start, start + horizon) inside the rows, and the
+    normaliser's low and high finite (D,) arrays."""
+    rows, starts = arrays["trajectories"], arrays["starts"]
+    if rows.ndim != 2 or not np.issubdtype(rows.dtype, np.floating) or not 1 <= observation_dim < rows.shape[1]:
+        raise DataError(
+            f"{file}: trajectories must be a float (T, D) array with D > observation_dim ({observation_dim}), "
+            f"got {rows.dtype} {rows.shape}"
+        )
+    bad = ~np.isfinite(rows)
+    if bad.any():
+        raise DataError(
+            f"{file}: trajectories hold {int(bad.sum())} non-finite values (first in row {bad.any(1).argmax()})"
+        )
+    if starts.ndim != 1 or not np.issubdtype(starts.dtype, np.integer) or not len(starts):
+        raise DataError(f"{file}: starts must be a non-empty integer (N,) array, got {starts.dtype} {starts.shape}")
+    if horizon <= 0 or starts.min() < 0 or starts.max() + horizon > len(rows):
+        raise DataError(
+            f"{file}: window starts must lie in [0, {len(rows) - horizon}] for {len(rows)} rows and horizon "
+            f"{horizon}, found {starts.min()}..{starts.max()}"
+        )
+    for name in ("normalizer/low", "normalizer/high"):
+        value = arrays[name]
+        if value.shape != (rows.shape[1],) or not np.isfinite(value).all():
+            raise DataError(f"{file}: {name} must be {rows.shape[1]} finite values, got shape {value.shape}")
+
+
+def _window_returns(file: Path, count: int) -> np.ndarray:
+    """Each window's return_to_go from index.parquet, which must list window ids 0..count - 1 once each."""
+    index = read_table(file, required=("window_id", "return_to_go"))
+    ids = index.column("window_id").to_numpy()
+    values = index.column("return_to_go").to_numpy()
+    if len(ids) != count or not np.array_equal(np.sort(ids), np.arange(count)):
+        raise DataError(f"{file}: must list window ids 0..{count - 1} once each, found {len(ids)} rows")
+    if not np.isfinite(values).all():
+        raise DataError(f"{file}: return_to_go holds non-finite values")
+    returns = np.empty(count, dtype=np.float32)
+    returns[ids] = values
+    return returns
 
 
 def load_window_weights(path: Path, count: int) -> np.ndarray:
