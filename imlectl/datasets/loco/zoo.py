@@ -82,7 +82,7 @@ def _load_state_dict(where: str, payload: bytes) -> Mapping[str, object]:
 def write_actor_npz(arrays: Mapping[str, np.ndarray], dest: Path) -> Path:
     """Write `arrays` as a policies .npz, checked by `load_actor` before it replaces `dest` atomically."""
     dest = Path(dest)
-    with atomic_file(dest) as tmp:
+    with atomic_file(dest, ".npz") as tmp:
         with open(tmp, "wb") as handle:
             np.savez_compressed(handle, **{key: arrays[key] for key in WEIGHT_KEYS})
         load_actor(tmp)
