@@ -82,3 +82,15 @@ def project_data() -> Path:
     from imlectl.datasets.sources import data_dir
 
     return data_dir()
+
+
+def refused(capsys: pytest.CaptureFixture, expected: str, *args: str) -> None:
+    """`imlectl ARGS` exits 2 with one red line, containing `expected`, and no traceback."""
+    from imlectl.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(list(args))
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert exit_info.value.code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("error: ") and expected in lines[0], lines[0]

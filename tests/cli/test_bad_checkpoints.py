@@ -11,23 +11,12 @@ import shutil
 from dataclasses import replace
 from pathlib import Path
 
-import pytest
-from conftest import TINY, tiny_config
+from conftest import TINY, refused, tiny_config
 from safetensors.torch import save_file
 
 from imlectl.artifacts import file_sha256
-from imlectl.cli import main
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.registry import build_model
-
-
-def _refused(capsys: pytest.CaptureFixture, expected: str, *args: str) -> None:
-    with pytest.raises(SystemExit) as exit_info:
-        main(list(args))
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert exit_info.value.code == 2 and len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("error: ") and expected in lines[0], lines[0]
 
 
 def _rehash(run: Path) -> None:
@@ -58,26 +47,26 @@ def _resume(run: Path, windows: Path) -> list[str]:
 
 def test_truncated_ema_weights_in_eval(capsys, tiny_run: Path, tmp_path: Path) -> None:
     run = _damaged(tiny_run, tmp_path, "ema.safetensors", 1000)
-    _refused(capsys, "ema.safetensors: not a readable safetensors file", *_eval(run, tmp_path))
+    refused(capsys, "ema.safetensors: not a readable safetensors file", *_eval(run, tmp_path))
     assert not (tmp_path / "ev").exists()
 
 
 def test_corrupt_header_in_bench(capsys, tiny_run: Path, tmp_path: Path) -> None:
     run = _damaged(tiny_run, tmp_path, "ema.safetensors", 4)
-    _refused(capsys, "ema.safetensors: not a readable safetensors file",
+    refused(capsys, "ema.safetensors: not a readable safetensors file",
              "bench", "--checkpoint", str(run), "--batch", "1", "--out", str(tmp_path / "b"))  # fmt: skip
 
 
 def test_truncated_model_weights_in_resume(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> None:
     run = _damaged(tiny_run, tmp_path, "model.safetensors", 1000)
-    _refused(capsys, "model.safetensors: not a readable safetensors file", *_resume(run, umaze_windows))
+    refused(capsys, "model.safetensors: not a readable safetensors file", *_resume(run, umaze_windows))
 
 
 def test_a_bad_state_json_in_resume(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> None:
     run = shutil.copytree(tiny_run, tmp_path / "run")
     (run / "state.json").write_text('{"param_groups": []}\n')
     _rehash(run)
-    _refused(capsys, "state.json: not a valid training state (KeyError: 'step')", *_resume(run, umaze_windows))
+    refused(capsys, "state.json: not a valid training state (KeyError: 'step')", *_resume(run, umaze_windows))
 
 
 def test_weights_of_another_architecture(capsys, tiny_run: Path, tmp_path: Path) -> None:
@@ -85,5 +74,5 @@ def test_weights_of_another_architecture(capsys, tiny_run: Path, tmp_path: Path)
     other = build_model(replace(read_checkpoint_info(run), run=tiny_config("model.base_dim=16")))
     save_file(other.state_dict(), run / "ema.safetensors")
     _rehash(run)
-    _refused(capsys, "ema.safetensors: weights of another architecture than the model its manifest describes",
+    refused(capsys, "ema.safetensors: weights of another architecture than the model its manifest describes",
              *_eval(run, tmp_path))  # fmt: skip

@@ -9,18 +9,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import refused
 
 from imlectl.artifacts import file_sha256
-from imlectl.cli import main
-
-
-def _refused(capsys: pytest.CaptureFixture, expected: str, *args: str) -> None:
-    with pytest.raises(SystemExit) as exit_info:
-        main(list(args))
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert exit_info.value.code == 2 and len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("error: ") and expected in lines[0], lines[0]
 
 
 def _d4rl_file(path: Path, **scalars: float) -> Path:
@@ -41,16 +32,16 @@ def _d4rl_file(path: Path, **scalars: float) -> Path:
 @pytest.mark.parametrize(("key", "rank"), [("observations", 2), ("rewards", 1)])
 def test_scalar_datasets_in_import(capsys, tmp_path: Path, key: str, rank: int) -> None:
     file = _d4rl_file(tmp_path / "scalar.hdf5", **{key: 1.0})
-    _refused(capsys, f"scalar.hdf5: '{key}' must be {rank}-D, found shape ()",
+    refused(capsys, f"scalar.hdf5: '{key}' must be {rank}-D, found shape ()",
              "data", "import", "d4rl", str(file), "--out", str(tmp_path / "raw"))  # fmt: skip
     assert not (tmp_path / "raw").exists()
 
 
 def test_negative_seed(capsys, tiny_run: Path, tmp_path: Path) -> None:
     raw = str(tmp_path / "raw")
-    _refused(capsys, "--seed must be >= 0, got -1",
+    refused(capsys, "--seed must be >= 0, got -1",
              "data", "generate", "maze2d", "--out", raw, "--steps", "100", "--seed", "-1")  # fmt: skip
-    _refused(capsys, "--seed must be >= 0, got -2", "eval", "--planner", "imle", "--task", "maze2d-umaze",
+    refused(capsys, "--seed must be >= 0, got -2", "eval", "--planner", "imle", "--task", "maze2d-umaze",
              "--checkpoint", str(tiny_run), "--out", str(tmp_path / "ev"), "--seed", "-2")  # fmt: skip
     assert sorted(tmp_path.iterdir()) == []
 
@@ -62,7 +53,7 @@ def test_inspect_a_truncated_hdf5(capsys, umaze_raw: Path, tmp_path: Path) -> No
     manifest = json.loads((raw / "manifest.json").read_text())  # a manifest that matches the damaged file
     manifest["files"]["data.hdf5"] = file_sha256(raw / "data.hdf5")
     (raw / "manifest.json").write_text(json.dumps(manifest))
-    _refused(capsys, "data.hdf5: not a readable HDF5 file", "data", "inspect", str(raw))
+    refused(capsys, "data.hdf5: not a readable HDF5 file", "data", "inspect", str(raw))
 
 
 @pytest.mark.parametrize("out", [".", "..", "file/raw"])
@@ -70,13 +61,13 @@ def test_out_that_cannot_be_an_artifact(capsys, tmp_path: Path, monkeypatch: pyt
     monkeypatch.chdir(tmp_path)
     (tmp_path / "file").write_text("mine\n")
     expected = "file is a file, not a folder" if out == "file/raw" else f"--out {out}: name the artifact to write"
-    _refused(capsys, expected, "data", "generate", "maze2d", "--out", out, "--steps", "100")
+    refused(capsys, expected, "data", "generate", "maze2d", "--out", out, "--steps", "100")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
 def test_a_non_finite_number_in_set(capsys, umaze_windows: Path, tmp_path: Path, value: str) -> None:
-    _refused(capsys, f"train.lr must be a finite number, got {float(value)!r}", "train", "--preset", "maze2d-umaze",
+    refused(capsys, f"train.lr must be a finite number, got {float(value)!r}", "train", "--preset", "maze2d-umaze",
              "--data", str(umaze_windows), "--out", str(tmp_path / "run"), "--set", f"train.lr={value}")  # fmt: skip
     assert not (tmp_path / "run").exists()
 
@@ -91,21 +82,21 @@ def test_a_windows_manifest_without_an_integer_horizon(
     if horizon is not None:
         manifest["config"]["horizon"] = horizon
     (windows / "manifest.json").write_text(json.dumps(manifest))
-    _refused(capsys, f"manifest.json: config 'horizon' must be int, found {found}",
+    refused(capsys, f"manifest.json: config 'horizon' must be int, found {found}",
              "train", "--preset", "maze2d-umaze", "--data", str(windows), "--out", str(tmp_path / "run"))  # fmt: skip
 
 
-def test_nan_in_terminals_and_a_one_row_file_are_refused(capsys, tmp_path: Path) -> None:
+def test_nan_in_terminals_and_a_one_row_file_arerefused(capsys, tmp_path: Path) -> None:
     file = _d4rl_file(tmp_path / "flags.hdf5")
     with h5py.File(file, "a") as handle:
         del handle["terminals"]
         handle["terminals"] = np.array([0, 1, np.nan, 0, 0, 0, 0, 0, 0, 0], np.float32)  # NaN used to become True
-    _refused(capsys, "flags.hdf5: 'terminals' must be boolean or 0/1, found nan at row 2",
+    refused(capsys, "flags.hdf5: 'terminals' must be boolean or 0/1, found nan at row 2",
              "data", "import", "d4rl", str(file), "--out", str(tmp_path / "raw"))  # fmt: skip
     short = tmp_path / "short.hdf5"
     with h5py.File(short, "w") as handle:
         handle["observations"], handle["actions"] = np.zeros((1, 4), np.float32), np.zeros((1, 2), np.float32)
         handle["rewards"], handle["terminals"], handle["timeouts"] = np.zeros(1), np.zeros(1, bool), np.zeros(1, bool)
-    _refused(capsys, "short.hdf5: 'observations' has 1 row(s); a dataset needs at least 2 steps",
+    refused(capsys, "short.hdf5: 'observations' has 1 row(s); a dataset needs at least 2 steps",
              "data", "import", "d4rl", str(short), "--out", str(tmp_path / "raw"))  # fmt: skip
     assert not (tmp_path / "raw").exists()
