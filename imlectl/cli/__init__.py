@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
@@ -63,7 +64,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         app(args=argv, prog_name="imlectl")
     except ImlectlError as exc:
-        print_error(str(exc))
+        if os.environ.get("RANK", "0") == "0":  # under torchrun the ranks fail alike: rank 0 says why
+            print_error(str(exc))
         sys.exit(2)
     except KeyboardInterrupt:
         print_error("interrupted; the previous artifact (if any) is intact")

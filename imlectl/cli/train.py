@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ import typer
 
 from imlectl.cli.console import console, print_warning, progress_bar
 from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
+from imlectl.errors import ConfigError
 
 
 def train(
@@ -30,6 +32,14 @@ def train(
     overrides: Overrides = None,
     seed: Seed = 0,
     threads: Threads = 0,
+    nproc: Annotated[
+        int,
+        typer.Option(
+            "--nproc",
+            help="Data-parallel processes on this machine (torchrun's --nproc-per-node; docs/scale.md). Under "
+            "torchrun, leave it at 1.",
+        ),
+    ] = 1,
 ) -> None:
     """Train a generator (cIMLE: paper Algorithm 1) from a preset; kill it at any time and continue with --resume.
 
@@ -37,29 +47,61 @@ def train(
     with 128 + the signal's number; a second one stops at once (the last checkpoint stays).
     """
     from imlectl.config import resolve_preset
+    from imlectl.training.distributed import join_process_group, leave_process_group
     from imlectl.training.run import train_model
 
     configure_compute(threads)
     extra = [f"train.steps={steps}"] if steps is not None else []
     config = resolve_preset(preset, [*(overrides or []), *extra])
-    warnings = slow_bf16_warnings(config.train.precision)
-    with progress_bar(f"training {preset}", config.train.steps, warnings) as advance, stop_signals() as stopped:
-        info = train_model(
-            data,
-            out,
-            config,
-            seed=seed,
-            family=model,
-            resume=resume,
-            weights=weights,
-            progress=advance,
-            on_start=advance,
-            stop_requested=lambda: stopped.signal is not None,
-        )
+    if nproc != 1:  # the preset checked above, once, before the launch
+        args = ["--preset", preset, "--data", str(data), "--out", str(out), "--model", model, "--seed", str(seed)]
+        args += ["--threads", str(threads), *(["--steps", str(steps)] if steps is not None else [])]
+        args += [*(["--resume"] if resume else []), *(["--weights", str(weights)] if weights else [])]
+        _launch_local(nproc, threads, [*args, *[arg for item in overrides or [] for arg in ("--set", item)]])
+    shard = join_process_group()
+    warnings = slow_bf16_warnings(config.train.precision) if shard.is_main else []
+    bar = progress_bar(f"training {preset}", config.train.steps, warnings) if shard.is_main else _no_progress()
+    try:
+        with bar as advance, stop_signals() as stopped:
+            info = train_model(
+                data,
+                out,
+                config,
+                seed=seed,
+                family=model,
+                resume=resume,
+                weights=weights,
+                progress=advance,
+                on_start=advance,
+                stop_requested=lambda: stopped.signal is not None,
+                shard=shard,
+            )
+    finally:
+        leave_process_group()
     if stopped.signal is not None:
-        print_warning(f"stopped by {stopped.signal.name} at step {info.step}, checkpoint saved; --resume continues")
+        if shard.is_main:
+            print_warning(f"stopped by {stopped.signal.name} at step {info.step}, checkpoint saved; --resume continues")
         raise typer.Exit(128 + stopped.signal.value)
-    console.print(f"[green]trained[/green] {preset} to step {info.step} -> {out}")
+    if shard.is_main:
+        workers = f" on {shard.world_size} processes" if shard.world_size > 1 else ""
+        console.print(f"[green]trained[/green] {preset} to step {info.step}{workers} -> {out}")
+
+
+def _launch_local(nproc: int, threads: int, train_args: list[str]) -> None:
+    """Run `imlectl train TRAIN_ARGS` on `nproc` local processes (torchrun's launcher) and exit with its code."""
+    from imlectl.training.distributed import launch_local
+
+    if nproc < 1:
+        raise ConfigError(f"--nproc must be >= 1, got {nproc}")
+    if "WORLD_SIZE" in os.environ:
+        raise ConfigError("--nproc: this command already runs under torchrun; leave --nproc out")
+    raise typer.Exit(launch_local(nproc, threads, ["train", *train_args]))
+
+
+@contextlib.contextmanager
+def _no_progress() -> Iterator[None]:
+    """The progress callback of a rank that does not draw the bar: none."""
+    yield None
 
 
 @dataclass

@@ -65,21 +65,17 @@ class IMLEGenerator(nn.Module):
 
 @torch.no_grad()
 def select_nearest_latents(
-    model: IMLEGenerator,
-    cond: torch.Tensor,
-    target: torch.Tensor,
-    num_candidates: int,
-    generator: torch.Generator | None = None,
+    model: IMLEGenerator, cond: torch.Tensor, target: torch.Tensor, candidates: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """For each item, the latent among `num_candidates` draws whose output is nearest the target (L2).
+    """For each item, the latent among its K `candidates` whose output is nearest the target (L2).
 
-    cond (S, C), target (S, H, D) -> (latents (S, latent_dim, H), squared distances (S,)).
+    cond (S, C), target (S, H, D), candidates (S, K, latent_dim, H) -> (latents (S, latent_dim, H), squared
+    distances (S,)).
     """
-    count = cond.shape[0]
-    z = model.sample_latents(count * num_candidates, generator).view(count, num_candidates, model.latent_dim, -1)
-    out = model(z.flatten(0, 1), cond)  # each item's condition serves its K candidates (TemporalUNet)
+    count, num_candidates = candidates.shape[:2]
+    out = model(candidates.flatten(0, 1), cond)  # each item's condition serves its K candidates (TemporalUNet)
     out = out.view(count, num_candidates, *target.shape[1:]).float()
     dist = (out - target.unsqueeze(1)).square().flatten(2).sum(-1)  # (S, K)
     best = dist.argmin(dim=1)
     rows = torch.arange(count, device=cond.device)
-    return z[rows, best], dist[rows, best]
+    return candidates[rows, best], dist[rows, best]

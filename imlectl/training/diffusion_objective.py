@@ -22,6 +22,7 @@ from imlectl.config import DiffusionConfig
 from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import DDPMSampler
 from imlectl.training.data import WindowTensors
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.loss_weights import loss_element_weights
 
 
@@ -47,8 +48,16 @@ def weighted_regression_loss(
 class DiffusionObjective:
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
-    def __init__(self, model: nn.Module, data: WindowTensors, config: DiffusionConfig, batch_size: int):
+    def __init__(
+        self,
+        model: nn.Module,
+        data: WindowTensors,
+        config: DiffusionConfig,
+        batch_size: int,
+        shard: Shard = SINGLE_PROCESS,
+    ):
         self.model = model
+        self.shard = shard
         self.data = data
         self.config = config
         self.batch_size = batch_size
@@ -62,6 +71,7 @@ class DiffusionObjective:
         traj, cond, weights = self.data.batch(idx)
         t = torch.randint(self.config.num_train_steps, (len(idx),), generator=generator)
         noise = torch.randn(traj.shape, generator=generator)
+        traj, cond, weights, t, noise = self.shard.take(traj, cond, weights, t, noise)  # this rank's share
         noisy = self.sampler.add_noise(traj, noise, t)
         mask = None
         if self.config.inpaint:

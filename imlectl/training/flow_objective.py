@@ -20,13 +20,22 @@ from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import FlowEulerSampler
 from imlectl.training.data import WindowTensors
 from imlectl.training.diffusion_objective import weighted_regression_loss
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 
 
 class FlowMatchingObjective:
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
-    def __init__(self, model: nn.Module, data: WindowTensors, config: FlowConfig, batch_size: int):
+    def __init__(
+        self,
+        model: nn.Module,
+        data: WindowTensors,
+        config: FlowConfig,
+        batch_size: int,
+        shard: Shard = SINGLE_PROCESS,
+    ):
         self.model = model
+        self.shard = shard
         self.data = data
         self.config = config
         self.batch_size = batch_size
@@ -39,6 +48,7 @@ class FlowMatchingObjective:
         traj, cond, weights = self.data.batch(idx)
         noise = torch.randn(traj.shape, generator=generator)
         tau = torch.rand(len(idx), generator=generator)
+        traj, cond, weights, noise, tau = self.shard.take(traj, cond, weights, noise, tau)  # this rank's share
         x_tau = self.sampler.add_noise(traj, noise, tau)
         mask = None
         if self.config.inpaint:

@@ -9,6 +9,10 @@ first step's action, where it is `action_weight` (Diffuser's and the paper's cod
 The paper's code (kir-/mpc-imle, `staleness = 1`) selects anew for every mini-batch: `inner_steps = 1` and
 `select_size = batch_size`, the presets' default. Larger `inner_steps` reuse a selection for that many
 mini-batches: fewer selection forwards per step, fewer fresh windows.
+
+Under data-parallel training (imlectl/training/distributed.py) every rank draws the whole selection set and
+its candidate latents, searches the nearest latents of its own slice, and the ranks exchange the chosen latents;
+each mini-batch is then drawn from the whole set, and a rank computes the loss of its slice.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import torch
 from imlectl.config import IMLEConfig
 from imlectl.models.imle import IMLEGenerator, select_nearest_latents
 from imlectl.training.data import WindowTensors
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.loss_weights import loss_element_weights
 from imlectl.training.nav_data import NavWindowTensors
 
@@ -26,9 +31,15 @@ class CIMLEObjective:
     """`loss(batch, generator) -> (loss, metrics)` for the training loop. Selection state restarts on resume."""
 
     def __init__(
-        self, model: IMLEGenerator, data: WindowTensors | NavWindowTensors, config: IMLEConfig, batch_size: int
+        self,
+        model: IMLEGenerator,
+        data: WindowTensors | NavWindowTensors,
+        config: IMLEConfig,
+        batch_size: int,
+        shard: Shard = SINGLE_PROCESS,
     ):
         self.model = model
+        self.shard = shard
         self.data = data
         self.config = config
         self.batch_size = batch_size
@@ -39,9 +50,12 @@ class CIMLEObjective:
     def _select(self, generator: torch.Generator, autocast: bool) -> None:
         idx = torch.randint(len(self.data), (self.config.select_size,), generator=generator)
         traj, cond, weights = self.data.batch(idx)
+        count, per_item, model = self.config.select_size, self.config.num_candidates, self.model
+        candidates = model.sample_latents(count * per_item, generator).view(count, per_item, model.latent_dim, -1)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
-            latents, dist = select_nearest_latents(self.model, cond, traj, self.config.num_candidates, generator)
-        self._selection = (traj, cond, weights, latents.float())
+            latents, dist = select_nearest_latents(model, *self.shard.take(cond, traj, candidates))
+        latents, dist = self.shard.gather(latents.float()), self.shard.gather(dist.float())
+        self._selection = (traj, cond, weights, latents)
         self._select_distance = float(dist.mean()) / traj[0].numel()
 
     def loss(
@@ -54,6 +68,7 @@ class CIMLEObjective:
         z = latents[pick]
         if self.config.latent_noise > 0:
             z = z + self.config.latent_noise * torch.randn(z.shape, generator=generator)
+        pick, z = self.shard.take(pick, z)  # this rank's share of the mini-batch
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             pred = self.model(z, cond[pick])
         error = (pred.float() - traj[pick]).square()

@@ -6,7 +6,8 @@ mini-batches per optimizer step, their mean loss), the learning rate (a pure fun
 gradient clipping, the EMA, the log and checkpoints. The paper's code (kir-/mpc-imle `Trainer.train`)
 accumulates 2 mini-batches, updates the EMA every 10 steps after copying the weights for the first 2,000,
 and clips nothing. A checkpoint falls on a selection boundary of the cIMLE objective, so a resumed run
-repeats exactly what the uninterrupted run would have done.
+repeats exactly what the uninterrupted run would have done. Under data parallelism (imlectl/training/distributed.py)
+the loop averages the gradients over the ranks before each optimizer step, and the ranks agree on when to stop.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from torch import nn
 
 from imlectl.config import TrainConfig
 from imlectl.models.checkpoint import TrainingState
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 
 
 class Objective(Protocol):
@@ -74,8 +76,12 @@ def run_loop(
     generator: torch.Generator,
     callbacks: LoopCallbacks,
     resume: TrainingState | None = None,
+    shard: Shard = SINGLE_PROCESS,
 ) -> TrainingState:
-    """Train from step 0 (or `resume.step`) to `config.steps`; returns the final state (already saved)."""
+    """Train from step 0 (or `resume.step`) to `config.steps`; returns the final state (already saved).
+
+    Under data parallelism every rank runs this loop on `shard`'s share of each mini-batch; the callbacks are
+    the main rank's to act on (the caller gives the others no-op ones)."""
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)  # one kernel per step
     ema = copy.deepcopy(model).requires_grad_(False)
     step, log = 0, []
@@ -104,6 +110,8 @@ def run_loop(
             loss, metrics = objective.loss(step * config.accumulate + micro, generator, autocast)
             (loss / config.accumulate).backward()
             step_loss += metrics["loss"] / config.accumulate
+        shard.average_gradients(params)
+        step_loss = shard.mean(step_loss)
         grad_norm = nn.utils.clip_grad_norm_(params, config.grad_clip) if config.grad_clip else torch.nan
         optimizer.step()
         step += 1
@@ -123,7 +131,8 @@ def run_loop(
             }
             log.append(row)
             window_start, window_loss, window_steps = time.perf_counter(), 0.0, 0
-        stopping = callbacks.stop_requested and callbacks.stop_requested() and step % callbacks.stop_boundary == 0
+        asked = bool(callbacks.stop_requested and callbacks.stop_requested())
+        stopping = shard.any(asked) and step % callbacks.stop_boundary == 0
         if step % config.checkpoint_every == 0 or step == config.steps or stopping:
             callbacks.save(snapshot())
         if stopping:

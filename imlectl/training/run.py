@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,7 @@ from imlectl.artifacts import claim_output, input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig, TrainConfig
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
-from imlectl.errors import ArtifactError, ConfigError
+from imlectl.errors import ArtifactError, ConfigError, ImlectlError
 from imlectl.models.checkpoint import (
     CHECKPOINT_KIND,
     CheckpointInfo,
@@ -29,6 +30,7 @@ from imlectl.models.frozen import require_cpp_compiler
 from imlectl.models.registry import build_model
 from imlectl.models.unet import TemporalUNet, set_layout
 from imlectl.training.data import WindowTensors
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
 from imlectl.training.nav_data import NAV_ENV, NAV_WINDOWS_KIND, NavWindowTensors, load_nav_tensors
@@ -48,6 +50,7 @@ def train_model(
     progress: Callable[[int], None] | None = None,
     on_start: Callable[[int], None] | None = None,
     stop_requested: Callable[[], bool] | None = None,
+    shard: Shard = SINGLE_PROCESS,
 ) -> CheckpointInfo:
     """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
@@ -59,9 +62,27 @@ def train_model(
     selection boundary) and returns; the returned info's step is then below `train.steps`. The run holds `out`'s
     writer lock throughout (a second `train` on it refuses), and first restores a run killed between its two
     renames.
+
+    Under data parallelism (`shard`, imlectl/training/distributed.py) every rank calls this with the same
+    arguments; rank 0 holds the lock and writes, the others read the run it restored and compute their share.
     """
-    with claim_output(out, CHECKPOINT_KIND, [data] + ([weights] if weights else [])):
-        return _train(data, Path(out), config, seed, family, resume, weights, progress, on_start, stop_requested)
+    with _claim_on_main_rank(out, CHECKPOINT_KIND, [data] + ([weights] if weights else []), shard):
+        return _train(data, Path(out), config, seed, family, resume, weights, progress, on_start, stop_requested, shard)
+
+
+@contextlib.contextmanager
+def _claim_on_main_rank(out: Path, kind: str, inputs: list[Path], shard: Shard) -> Iterator[None]:
+    """`claim_output` on the main rank; every rank waits for it, and all fail together if it fails."""
+    with contextlib.ExitStack() as stack:
+        failure: ImlectlError | None = None
+        if shard.is_main:
+            try:
+                stack.enter_context(claim_output(out, kind, inputs))
+            except ImlectlError as error:
+                failure = error
+        if shard.any(failure is not None):
+            raise failure or ArtifactError(f"{out}: rank 0 could not take the run folder")
+        yield
 
 
 def _train(
@@ -75,8 +96,9 @@ def _train(
     progress: Callable[[int], None] | None,
     on_start: Callable[[int], None] | None,
     stop_requested: Callable[[], bool] | None,
+    shard: Shard,
 ) -> CheckpointInfo:
-    """`train_model`'s work, while it owns `out`."""
+    """`train_model`'s work, while it (or its main rank) owns `out`."""
     tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
     info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])
@@ -88,18 +110,30 @@ def _train(
         check_weights(model, state.model, out / "model.safetensors")
         check_weights(model, state.ema, out / "ema.safetensors")
     configure_network(model, config.train)
-    objective = build_objective(family, model, tensors, config)
+    _check_split(config, family, shard)
+    objective = build_objective(family, model, tensors, config, shard)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
 
     def save(snapshot: TrainingState) -> None:
-        save_checkpoint(out, replace(info, step=snapshot.step), snapshot, inputs)
+        if shard.is_main:
+            save_checkpoint(out, replace(info, step=snapshot.step), snapshot, inputs)
 
     if on_start:
         on_start(state.step if state else 0)
     boundary = resumable_step_multiple(config) if family == "imle" else 1
     callbacks = LoopCallbacks(save, progress, stop_requested, boundary)
-    final = run_loop(model, objective, config.train, generator, callbacks, state)
+    final = run_loop(model, objective, config.train, generator, callbacks, state, shard)
     return replace(info, step=final.step)
+
+
+def _check_split(config: RunConfig, family: str, shard: Shard) -> None:
+    """Refuse mini-batches (and cIMLE selection sets) that do not split evenly over the ranks."""
+    sizes = {"train.batch_size": config.train.batch_size}
+    if family == "imle":
+        sizes["imle.select_size"] = config.imle.select_size
+    for key, size in sizes.items():
+        if size % shard.world_size:
+            raise ConfigError(f"{key} = {size} does not split evenly over {shard.world_size} processes")
 
 
 def resumable_step_multiple(config: RunConfig) -> int:

@@ -19,6 +19,7 @@ from imlectl.config import DiffusionConfig
 from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import DDPMSampler
 from imlectl.training.data import WindowTensors
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
 
 
 def value_scale(data: WindowTensors) -> float:
@@ -30,8 +31,16 @@ def value_scale(data: WindowTensors) -> float:
 class ValueObjective:
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
-    def __init__(self, model: nn.Module, data: WindowTensors, config: DiffusionConfig, batch_size: int):
+    def __init__(
+        self,
+        model: nn.Module,
+        data: WindowTensors,
+        config: DiffusionConfig,
+        batch_size: int,
+        shard: Shard = SINGLE_PROCESS,
+    ):
         self.model = model
+        self.shard = shard
         self.scale = value_scale(data)
         with torch.no_grad():
             model.scale.fill_(self.scale)  # saved with the weights; the same on resume (the same data)
@@ -46,7 +55,9 @@ class ValueObjective:
         idx = torch.randint(len(self.data), (self.batch_size,), generator=generator)
         traj, cond, _ = self.data.batch(idx)
         t = torch.randint(self.num_steps, (len(idx),), generator=generator)
-        noisy = self.sampler.add_noise(traj, torch.randn(traj.shape, generator=generator), t)
+        noise = torch.randn(traj.shape, generator=generator)
+        idx, traj, cond, t, noise = self.shard.take(idx, traj, cond, t, noise)  # this rank's share
+        noisy = self.sampler.add_noise(traj, noise, t)
         noisy = condition_inpainting(cond, self.data.observation_dim, traj.shape[1], traj.shape[2]).apply(noisy)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
             pred = self.model(noisy, t)

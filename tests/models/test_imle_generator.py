@@ -43,6 +43,6 @@ def test_selection_finds_the_latent_that_made_the_target() -> None:
     draws = model.sample_latents(4 * 6, torch.Generator().manual_seed(seed)).view(4, 6, 3, 16)
     chosen = torch.tensor([0, 5, 2, 3])
     targets = model(draws[torch.arange(4), chosen], cond).detach()
-    latents, dist = select_nearest_latents(model, cond, targets, 6, torch.Generator().manual_seed(seed))
+    latents, dist = select_nearest_latents(model, cond, targets, draws)
     assert torch.allclose(latents, draws[torch.arange(4), chosen])
     assert torch.allclose(dist, torch.zeros(4), atol=1e-8)

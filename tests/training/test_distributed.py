@@ -1,0 +1,140 @@
+"""Data-parallel training (imlectl/training/distributed.py): N gloo ranks follow the 1-rank run with the same global
+batch, and a run resumes on another world size."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.distributed as dist
+import torch.multiprocessing as mp
+from conftest import TINY, tiny_config
+from safetensors.torch import load_file
+
+from imlectl.config import resolve_preset
+from imlectl.datasets.normalization import LimitsNormalizer
+from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
+from imlectl.models.registry import build_model
+from imlectl.training.data import WindowTensors
+from imlectl.training.distributed import SINGLE_PROCESS, Shard
+from imlectl.training.families import build_objective
+from imlectl.training.run import train_model
+
+FAMILY_PRESETS = {
+    "imle": ("maze2d-umaze", []),
+    "diffusion": ("diffuser-maze2d-umaze", ["diffusion.num_train_steps=16"]),
+    "cfm": ("cfm-maze2d-umaze", []),
+    "value": ("diffuser-loco-hopper", ["diffusion.num_train_steps=16", "value.base_dim=8", "value.dim_mults=[1, 2]"]),
+}
+WEIGHT_FILES = ("model", "ema")
+
+
+def _windows(conditioning: str) -> WindowTensors:
+    """Random windows with returns: the objectives' arithmetic does not care what the rows mean."""
+    rows = torch.randn(400, 6, generator=torch.Generator().manual_seed(1))
+    starts = torch.arange(0, 400 - 32, 4)
+    returns = torch.randn(len(starts), generator=torch.Generator().manual_seed(2))
+    return WindowTensors(rows, starts, None, 32, 4, conditioning, returns)
+
+
+def _gradients(family: str, shard: Shard) -> list[torch.Tensor]:
+    """The gradients of one mini-batch of `family`'s objective, computed on `shard`'s share and averaged."""
+    preset, extra = FAMILY_PRESETS[family]
+    config = resolve_preset(preset, [*TINY, *extra])
+    conditioning = "start" if family == "value" else "start-goal"
+    unit = LimitsNormalizer(np.zeros(6, np.float32), np.ones(6, np.float32))
+    cond_dim = 4 if family == "value" else 8
+    torch.manual_seed(0)
+    model = build_model(CheckpointInfo(config, family, "maze2d-umaze-v1", 4, 6, cond_dim, unit, 0, 0, "0" * 64))
+    loss, _ = build_objective(family, model, _windows(conditioning), config, shard).loss(
+        0, torch.Generator().manual_seed(3)
+    )
+    loss.backward()
+    params = list(model.parameters())
+    shard.average_gradients(params)
+    return [p.grad.clone() for p in params]
+
+
+def _rank(rank: int, world_size: int, store: str, out: str) -> None:
+    torch.set_num_threads(1)
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=world_size)
+    shard = Shard(rank, world_size)
+    grads = {family: _gradients(family, shard) for family in FAMILY_PRESETS}
+    if rank == 0:
+        torch.save(grads, out)
+    dist.destroy_process_group()
+
+
+def test_every_familys_sharded_gradient_is_the_whole_batchs(tmp_path: Path) -> None:
+    mp.spawn(_rank, args=(2, str(tmp_path / "store"), str(tmp_path / "grads.pt")), nprocs=2)
+    sharded = torch.load(tmp_path / "grads.pt")
+    for family in FAMILY_PRESETS:
+        whole = _gradients(family, SINGLE_PROCESS)
+        assert all(torch.allclose(a, b, atol=1e-6, rtol=1e-4) for a, b in zip(sharded[family], whole, strict=True))
+        assert any(float(g.abs().max()) > 1e-4 for g in whole), family  # a real gradient, not zeros
+
+
+def test_a_mini_batch_that_does_not_split_evenly_is_refused() -> None:
+    with pytest.raises(ConfigError, match="does not split evenly over 3 processes"):
+        Shard(0, 3).take(torch.zeros(8))
+
+
+def _train_command(data: Path, out: Path, sets: list[str], *extra: str) -> list[str]:
+    command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(data)]
+    return [*command, "--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)], *extra]
+
+
+def _max_difference(a: Path, b: Path) -> float:
+    worst = 0.0
+    for name in WEIGHT_FILES:
+        left, right = load_file(a / f"{name}.safetensors"), load_file(b / f"{name}.safetensors")
+        worst = max(worst, *(float((left[k] - right[k]).abs().max()) for k in left))
+    return worst
+
+
+@pytest.mark.slow  # two ranks launched through torchrun's launcher
+def test_two_ranks_give_the_one_rank_weights_and_resume_on_one(
+    umaze_windows: Path, tiny_run: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "two-ranks"
+    done = subprocess.run(_train_command(umaze_windows, out, [*TINY, "train.steps=10"], "--nproc", "2"), text=True,
+                          capture_output=True, env=os.environ | {"COLUMNS": "200"})  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "on 2 processes" in done.stdout
+    one_rank = tmp_path / "one-rank"
+    train_model(umaze_windows, one_rank, tiny_config("train.steps=10"), seed=0)
+    assert _max_difference(out, one_rank) < 1e-6
+    # the 2-rank run's state does not depend on the world size: one rank continues it to the 1-rank run's step 20
+    train_model(umaze_windows, out, tiny_config(), seed=0, resume=True)
+    assert read_checkpoint_info(out).step == 20
+    assert _max_difference(out, tiny_run) < 1e-6
+
+
+@pytest.mark.slow  # a 2-rank run killed with SIGTERM, then resumed on one rank
+def test_sigterm_stops_every_rank_at_a_checkpoint_that_one_rank_resumes(umaze_windows: Path, tmp_path: Path) -> None:
+    sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1"]
+    out = tmp_path / "run"
+    process = subprocess.Popen(_train_command(umaze_windows, out, sets, "--nproc", "2"), stderr=subprocess.PIPE,
+                               text=True, env=os.environ | {"COLUMNS": "200"})  # fmt: skip
+    deadline = time.monotonic() + 180
+    while not (out / "manifest.json").exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)  # until the first checkpoint, at step 5
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 128 + signal.SIGTERM, stderr
+    assert stderr.count("stopped by SIGTERM at step") == 1, stderr  # rank 0 speaks for both
+    stopped_at = read_checkpoint_info(out).step
+    assert 5 <= stopped_at < 100_000
+    target = stopped_at + 3
+    config = resolve_preset("maze2d-umaze", [*sets, f"train.steps={target}"])
+    train_model(umaze_windows, out, config, seed=0, resume=True)
+    train_model(umaze_windows, tmp_path / "straight", config, seed=0)
+    assert _max_difference(out, tmp_path / "straight") < 1e-6
