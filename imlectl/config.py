@@ -45,6 +45,7 @@ class UNetConfig:
     kernel_size: int = 5  # temporal convolution kernel
     cond_dim: int = 128  # width of the condition embedding that feeds every FiLM layer
     groups: int = 8  # GroupNorm groups
+    attention: bool = False  # Diffuser's linear attention after each level's blocks (its halfcheetah setting)
 
     def __post_init__(self) -> None:
         for name in ("base_dim", "latent_dim", "kernel_size", "cond_dim", "groups"):

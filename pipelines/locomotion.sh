@@ -22,10 +22,12 @@ sets=()
 for setting in ${SET:-}; do sets+=(--set "$setting"); done
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate  # created by pipelines/test.sh
 name="$work/$env-$policy"
+horizon=32
+[ "$env" != halfcheetah ] || horizon=4  # the presets' H: Diffuser's and the paper's code's halfcheetah network
 
 [ -d "$name" ] || imlectl data generate loco --env "$env" --policy "$policy" --steps "$data_steps" --seed 0 \
   --out "$name"  # the policies in data/policies ($IMLECTL_DATA/policies when set)
-[ -d "$name-w" ] || imlectl data prepare d4rl --in "$name" --horizon 32 --out "$name-w"
+[ -d "$name-w" ] || imlectl data prepare d4rl --in "$name" --horizon "$horizon" --out "$name-w"
 [ -d "$name-wexp" ] || imlectl weights --in "$name-w" --scheme exp --out "$name-wexp"
 imlectl train --preset "loco-$env" --data "$name-w" --weights "$name-wexp" --out "$name-imle" --steps "$steps" \
   --seed 0 --threads "$threads" --resume "${sets[@]}"

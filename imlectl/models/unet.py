@@ -5,7 +5,9 @@ generator (imle_gmpc.tex, section IV-C): residual blocks of Conv1d -> GroupNorm 
 plus a 1x1 residual convolution; stride-2 convolutions down, transposed convolutions up, skip connections.
 Deviations: no diffusion time embedding (the IMLE generator has none; the diffusion family adds one
 through the condition); FiLM is applied as `gamma(c) * x + beta(c)` with gamma initialised at 1; Mish is
-computed in closed form (imlectl/models/activations.py), the same function at a fraction of the cost.
+computed in closed form (imlectl/models/activations.py), the same function at a fraction of the cost. With
+`model.attention` each level and the middle get Diffuser's linear attention layer (imlectl/models/attention.py);
+they are held apart from the levels' blocks, so a network without them has the same parameter names as before.
 
 Memory layout (`set_layout`, a run-time choice for training and planners, not part of the weights):
 "channels-first" runs on (B, C, H) tensors; "channels-last" on (B, C, 1, H) tensors in channels-last memory,
@@ -22,8 +24,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from imlectl.config import UNetConfig, check_layout
+from imlectl.errors import ConfigError
 from imlectl.models import time_major
 from imlectl.models.activations import Mish
+from imlectl.models.attention import LinearAttentionBlock
 from imlectl.models.conditioning import per_sample
 
 
@@ -34,6 +38,8 @@ def set_layout(model: nn.Module, layout: str) -> None:
     """
     check_layout(layout)
     for module in model.modules():
+        if layout == "time-major" and isinstance(module, LinearAttentionBlock):
+            raise ConfigError("model.attention: the time-major layout has no attention path; use channels-first")
         if hasattr(module, "memory_layout"):
             module.memory_layout = layout
 
@@ -102,6 +108,10 @@ class TemporalUNet(nn.Module):
         for d_in, d_out in reversed(pairs[1:]):
             resample = nn.ConvTranspose1d(d_in, d_in, 4, stride=2, padding=1)
             self.up.append(nn.ModuleList([block(2 * d_out, d_in), block(d_in, d_in), resample]))
+        attend = lambda channels: [LinearAttentionBlock(channels)] if c.attention else []  # noqa: E731
+        self.down_attention = nn.ModuleList([a for _, d_out in pairs for a in attend(d_out)])
+        self.mid_attention = nn.ModuleList(attend(dims[-1]))
+        self.up_attention = nn.ModuleList([a for d_in, _ in reversed(pairs[1:]) for a in attend(d_in)])
         self.head = nn.Sequential(
             nn.Conv1d(c.base_dim, c.base_dim, c.kernel_size, padding=c.kernel_size // 2),
             nn.GroupNorm(c.groups, c.base_dim),
@@ -117,16 +127,21 @@ class TemporalUNet(nn.Module):
         if channels_last:
             x = x.unsqueeze(2).contiguous(memory_format=torch.channels_last)
         skips = []
-        for block1, block2, downsample in self.down:
-            x = block2(block1(x, emb), emb)
+        for level, (block1, block2, downsample) in enumerate(self.down):
+            x = _attend(self.down_attention, level, block2(block1(x, emb), emb))
             skips.append(x)
             x = x if isinstance(downsample, nn.Identity) else conv(downsample, x)
-        x = self.mid2(self.mid1(x, emb), emb)
-        for block1, block2, upsample in self.up:
+        x = self.mid2(_attend(self.mid_attention, 0, self.mid1(x, emb)), emb)
+        for level, (block1, block2, upsample) in enumerate(self.up):
             x = torch.cat([x, skips.pop()], dim=1)
-            x = conv(upsample, block2(block1(x, emb), emb))
+            x = conv(upsample, _attend(self.up_attention, level, block2(block1(x, emb), emb)))
         head_conv, head_norm, head_act, head_out = self.head
         x = conv(head_out, head_act(head_norm(conv(head_conv, x))))
         if channels_last:
             x = x.squeeze(2)  # (B, D_out, 1, H) -> (B, D_out, H)
         return x.transpose(1, 2)
+
+
+def _attend(layers: nn.ModuleList, level: int, x: torch.Tensor) -> torch.Tensor:
+    """Level `level`'s attention layer applied to x, or x itself in a network without attention."""
+    return layers[level](x) if len(layers) else x
