@@ -106,6 +106,14 @@ def evaluate(
             "--start", help="ucy: recorded (the ego's recorded velocity and history) or rest (at rest, as CFM-MPPI)."
         ),
     ] = "recorded",
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers",
+            help="Processes to split the episodes or scenes over, the results the same as with 1 at the same "
+            "--threads (per process; 0: the cores split between them). Not with --closed-loop.",
+        ),
+    ] = 1,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -115,6 +123,7 @@ def evaluate(
     from imlectl.evaluation import run
 
     configure_compute(threads)
+    _share_cores(threads, workers)
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     if task == run.NAVIGATION_TASK:
         if data is None:
@@ -127,7 +136,7 @@ def evaluate(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
                 layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, observe=observe,
-                start=start, progress=advance,
+                start=start, progress=advance, workers=workers,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
@@ -151,7 +160,7 @@ def evaluate(
             summary = run.evaluate_locomotion_task(
                 task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
                 max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
-                device=device, progress=advance,
+                device=device, progress=advance, workers=workers,
             )  # fmt: skip
         _print_scores(task, planner, summary, out)
         return
@@ -159,10 +168,18 @@ def evaluate(
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
             multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
-            progress=advance,
+            progress=advance, workers=workers,
         )  # fmt: skip
     _print_scores(task, planner, summary, out)
     console.print(_start_cell_table(out))
+
+
+def _share_cores(threads: int, workers: int) -> None:
+    """--threads is per process; left at 0 with several workers, each gets max(1, torch's default // workers)."""
+    if threads == 0 and workers > 1:
+        import torch
+
+        torch.set_num_threads(max(1, torch.get_num_threads() // workers))
 
 
 def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:

@@ -8,7 +8,7 @@ the score is D4RL's normalised score (imlectl/datasets/loco/scores.py).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,10 +76,13 @@ def evaluate_locomotion(
     seed: int,
     max_steps: int = EPISODE_STEPS,
     progress: Callable[[int], None] | None = None,
+    only: Sequence[int] | None = None,
 ) -> list[LocomotionEpisode]:
     """Run `episodes` seeded MPC episodes of `env_family` (hopper, walker2d, halfcheetah), in episode order.
 
-    `progress(n)` is told every env step, and the steps an early termination skipped.
+    `progress(n)` is told every env step, and the steps an early termination skipped. `only`: run just these
+    episodes, in this order, after the same warm-up (a worker's share, workers.py); every reset is seeded, so
+    an episode does not depend on the ones run before it.
     """
     env = make_env(env_family)
     obs, _ = env.reset(seed=episode_seed(seed, WARMUP_STREAM))
@@ -87,7 +90,7 @@ def evaluate_locomotion(
         planner.plan(PlanContext(np.asarray(obs, np.float32)[None]))
     advance = progress or (lambda n: None)
     results = []
-    for i in range(episodes):
+    for i in range(episodes) if only is None else only:
         generator = torch.Generator().manual_seed(episode_seed(seed, i))
         total, terminated, first, timings, path = run_episode(
             env, planner, episode_seed(seed, i), max_steps, generator, lambda: advance(1)

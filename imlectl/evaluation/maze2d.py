@@ -9,7 +9,7 @@ D4RL's normalised score.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,8 +69,12 @@ def evaluate_maze2d(
     seed: int,
     multi_task: bool = False,
     progress: Callable[[int], None] | None = None,
+    only: Sequence[int] | None = None,
 ) -> list[EpisodeResult]:
-    """Run `episodes` seeded episodes (episode i uses seed (seed, i)); results in episode order."""
+    """Run `episodes` seeded episodes (episode i uses seed (seed, i)); results in episode order.
+
+    `only`: run just these of them, in this order, after the same warm-up (a worker's share, workers.py).
+    """
     env = Maze2DEnv(maze)
     warm_rng = np.random.default_rng([seed, WARMUP_STREAM])
     for _ in range(WARMUP_PLANS):
@@ -78,7 +82,7 @@ def evaluate_maze2d(
         goal = np.concatenate([env.target, np.zeros(2)]).astype(np.float32)
         planner.plan(PlanContext(obs[None].astype(np.float32), goal[None]))
     results = []
-    for episode in range(episodes):
+    for episode in range(episodes) if only is None else only:
         env = Maze2DEnv(maze)
         rng = np.random.default_rng([seed, episode])
         generator = torch.Generator().manual_seed(seed * 1_000_003 + episode)

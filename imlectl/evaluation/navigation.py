@@ -408,15 +408,17 @@ def run_scenes(
     closed_loop: bool = False,
     rate_hz: float | None = None,
     progress: Callable[[int], None] | None = None,
+    only: Sequence[int] | None = None,
 ) -> list[SceneResult]:
     """Warm up, then run every scene of `data` under the protocol (open loop, replan, or closed loop at
-    `rate_hz`); scene i draws from the seed (seed, i)."""
+    `rate_hz`); scene i draws from the seed (seed, i). `only`: run just these scenes (indices into `data`), in
+    this order, after the same warm-up (a worker's share, imlectl/evaluation/workers.py)."""
     check_protocol(protocol, closed_loop)
     _check_planner(planner, data)
     planner.reset()
     warm_up(planner, data, radius, seed)
     results = []
-    for i in range(len(data)):
+    for i in range(len(data)) if only is None else only:
         generator = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, i]).generate_state(1)[0]))
         planner.reset()
         if closed_loop:
@@ -429,6 +431,38 @@ def run_scenes(
         if progress is not None:
             progress(1)
     return results
+
+
+def run_scene_share(
+    planner: Planner,
+    *,
+    only: Sequence[int],
+    progress: Callable[[int], None] | None,
+    windows: Path,
+    scenes: int | Sequence[int],
+    radius: float,
+    seed: int,
+    protocol: str,
+    batch: int | None,
+    pedestrians: str,
+    observe: str,
+    start: str,
+) -> list[SceneResult]:
+    """A worker's share of `evaluate_navigation` (imlectl/evaluation/workers.py): the same scenes loaded, the
+    same batch, warm-up and protocol, only the scenes `only` run. Not for the closed loop (its deadlines)."""
+    set_batch(planner, batch)
+    data = load_eval_scenes(Path(windows), scenes, pedestrians, observe, start)
+    return run_scenes(planner, data, radius=radius, seed=seed, protocol=protocol, progress=progress, only=only)
+
+
+def set_batch(planner: Planner, batch: int | None) -> None:
+    """Set a planner's trajectory samples per plan (`--batch`): None keeps its own, straight always has one."""
+    if batch is None:
+        return
+    if batch <= 0:
+        raise ConfigError(f"--batch must be > 0, got {batch}")
+    if planner.name != "straight":
+        planner.num_candidates = batch
 
 
 def navigation_metrics(data: NavScenes, results: Sequence[SceneResult], radius: float) -> SceneMetrics:
@@ -461,6 +495,7 @@ def evaluate_navigation(
     observe: str = "current",
     start: str = "recorded",
     progress: Callable[[int], None] | None = None,
+    parallel: Callable[[int], list[SceneResult]] | None = None,
 ) -> NavigationResults:
     """Evaluate `planner` on UCY scenes of an `eth-ucy-windows` artifact; returns results with their summary.
 
@@ -468,23 +503,25 @@ def evaluate_navigation(
     of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. protocol:
     `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). batch: trajectory
     samples per plan (the planner's K; None keeps the planner's own). pedestrians, observe, start: the scene
-    options (load_eval_scenes). Scene i draws from the seed (seed, i).
+    options (load_eval_scenes). Scene i draws from the seed (seed, i). parallel: runs the scenes in worker
+    processes instead of `planner` (imlectl/evaluation/workers.py): given the scene count, their results in
+    scene order; `planner` then only describes them.
     """
     check_protocol(protocol, closed_loop)
     if not radius > 0:
         raise ConfigError(f"--radius must be > 0, got {radius}")
     if closed_loop and (rate_hz is None or not rate_hz > 0):
         raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
-    if batch is not None:
-        if batch <= 0:
-            raise ConfigError(f"--batch must be > 0, got {batch}")
-        if planner.name != "straight":
-            planner.num_candidates = batch
+    set_batch(planner, batch)
     data = load_eval_scenes(Path(windows_path), scenes, pedestrians, observe, start)
-    results = run_scenes(
-        planner, data, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop, rate_hz=rate_hz,
-        progress=progress,
-    )  # fmt: skip
+    if parallel is None:
+        results = run_scenes(
+            planner, data, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop, rate_hz=rate_hz,
+            progress=progress,
+        )  # fmt: skip
+    else:
+        _check_planner(planner, data)  # before any worker starts
+        results = parallel(len(data))
     metrics = navigation_metrics(data, results, radius)
     config = {
         "task": TASK,

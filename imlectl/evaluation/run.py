@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,9 @@ from imlectl.devices import device_description, resolve_device
 from imlectl.errors import ConfigError
 from imlectl.evaluation.maze2d import evaluate_maze2d
 from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
+from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.planners.base import Planner
 from imlectl.planners.registry import build_planner, check_planner
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
@@ -49,9 +52,15 @@ def evaluate(
     layout: str = "channels-first",
     device: str = "cpu",
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
-    """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary."""
+    """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary.
+
+    `workers` > 1 splits the episodes over that many processes, each with this process's torch threads
+    (imlectl/evaluation/workers.py); the results are the same.
+    """
     check_task_and_planner(task, planner, episodes)
+    check_workers(workers)
     check_output(out, EVALUATION_KIND, [checkpoint])
     if task not in MAZE2D_TASKS:
         raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
@@ -66,10 +75,15 @@ def evaluate(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
+    build = partial(build_planner, planner, checkpoint, num_candidates, dtype, graph, layout, device)
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, num_candidates, dtype, graph, layout, device)
+    built = build()
     maze = task.removeprefix("maze2d-")
-    results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
+    if workers == 1:
+        results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
+    else:
+        share = partial(evaluate_maze2d, maze=maze, episodes=episodes, seed=seed, multi_task=multi_task)
+        results = run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
     config = {
         "task": task,
         "planner": planner,
@@ -84,6 +98,7 @@ def evaluate(
         "layout": layout,
         "device": device_description(resolve_device(device)),
         "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
+        "workers": workers,
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
 
@@ -111,30 +126,43 @@ def evaluate_ucy(
     observe: str = "current",
     start: str = "recorded",
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
     `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
     `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
     `protocol`: open-loop or replan; `pedestrians`, `observe`, `start`: the scene options
-    (imlectl/evaluation/navigation.py).
+    (imlectl/evaluation/navigation.py). `workers` > 1 splits the scenes over that many processes, each with
+    this process's torch threads (imlectl/evaluation/workers.py); the results are the same. Not closed loop.
     """
-    from imlectl.control.nav_cost import cost_config
-    from imlectl.evaluation.navigation import check_protocol, evaluate_navigation, write_navigation_evaluation
+    from imlectl.evaluation.navigation import (
+        check_protocol,
+        evaluate_navigation,
+        run_scene_share,
+        write_navigation_evaluation,
+    )
 
     check_planner(planner)
     check_protocol(protocol, closed_loop)
+    check_workers(workers, closed_loop)
     check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
+    build = partial(_navigation_planner, planner, checkpoint, dtype, graph, layout, device, cost, mppi)
+    parallel = None
+    if workers > 1:
+        share = partial(
+            run_scene_share, windows=data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, batch=batch,
+            pedestrians=pedestrians, observe=observe, start=start,
+        )  # fmt: skip
+        parallel = partial(run_in_workers, build, share, workers=workers, seed=seed, progress=progress)
     torch.manual_seed(seed)
-    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
-    if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
-        built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
-    if mppi:
-        _set_mppi(built, planner, mppi)
+    built = build()
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop,
         rate_hz=rate_hz, batch=batch, pedestrians=pedestrians, observe=observe, start=start, progress=progress,
+        parallel=parallel,
     )  # fmt: skip
+    results.config["workers"] = workers
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
     if hasattr(built, "mppi"):  # the proposal rule only where there are proposals (mppi refines one nominal)
@@ -146,6 +174,27 @@ def evaluate_ucy(
     results.config["device"] = device_description(resolve_device(device))
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)
+
+
+def _navigation_planner(
+    planner: str,
+    checkpoint: Path | None,
+    dtype: str,
+    graph: str,
+    layout: str,
+    device: str,
+    cost: list[str] | None,
+    mppi: list[str] | None,
+) -> Planner:
+    """The navigation planner with its `--cost` and `--mppi` settings (built by the parent and every worker)."""
+    from imlectl.control.nav_cost import cost_config
+
+    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
+    if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
+        built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
+    if mppi:
+        _set_mppi(built, planner, mppi)
+    return built
 
 
 def _set_mppi(built: Any, planner: str, overrides: list[str]) -> None:
@@ -180,21 +229,32 @@ def evaluate_locomotion_task(
     layout: str = "channels-first",
     device: str = "cpu",
     progress: Callable[[int], None] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
-    """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the artifact."""
+    """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the artifact.
+
+    `workers` > 1 splits the episodes over that many processes, each with this process's torch threads
+    (imlectl/evaluation/workers.py); the results are the same.
+    """
     from imlectl.evaluation.locomotion import evaluate_locomotion, write_locomotion_evaluation
     from imlectl.planners.locomotion import load_locomotion_planner
 
     check_task_and_planner(task, planner, episodes)
+    check_workers(workers)
     if max_steps <= 0:
         raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
     check_output(out, EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
+    build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, dtype, graph, layout, device)
     torch.manual_seed(seed)
-    built = load_locomotion_planner(planner, checkpoint, value, num_candidates, dtype, graph, layout, device)
-    results = evaluate_locomotion(built, task, episodes, seed, max_steps, progress)
+    built = build()
+    if workers == 1:
+        results = evaluate_locomotion(built, task, episodes, seed, max_steps, progress)
+    else:
+        share = partial(evaluate_locomotion, env_family=task, episodes=episodes, seed=seed, max_steps=max_steps)
+        results = run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
     config = {
         "task": task,
         "planner": planner,
@@ -211,5 +271,6 @@ def evaluate_locomotion_task(
         "layout": layout,
         "device": device_description(resolve_device(device)),
         "threads": torch.get_num_threads(),
+        "workers": workers,
     }
     return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])
