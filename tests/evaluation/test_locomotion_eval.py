@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import TINY
+from eval_helpers import assert_same_results
 from typer.testing import CliRunner
 
 from imlectl.artifacts import read_arrays, read_table
@@ -87,6 +88,17 @@ def test_eval_runs_score_ranked_mpc_in_hopper_and_is_reproducible(hopper: dict, 
     for i in range(2):  # each episode starts from its seeded reset of the real env
         reset, _ = make_env("hopper").reset(seed=episode_seed(3, i))
         np.testing.assert_allclose(observations[offsets[i]], reset, rtol=1e-6)
+
+
+def test_eval_on_two_workers_gives_the_episodes_of_one(hopper: dict, tmp_path: Path) -> None:
+    runs = ["--checkpoint", str(hopper["imle"]), "--value", str(hopper["value"])]
+    common = ["--task", "hopper", "--planner", "imle", *runs, "--episodes", "3", "--max-steps", "6", "--seed", "5"]
+    for workers in (1, 2):
+        code, output = _eval(
+            *common, "--candidates", "4", "--workers", str(workers), "--out", str(tmp_path / str(workers))
+        )
+        assert code == 0, output
+    assert_same_results(tmp_path / "1", tmp_path / "2")
 
 
 def test_report_has_the_locomotion_score_table(hopper: dict, tmp_path: Path) -> None:

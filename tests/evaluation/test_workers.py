@@ -6,52 +6,21 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-import pyarrow as pa
 import pytest
+import worker_shares as shares
 from conftest import refused
+from eval_helpers import assert_same_results
 from nav_helpers import small_windows, tiny_nav_run
 from typer.testing import CliRunner
 
-from imlectl.artifacts import read_arrays, read_manifest, read_table
 from imlectl.cli import app
 from imlectl.errors import ConfigError
 from imlectl.evaluation.workers import WorkerError, run_in_workers
 
-TIMINGS = ("_ms", "plans_per_s")  # columns and summary keys that measure time, not results
-
-
-def _build() -> str:
-    return "planner"
-
-
-def _echo(planner: str, *, only: list[int], progress) -> list[tuple[int, int]]:
-    results = []
-    for episode in only:
-        results.append((episode, os.getpid()))
-        progress(1)
-    return results
-
-
-def _fail_on_three(planner: str, *, only: list[int], progress) -> list[int]:
-    if 3 in only:
-        raise ValueError("episode 3 is bad")
-    return list(only)
-
-
-def _refuse(planner: str, *, only: list[int], progress) -> list[int]:
-    raise ConfigError("no such scene")
-
-
-def _die(planner: str, *, only: list[int], progress) -> list[int]:
-    if 1 in only:
-        os._exit(3)
-    return list(only)
-
 
 def test_workers_share_the_episodes_and_results_come_back_in_order() -> None:
     ticks = []
-    results = run_in_workers(_build, _echo, 5, workers=2, seed=0, progress=ticks.append)
+    results = run_in_workers(shares.build, shares.echo, 5, workers=2, seed=0, progress=ticks.append)
     assert [episode for episode, _ in results] == [0, 1, 2, 3, 4]
     pids = [pid for _, pid in results]
     assert pids[0] == pids[2] == pids[4] != pids[1] == pids[3] != os.getpid()  # episode i on worker i mod 2
@@ -60,38 +29,16 @@ def test_workers_share_the_episodes_and_results_come_back_in_order() -> None:
 
 def test_a_worker_error_is_one_error_naming_the_worker() -> None:
     with pytest.raises(WorkerError, match=r"^evaluation worker 2 of 2 failed: ValueError: episode 3 is bad \("):
-        run_in_workers(_build, _fail_on_three, 4, workers=2, seed=0)
+        run_in_workers(shares.build, shares.fail_on_three, 4, workers=2, seed=0)
     with pytest.raises(ConfigError, match="^no such scene$"):  # a user's error stays itself
-        run_in_workers(_build, _refuse, 4, workers=2, seed=0)
+        run_in_workers(shares.build, shares.refuse, 4, workers=2, seed=0)
     with pytest.raises(WorkerError, match="worker 2 of 2 died with exit code 3"):
-        run_in_workers(_build, _die, 4, workers=2, seed=0)
-
-
-def _untimed(table: pa.Table) -> dict[str, list]:
-    return {name: table.column(name).to_pylist() for name in table.column_names if not name.endswith(TIMINGS)}
+        run_in_workers(shares.build, shares.die, 4, workers=2, seed=0)
 
 
 def _eval(out: Path, *args: str) -> None:
     result = CliRunner().invoke(app, ["eval", *args, "--out", str(out)])
     assert result.exit_code == 0, result.output
-
-
-def assert_same_results(one: Path, two: Path) -> None:
-    """Two evaluation artifacts hold the same results: every table but its timings, every array, the config."""
-    tables = sorted(path.name for path in one.glob("*.parquet"))
-    assert tables == sorted(path.name for path in two.glob("*.parquet"))
-    for name in tables:
-        assert _untimed(read_table(one / name)) == _untimed(read_table(two / name)), name
-    arrays, others = read_arrays(one / "rollouts.hdf5"), read_arrays(two / "rollouts.hdf5")
-    assert arrays.keys() == others.keys()
-    for key, value in arrays.items():
-        assert np.array_equal(value, others[key]), key
-    configs = [read_manifest(path, "evaluation").config for path in (one, two)]
-    assert (configs[0]["workers"], configs[1]["workers"]) == (1, 2)
-    for config in configs:
-        config["summary"] = {k: v for k, v in config["summary"].items() if not k.endswith(TIMINGS)}
-        del config["workers"]
-    assert configs[0] == configs[1]
 
 
 def test_maze2d_episodes_on_two_workers_are_those_of_one(tiny_run: Path, tmp_path: Path) -> None:
