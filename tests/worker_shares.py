@@ -4,6 +4,7 @@ worker imports it, and a light module starts faster than the test module with it
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 
 from imlectl.errors import ConfigError
@@ -35,3 +36,7 @@ def die(planner: str, *, only: list[int], progress: Callable[[int], None]) -> li
     if 1 in only:
         os._exit(3)
     return list(only)
+
+
+def exit_quietly(planner: str, *, only: list[int], progress: Callable[[int], None]) -> list[int]:
+    sys.exit(0)

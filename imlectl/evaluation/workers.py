@@ -3,12 +3,12 @@
 Episode i goes to worker i mod N. Each worker is a fresh `spawn` process (torch is unsafe to fork): it runs
 the parent's torch threads (threads are per process: a network's float32 sums may round differently at
 another count), seeds torch, builds its own planner with the parent's builder, and runs the evaluator on its
-episodes; the evaluator does the same warm-up as in one process, and
-every episode draws only from (seed, i) through a planner that keeps no state between episodes, so each
-episode's result is the one a single process computes. Progress comes back through a queue, batched every
-PROGRESS_EVERY_S; results come back at the end and are put in episode order. A worker's exception is raised
-in the parent (an ImlectlError as it is, any other as a WorkerError naming the worker); Ctrl-C and every
-failure terminate the other workers. Workers ignore SIGINT: the parent alone handles it.
+episodes. The evaluator does the same warm-up as in one process, and every episode draws only from (seed, i)
+through a planner that keeps no state between episodes, so each episode's result is the one a single process
+computes. Progress comes back through a queue, batched every PROGRESS_EVERY_S; results come back at the end
+and are put in episode order. A worker's exception is raised in the parent (an ImlectlError as it is, any
+other as a WorkerError naming the worker); Ctrl-C and every failure terminate the other workers. Workers
+ignore SIGINT: the parent alone handles it.
 """
 
 from __future__ import annotations
@@ -70,20 +70,21 @@ def run_in_workers(
         for rank, episodes in enumerate(shares)
     ]
     results: dict[int, list[Any]] = {}
+    silent: set[int] = set()  # workers found exited without their results at the last empty poll
     try:
         with _sigint_ignored():  # the spawned interpreters inherit the ignored SIGINT from their start on
             for process in processes:
                 process.start()
         while len(results) < len(processes):
             try:
-                kind, rank, payload = messages.get(timeout=POLL_S)
+                kind, rank, payload = pickle.loads(messages.get(timeout=POLL_S))
             except queue_module.Empty:
-                _check_alive(processes, results, workers)
+                silent = _check_alive(processes, results, silent, workers)
                 continue
             if kind == "progress" and progress is not None:
                 progress(payload)
             elif kind == "done":
-                results[rank] = pickle.loads(payload)
+                results[rank] = payload
             elif kind == "error":
                 if isinstance(payload, ImlectlError):
                     raise payload
@@ -102,14 +103,18 @@ def run_in_workers(
     return merged
 
 
-def _check_alive(processes: list[Any], results: dict[int, list[Any]], workers: int) -> None:
-    """WorkerError for a worker that exited without sending its results (killed, out of memory)."""
-    for rank, process in enumerate(processes):
-        if rank not in results and not process.is_alive() and process.exitcode != 0:
-            raise WorkerError(
-                f"evaluation worker {rank + 1} of {workers} died with exit code {process.exitcode} "
-                "(killed, or out of memory?)"
-            )
+def _check_alive(processes: list[Any], results: dict[int, list[Any]], silent: set[int], workers: int) -> set[int]:
+    """WorkerError for a worker that died (killed, out of memory), or exited without results at two empty polls
+    in a row (what it sent before it exited is already in the pipe); returns the workers exited without results."""
+    exited = {rank for rank, process in enumerate(processes) if rank not in results and not process.is_alive()}
+    for rank in sorted(exited):
+        code = processes[rank].exitcode
+        if code != 0:
+            hint = " (killed: out of memory?)" if code == -signal.SIGKILL else ""
+            raise WorkerError(f"evaluation worker {rank + 1} of {workers} died with exit code {code}{hint}")
+        if rank in silent:
+            raise WorkerError(f"evaluation worker {rank + 1} of {workers} exited without sending its results")
+    return exited
 
 
 @contextlib.contextmanager
@@ -131,11 +136,14 @@ def _work(rank: int, job: tuple[Callable[[], Any], Share, int, int], episodes: l
     build, share, seed, threads = job
     pending, sent = 0, time.monotonic()
 
+    def send(kind: str, payload: Any) -> None:  # pickled here: the queue's own pickling fails out of sight
+        messages.put(pickle.dumps((kind, rank, payload)))
+
     def advance(n: int = 1) -> None:
         nonlocal pending, sent
         pending += n
         if time.monotonic() - sent >= PROGRESS_EVERY_S:
-            messages.put(("progress", rank, pending))
+            send("progress", pending)
             pending, sent = 0, time.monotonic()
 
     try:
@@ -146,14 +154,15 @@ def _work(rank: int, job: tuple[Callable[[], Any], Share, int, int], episodes: l
         keep_freed_memory()  # as `configure_compute` does in the parent
         torch.set_num_threads(threads)
         torch.manual_seed(seed)
-        results = pickle.dumps(share(build(), only=episodes, progress=advance))  # here, so a failure is reported
+        results = share(build(), only=episodes, progress=advance)
         if pending:
-            messages.put(("progress", rank, pending))
-        messages.put(("done", rank, results))
-    except ImlectlError as exc:
-        messages.put(("error", rank, exc))
-    except Exception as exc:  # sent back as one line: the parent raises it
-        messages.put(("error", rank, _describe(exc)))
+            send("progress", pending)
+        send("done", results)
+    except Exception as exc:  # an ImlectlError goes back as it is, any other as one line: the parent raises it
+        try:
+            send("error", exc if isinstance(exc, ImlectlError) else _describe(exc))
+        except Exception:  # an error that does not pickle
+            send("error", _describe(exc))
 
 
 def _describe(exc: BaseException) -> str:

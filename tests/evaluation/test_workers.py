@@ -30,10 +30,13 @@ def test_workers_share_the_episodes_and_results_come_back_in_order() -> None:
 def test_a_worker_error_is_one_error_naming_the_worker() -> None:
     with pytest.raises(WorkerError, match=r"^evaluation worker 2 of 2 failed: ValueError: episode 3 is bad \("):
         run_in_workers(shares.build, shares.fail_on_three, 4, workers=2, seed=0)
-    with pytest.raises(ConfigError, match="^no such scene$"):  # a user's error stays itself
-        run_in_workers(shares.build, shares.refuse, 4, workers=2, seed=0)
     with pytest.raises(WorkerError, match="worker 2 of 2 died with exit code 3"):
         run_in_workers(shares.build, shares.die, 4, workers=2, seed=0)
+    # one episode: one worker started
+    with pytest.raises(ConfigError, match="^no such scene$"):  # a user's error stays itself
+        run_in_workers(shares.build, shares.refuse, 1, workers=2, seed=0)
+    with pytest.raises(WorkerError, match="worker 1 of 2 exited without sending its results"):
+        run_in_workers(shares.build, shares.exit_quietly, 1, workers=2, seed=0)
 
 
 def _eval(out: Path, *args: str) -> None:
