@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from imlectl.cli.console import console, progress_bar
+from imlectl.cli.console import console, print_error, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
 
 
@@ -106,6 +108,14 @@ def evaluate(
             "--start", help="ucy: recorded (the ego's recorded velocity and history) or rest (at rest, as CFM-MPPI)."
         ),
     ] = "recorded",
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers",
+            help="Processes to split the episodes or scenes over, the results the same as with 1 at the same "
+            "--threads (per process; 0: the cores split between them). Not with --closed-loop.",
+        ),
+    ] = 1,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
@@ -115,6 +125,7 @@ def evaluate(
     from imlectl.evaluation import run
 
     configure_compute(threads)
+    _share_cores(threads, workers)
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     if task == run.NAVIGATION_TASK:
         if data is None:
@@ -122,12 +133,12 @@ def evaluate(
                 "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
             )
         protocol = protocol or ("open-loop" if closed_loop else "replan")  # the closed loop runs its own loop
-        with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
+        with _reported_interrupt(), progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
                 layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, observe=observe,
-                start=start, progress=advance,
+                start=start, progress=advance, workers=workers,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
@@ -147,22 +158,43 @@ def evaluate(
     if task in run.LOCOMOTION_TASKS:
         if value is None:
             raise ConfigError(f"--task {task} needs --value (a run from `imlectl train --model value`)")
-        with progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance:
+        with (
+            _reported_interrupt(),
+            progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance,
+        ):
             summary = run.evaluate_locomotion_task(
                 task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
                 max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
-                device=device, progress=advance,
+                device=device, progress=advance, workers=workers,
             )  # fmt: skip
         _print_scores(task, planner, summary, out)
         return
-    with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
+    with _reported_interrupt(), progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
             multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
-            progress=advance,
+            progress=advance, workers=workers,
         )  # fmt: skip
     _print_scores(task, planner, summary, out)
     console.print(_start_cell_table(out))
+
+
+@contextlib.contextmanager
+def _reported_interrupt() -> Iterator[None]:
+    """Ctrl-C: one red line and exit code 130 (typer's own exit is silent); the workers stop, nothing is written."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        print_error("interrupted; nothing was written, the previous artifact (if any) is intact")
+        raise typer.Exit(130) from None
+
+
+def _share_cores(threads: int, workers: int) -> None:
+    """--threads is per process; left at 0 with several workers, each gets max(1, torch's default // workers)."""
+    if threads == 0 and workers > 1:
+        import torch
+
+        torch.set_num_threads(max(1, torch.get_num_threads() // workers))
 
 
 def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:
