@@ -60,13 +60,28 @@ _register()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app, and turn an ImlectlError into one red line and exit code 2."""
+    """Console entry point: run the app, and turn an ImlectlError into one red line and exit code 2, Ctrl-C into
+    one line and exit code 130."""
     try:
         app(args=argv, prog_name="imlectl")
     except ImlectlError as exc:
         if os.environ.get("RANK", "0") == "0":  # under torchrun the ranks fail alike: rank 0 says why
             print_error(str(exc))
         sys.exit(2)
+    except SystemExit as exc:
+        if _interrupted(exc):  # typer turns Ctrl-C into a silent exit 130
+            print_error("interrupted; nothing was written, the previous artifact (if any) is intact")
+        raise
     except KeyboardInterrupt:
-        print_error("interrupted; the previous artifact (if any) is intact")
+        print_error("interrupted; nothing was written, the previous artifact (if any) is intact")
         sys.exit(130)
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the exceptions that led to `exc`."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False

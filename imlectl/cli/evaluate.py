@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from imlectl.cli.console import console, print_error, progress_bar
+from imlectl.cli.console import console, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
 
 
@@ -133,7 +131,7 @@ def evaluate(
                 "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
             )
         protocol = protocol or ("open-loop" if closed_loop else "replan")  # the closed loop runs its own loop
-        with _reported_interrupt(), progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
+        with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
                 protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
@@ -158,10 +156,7 @@ def evaluate(
     if task in run.LOCOMOTION_TASKS:
         if value is None:
             raise ConfigError(f"--task {task} needs --value (a run from `imlectl train --model value`)")
-        with (
-            _reported_interrupt(),
-            progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance,
-        ):
+        with progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance:
             summary = run.evaluate_locomotion_task(
                 task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
                 max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
@@ -169,7 +164,7 @@ def evaluate(
             )  # fmt: skip
         _print_scores(task, planner, summary, out)
         return
-    with _reported_interrupt(), progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
+    with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
             multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
@@ -177,16 +172,6 @@ def evaluate(
         )  # fmt: skip
     _print_scores(task, planner, summary, out)
     console.print(_start_cell_table(out))
-
-
-@contextlib.contextmanager
-def _reported_interrupt() -> Iterator[None]:
-    """Ctrl-C: one red line and exit code 130 (typer's own exit is silent); the workers stop, nothing is written."""
-    try:
-        yield
-    except KeyboardInterrupt:
-        print_error("interrupted; nothing was written, the previous artifact (if any) is intact")
-        raise typer.Exit(130) from None
 
 
 def _share_cores(threads: int, workers: int) -> None:

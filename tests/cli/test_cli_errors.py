@@ -111,3 +111,18 @@ def test_unknown_or_unusable_device(capsys, monkeypatch, tiny_run: Path, tmp_pat
     bench = ["bench", "--train", "--layout", "channels-last", "--out", str(tmp_path / "b")]
     _one_error_line(*_run(capsys, *bench), "--set train.layout=... --set train.compile=true")
     assert not (tmp_path / "e").exists() and not (tmp_path / "b").exists()
+
+
+def test_ctrl_c_is_one_line_and_exit_code_130(
+    capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import imlectl.datasets.maze2d as maze2d
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(maze2d, "write_maze2d_dataset", interrupted)
+    code, err = _run(capsys, "data", "generate", "maze2d", "--maze", "umaze", "--out", str(tmp_path / "raw"))
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 130 and len(lines) == 1 and lines[0].startswith("error: interrupted"), err
+    assert not (tmp_path / "raw").exists()
