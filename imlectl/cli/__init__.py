@@ -44,7 +44,7 @@ def _root(
 
 
 def _register() -> None:
-    from imlectl.cli import bench, data, diagnose, evaluate, export, report, train, weights
+    from imlectl.cli import bench, data, diagnose, evaluate, export, report, sweep, train, weights
 
     app.add_typer(data.app, name="data")
     app.add_typer(export.app, name="export")
@@ -54,6 +54,7 @@ def _register() -> None:
     weights.register(app)
     bench.register(app)
     diagnose.register(app)
+    sweep.register(app)
 
 
 _register()
