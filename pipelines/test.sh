@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set up, lint and run the whole test suite, as CI does (.ci/run calls this on a clean clone). The fast lane
-# for use after each change is `.venv/bin/python -m pytest -q -n auto -m "not slow and not deploy"` (docs/architecture.md).
-# Two virtual environments, because trajdata (the `eth` extra) pins protobuf==3.19.4 and onnx/onnxruntime
-# (the `deploy` extra) need a newer one: .venv runs everything except the ONNX tests, .venv-deploy runs those.
+# for use after each change is `.venv/bin/python -m pytest -q -n auto -m "not slow and not deploy and not cluster"`
+# (docs/architecture.md). Two virtual environments, because trajdata (the `eth` extra) pins protobuf==3.19.4 and
+# onnx/onnxruntime (the `deploy` extra) and Ray (the `cluster` extra) need a newer one: .venv runs everything
+# except the ONNX and Ray tests, .venv-deploy runs those.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 for venv in .venv .venv-deploy; do
@@ -10,8 +11,8 @@ for venv in .venv .venv-deploy; do
   "$venv/bin/pip" install -q --upgrade pip
 done
 .venv/bin/pip install -q -e '.[dev,eth]'
-.venv-deploy/bin/pip install -q -e '.[dev,deploy]'
+.venv-deploy/bin/pip install -q -e '.[dev,deploy,cluster]'
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
-.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy"
-.venv-deploy/bin/python -m pytest -q -m deploy tests/deploy
+.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy and not cluster"
+.venv-deploy/bin/python -m pytest -q -m "deploy or cluster" tests/deploy tests/sweep

@@ -20,7 +20,9 @@ from imlectl.reports.maze2d_plot import plot_maze2d_episodes, plot_start_cell_sc
 from imlectl.reports.navigation import navigation_table, plot_navigation_scenes, scene_breakdown_table
 from imlectl.reports.navigation_paper import paper_comparison
 from imlectl.reports.references import MAZE2D_PUBLISHED
+from imlectl.reports.sweep import sweep_sections
 from imlectl.reports.training import plot_training_curves, training_table
+from imlectl.sweep.results import SWEEP_KIND
 
 REPORT_KIND = "report"
 REPORT_SCHEMA_VERSION = 1
@@ -119,19 +121,23 @@ def _latency_sections(rows: list[LatencyRow], folder: Path) -> list[str]:
 
 
 def write_report(inputs: list[Path], out: Path) -> Path:
-    """Read the evaluations (Maze2D, D4RL locomotion and UCY navigation), plan benchmarks and training runs, then write
-    `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section."""
+    """Read the evaluations (Maze2D, D4RL locomotion and UCY navigation), plan benchmarks, training runs and sweeps,
+    then write `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section;
+    sweeps their results aggregated over seeds."""
     check_output(out, REPORT_KIND, inputs)
-    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND)) for path in inputs}
+    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND, SWEEP_KIND)) for path in inputs}
     runs = [path for path, m in kinds.items() if m.kind == CHECKPOINT_KIND]
+    sweeps = [path for path, m in kinds.items() if m.kind == SWEEP_KIND]
     tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
     navigation = [path for path in inputs if path in tasks and tasks[path] == NAVIGATION_TASK]
     scored = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
     locomotion = [ev for ev in scored if ev.config["task"] in LOCOMOTION_TASKS]
     evaluations = [ev for ev in scored if ev.config["task"] not in LOCOMOTION_TASKS]
-    timings = latency_rows([path for path in inputs if path not in runs])
+    timings = latency_rows([path for path in inputs if path not in runs and path not in sweeps])
     with atomic_directory(Path(out), REPORT_KIND, inputs) as tmp:
         sections = ["# imlectl report", ""]
+        for path in sweeps:
+            sections += sweep_sections(path)
         if evaluations:
             sections += _maze2d_sections(evaluations, tmp)
         if locomotion:

@@ -3,8 +3,8 @@
 The manifest lists `spec.toml` from the start and `results.parquet` once the grid has run; the stages' own
 artifacts under `setup/` and `jobs/` carry their own manifests. A row holds the job id, its axes' values, its
 status (done or failed), attempts, whether its artifacts were reused from an earlier run, the error and log of a
-failed job, and the summary of the evaluation its result stage wrote (a summary column named like one of
-these gets the prefix `summary_`).
+failed job, and the summary of its result stage's artifact when that is an evaluation (a summary column named
+like one of these gets the prefix `summary_`).
 """
 
 from __future__ import annotations
@@ -50,9 +50,8 @@ def job_row(spec: Spec, job: Unit, failure: str | None, log: str | None, attempt
     """The results row of a job: its point, status and, when done, its result stage's evaluation summary."""
     row: dict[str, Any] = {"job": job.id, **job.point, "status": "failed" if failure else "done"}
     row |= {"attempts": attempts, "reused": reused, "error": failure, "log": log}
-    if failure is None:
-        out = next(stage.out for stage in job.stages if stage.name == spec.result_stage)
-        read_manifest(out, EVALUATION_KIND)
+    out = next(stage.out for stage in job.stages if stage.name == spec.result_stage)
+    if failure is None and read_manifest(out).kind == EVALUATION_KIND:
         summary = read_table(out / "summary.parquet").to_pylist()[0]
         row |= {(f"summary_{key}" if key in row else key): value for key, value in summary.items()}
     return row
