@@ -39,7 +39,7 @@ class Unit:
 
 @dataclass(frozen=True)
 class Plan:
-    """The setup phases (one per setup stage, its units independent) and the jobs, in grid order."""
+    """The setup phases (each after the setup stages its units name, its units independent) and the jobs."""
 
     setup: list[list[Unit]]
     jobs: list[Unit]
@@ -53,9 +53,15 @@ def point_id(point: dict[str, Any]) -> str:
 def plan_sweep(spec: Spec, sweep: Path) -> Plan:
     """Every unit of the sweep with its commands rendered; a template error is one ConfigError line."""
     sweep = Path(sweep).absolute()
-    setup = [[_setup_unit(spec, sweep, stage, point) for point in _points(spec, stage.over)] for stage in spec.setup]
+    levels: dict[str, int] = {}  # a setup stage runs after the setup stages its commands name
+    phases: dict[int, list[Unit]] = {}
+    for stage in spec.setup:
+        used: set[str] = set()
+        units = [_setup_unit(spec, sweep, stage, point, used) for point in _points(spec, stage.over)]
+        levels[stage.name] = 1 + max((levels[name] for name in used if name in levels), default=-1)
+        phases.setdefault(levels[stage.name], []).extend(units)
     jobs = [_job(spec, sweep, point) for point in _points(spec, tuple(spec.grid))]
-    return Plan(setup, jobs)
+    return Plan([phases[level] for level in sorted(phases)], jobs)
 
 
 def setup_out(sweep: Path, stage: StageSpec, point: dict[str, Value]) -> Path:
@@ -87,14 +93,15 @@ def _context(spec: Spec, sweep: Path, point: dict[str, Value], cpus: float, gpus
     return context | {"sweep": sweep, "cpus": _number(cpus), "gpus": _number(gpus)}
 
 
-def _setup_unit(spec: Spec, sweep: Path, stage: StageSpec, point: dict[str, Value]) -> Unit:
+def _setup_unit(spec: Spec, sweep: Path, stage: StageSpec, point: dict[str, Value], used: set[str]) -> Unit:
     cpus, gpus = spec.cpus if stage.cpus is None else stage.cpus, spec.gpus if stage.gpus is None else stage.gpus
     context = _context(spec, sweep, point, cpus, gpus)
     later = [s.name for s in spec.setup[spec.setup.index(stage) :]]
     context = {name: value for name, value in context.items() if name not in later}
     out = setup_out(sweep, stage, point)
     unit_id = f"setup {stage.name}" + (f" {point_id(_names(point))}" if point else "")
-    run = StageRun(stage.name, _render(spec, f"[[setup]] {stage.name}", stage.run, context | {"out": out}), out)
+    args = _render(spec, f"[[setup]] {stage.name}", stage.run, context | {"out": out}, used)
+    run = StageRun(stage.name, args, out)
     return Unit(unit_id, _names(point), (run,), cpus, gpus)
 
 
@@ -113,9 +120,11 @@ def _job(spec: Spec, sweep: Path, point: dict[str, Value]) -> Unit:
     return Unit(job_id, _names(point), runs, spec.cpus, spec.gpus)
 
 
-def _render(spec: Spec, where: str, template: str, context: dict[str, Any]) -> tuple[str, ...]:
+def _render(
+    spec: Spec, where: str, template: str, context: dict[str, Any], used: set[str] | None = None
+) -> tuple[str, ...]:
     try:
-        return tuple(render(template, context))
+        return tuple(render(template, context, used))
     except TemplateError as exc:
         raise ConfigError(f"{spec.path}: {where}: {exc}") from None
 

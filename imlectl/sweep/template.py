@@ -20,16 +20,16 @@ class TemplateError(ValueError):
     """A template names an unknown variable, nests too deep, or does not split into arguments."""
 
 
-def render(template: str, context: Mapping[str, Any]) -> list[str]:
-    """The arguments of `template` with every `{name}` replaced from `context`."""
-    text = _substitute(template, context, 0)
+def render(template: str, context: Mapping[str, Any], used: set[str] | None = None) -> list[str]:
+    """The arguments of `template` with every `{name}` replaced from `context`; adds the names it used to `used`."""
+    text = _substitute(template, context, 0, used=set() if used is None else used)
     try:
         return shlex.split(text)
     except ValueError as exc:
         raise TemplateError(f"{text!r} does not split into arguments ({exc})") from None
 
 
-def _substitute(template: str, context: Mapping[str, Any], depth: int, raw: bool = False) -> str:
+def _substitute(template: str, context: Mapping[str, Any], depth: int, used: set[str], raw: bool = False) -> str:
     """`template` with its names replaced: as shell text, or `raw` (the text of one argument, quoted later)."""
     if depth > _MAX_DEPTH:
         raise TemplateError(f"variables nest more than {_MAX_DEPTH} deep in {template!r} (a cycle?)")
@@ -38,18 +38,19 @@ def _substitute(template: str, context: Mapping[str, Any], depth: int, raw: bool
         name = match.group(1)
         if name not in context:
             raise TemplateError(f"unknown name {{{name}}} (known: {', '.join(sorted(context))})")
-        return _text(context[name], context, depth, raw)
+        used.add(name)
+        return _text(context[name], context, depth, used, raw)
 
     return NAME.sub(value, template)
 
 
-def _text(value: Any, context: Mapping[str, Any], depth: int, raw: bool) -> str:
+def _text(value: Any, context: Mapping[str, Any], depth: int, used: set[str], raw: bool) -> str:
     if isinstance(value, Path):
         return str(value) if raw else shlex.quote(str(value))
     if isinstance(value, str):
-        return _substitute(value, context, depth + 1, raw)
+        return _substitute(value, context, depth + 1, used, raw)
     if isinstance(value, list):
         if raw:
             raise TemplateError("a list inside an item of a list: use its items in the outer list")
-        return " ".join(shlex.quote(_text(item, context, depth + 1, raw=True)) for item in value)
+        return " ".join(shlex.quote(_text(item, context, depth + 1, used, raw=True)) for item in value)
     return str(value)
