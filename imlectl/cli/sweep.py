@@ -26,7 +26,7 @@ def sweep(
         typer.Option("--imlectl", help="The imlectl executable the stages run (default: this environment's)."),
     ] = None,
 ) -> None:
-    """Run a spec's grid of train -> eval jobs on Ray (pip install -e '.[cluster]'); rerun to finish what is left.
+    """Run a spec's grid of train -> eval jobs on Ray (the cluster extra); rerun to finish what is left.
 
     Each job runs imlectl commands as subprocesses, writing the same artifacts as by hand under
     SWEEP/jobs/JOB; setup stages (data generate, prepare) run first, once. A finished stage (its artifact
