@@ -3,13 +3,17 @@
 A stage is done when its --out holds a valid artifact of the kind it wrote and its record `STAGE.stage.json`
 (written beside the --out after the command exited 0) holds the same arguments: a changed command, a killed
 run (a training run's checkpoints are valid artifacts long before it ends) or a damaged artifact runs again.
-The command's output goes to `STAGE.log` beside its --out.
+The command's output goes to `STAGE.log` beside its --out. On Linux a stage gets SIGTERM when the process
+that runs it dies (a stopped sweep, a killed Ray worker): training saves a checkpoint and exits, and no stage
+outlives the sweep holding its writer lock.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -89,6 +93,7 @@ def _run_stage(stage: StageRun, command: str, cwd: str, log: Path) -> str | None
                 stdin=subprocess.DEVNULL,
                 cwd=cwd if os.path.isdir(cwd) else None,
                 env=os.environ | {"COLUMNS": "120"},
+                preexec_fn=_terminate_with_parent if sys.platform == "linux" else None,
                 check=False,
             ).returncode
         except OSError as exc:
@@ -102,6 +107,11 @@ def _run_stage(stage: StageRun, command: str, cwd: str, log: Path) -> str | None
     with atomic_file(record_path(stage), ".json") as tmp:
         tmp.write_text(json.dumps({"args": list(stage.args), "kind": manifest.kind}, indent=2) + "\n")
     return None
+
+
+def _terminate_with_parent() -> None:
+    """In the child before exec: ask Linux for SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG)."""
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
 
 
 def _last_line(log: Path) -> str:
