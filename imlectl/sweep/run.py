@@ -51,7 +51,7 @@ def sweep(
     cpus: int | None = None,
     executable: Path | None = None,
 ) -> SweepOutcome:
-    """Run the sweep of `spec_path` under `out`; the caller prints the outcome."""
+    """Run the sweep of `spec_path` under `out` (Ray starts at the first unit to run); the caller prints the outcome."""
     spec = load_spec(spec_path, seeds)
     plan = plan_sweep(spec, out)
     if executable is not None and not executable.is_file():
@@ -64,20 +64,28 @@ def sweep(
         check_output(out, SWEEP_KIND)
         out.mkdir(parents=True, exist_ok=True)
         start_sweep(out, spec)
-        ray.init(
-            address=address, num_cpus=cpus, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR
-        )
-        try:
+
+        def start() -> None:
+            ray.init(
+                address=address,
+                num_cpus=cpus,
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level=logging.ERROR,
+            )
             _check_resources(ray, spec, plan, local=address is None)
+
+        try:
             with SweepView(console) as view:
-                runner = Runner(ray, view, None if executable is None else str(executable.absolute()))
+                runner = Runner(ray, view, None if executable is None else str(executable.absolute()), start)
                 for phase in plan.setup:
                     entries = runner.run(phase)
                     if any(entry.state == "failed" for entry in entries):
                         return SweepOutcome(entries, None)
                 entries = runner.run(plan.jobs)
         finally:
-            ray.shutdown()
+            if ray.is_initialized():
+                ray.shutdown()
         rows = [
             job_row(spec, e.unit, e.error if e.state == "failed" else None, e.log, e.attempts, e.state == "reused")
             for e in entries

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -18,10 +19,10 @@ _POLL_S = 0.5
 
 
 class Runner:
-    """Runs lists of units on an initialised Ray, showing their states in `view`."""
+    """Runs lists of units on Ray, showing their states in `view`; `start` initialises Ray before the first task."""
 
-    def __init__(self, ray: ModuleType, view: SweepView, executable: str | None) -> None:
-        self.ray, self.view, self.executable = ray, view, executable
+    def __init__(self, ray: ModuleType, view: SweepView, executable: str | None, start: Callable[[], None]) -> None:
+        self.ray, self.view, self.executable, self.start = ray, view, executable, start
         self.remote = ray.remote(max_retries=0)(run_unit)
         self.cwd = os.getcwd()
 
@@ -49,6 +50,8 @@ class Runner:
         return entries
 
     def _submit(self, entry: Entry) -> Any:
+        if not self.ray.is_initialized():
+            self.start()
         unit = entry.unit
         entry.attempts += 1
         entry.submitted = time.monotonic()
