@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -54,8 +53,8 @@ class Runner:
             self.start()
         unit = entry.unit
         entry.attempts += 1
-        entry.submitted = time.monotonic()
-        entry.state = "running" if entry.attempts == 1 else "retrying"
+        entry.submitted, entry.started = time.monotonic(), 0.0
+        entry.state = "queued" if entry.attempts == 1 else "retrying"  # running once a stage starts
         options = {"num_cpus": unit.cpus, "num_gpus": unit.gpus}
         return self.remote.options(**options).remote(unit, self.executable, self.cwd)
 
@@ -77,11 +76,14 @@ class Runner:
 
 
 def _note_stage(entry: Entry) -> None:
-    """The stage a running unit is in: the latest whose log was opened since the unit was submitted."""
+    """The stage a submitted unit is in: the latest whose log was written since the unit was submitted."""
     started = time.time() - (time.monotonic() - entry.submitted)
     for stage in entry.unit.stages:
         try:
-            if Path(log_path(stage)).stat().st_mtime >= started:
+            if log_path(stage).stat().st_mtime >= started:
                 entry.stage = stage.name
         except OSError:
             continue
+    if entry.stage and not entry.started:
+        entry.started = time.monotonic()
+        entry.state = "running" if entry.state == "queued" else entry.state

@@ -28,7 +28,8 @@ class Entry:
     state: str = "queued"
     stage: str = ""
     attempts: int = 0
-    submitted: float = 0.0
+    submitted: float = 0.0  # time.monotonic() of the last submission
+    started: float = 0.0  # and of the first stage seen running since (0: none yet)
     seconds: float = 0.0
     error: str | None = None
     log: str | None = None
@@ -77,13 +78,13 @@ class SweepView:
         now = time.monotonic()
         for entry in shown:
             running = entry.state in ("running", "retrying")
-            seconds = now - entry.submitted if running else entry.seconds
+            seconds = now - (entry.started or entry.submitted) if running else entry.seconds
             state = entry.state + (f" {entry.stage}" if running and entry.stage else "")
             table.add_row(
                 escape(entry.unit.id),
                 Text(state, style=_STYLES.get(entry.state, "")),
                 str(entry.attempts),
-                f"{seconds:.0f} s" if entry.attempts else "",
+                "" if entry.state == "queued" else f"{seconds:.0f} s",
                 escape(entry.error or ""),
             )
         return Group(table, line)
