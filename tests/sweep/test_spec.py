@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -131,3 +132,30 @@ def test_without_ray_one_line_says_how_to_install_it(
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     refused(capsys, "pip install -e '.[cluster]'", "sweep", str(_spec(tmp_path, GOOD)), "--out", str(tmp_path / "sw"))
     assert not (tmp_path / "sw").exists()
+
+
+def test_a_stage_is_done_only_with_its_artifact_kind_and_arguments(tmp_path: Path) -> None:
+    from imlectl.artifacts import Manifest, write_manifest
+    from imlectl.sweep.plan import StageRun
+    from imlectl.sweep.stages import record_path, stage_done
+
+    stage = StageRun("train", ("train", "--out", str(tmp_path / "train")), tmp_path / "train")
+    stage.out.mkdir()
+    (stage.out / "model.bin").write_bytes(b"weights")
+    write_manifest(stage.out, Manifest("checkpoint", 1, "train", {}))
+    assert not stage_done(stage)  # a valid artifact without a record: a run that was killed midway
+    record_path(stage).write_text(json.dumps({"args": list(stage.args), "kind": "checkpoint"}))
+    assert stage_done(stage)
+    assert not stage_done(StageRun("train", (*stage.args, "--steps", "9"), stage.out))  # another command
+    (stage.out / "model.bin").write_bytes(b"changed")
+    assert not stage_done(stage)  # its files no longer match the manifest
+
+
+def test_bad_options_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    spec, out = str(_spec(tmp_path, GOOD)), str(tmp_path / "sw")
+    refused(capsys, "--imlectl", "sweep", spec, "--out", out, "--imlectl", str(tmp_path / "no-imlectl"))
+    refused(capsys, "--cpus 2", "sweep", spec, "--out", out, "--cpus", "2", "--address", "auto")
+    refused(capsys, "--seeds 0", "sweep", spec, "--out", out, "--seeds", "0")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "file").write_text("not an artifact")
+    refused(capsys, "not an imlectl artifact", "sweep", spec, "--out", str(tmp_path / "other"))
