@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from pathlib import Path
 
 import pyarrow as pa
 import pytest
+import typer
 from conftest import refused
 
+from imlectl.cli import app
 from imlectl.sweep.plan import plan_sweep
 from imlectl.sweep.results import SweepResults
 from imlectl.sweep.spec import load_spec
@@ -79,10 +82,31 @@ def test_plan_expands_the_grid_setup_and_stages(tmp_path: Path) -> None:
     assert load_spec(_spec(tmp_path, GOOD), seeds=3).grid["seed"][-1].name == 2
 
 
+@functools.cache
+def _cli() -> object:
+    return typer.main.get_command(app)
+
+
+def _parse(args: tuple[str, ...]) -> None:
+    """Parse `imlectl ARGS` as the CLI would, without running it: a renamed option raises."""
+    command, rest = _cli(), list(args)
+    while hasattr(command, "resolve_command"):  # a group: descend to the subcommand
+        _, command, rest = command.resolve_command(command.make_context(command.name, [], resilient_parsing=True), rest)
+    command.make_context(command.name, rest)
+
+
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
-def test_shipped_specs_expand(path: Path, tmp_path: Path) -> None:
+def test_shipped_specs_are_valid_imlectl_commands(path: Path, tmp_path: Path) -> None:
     plan = plan_sweep(load_spec(path), tmp_path / "sw")
-    assert plan.jobs and all(stage.args for job in plan.jobs for stage in job.stages)
+    units = [unit for phase in plan.setup for unit in phase] + plan.jobs
+    assert plan.jobs and len({stage.out for unit in units for stage in unit.stages}) == sum(
+        len(u.stages) for u in units
+    )
+    for unit in units:
+        for stage in unit.stages:
+            _parse(stage.args)
+    with pytest.raises(Exception, match="No such option"):
+        _parse(("train", "--no-such-option", "1"))
 
 
 def test_aggregate_is_mean_and_standard_error_over_seeds() -> None:
