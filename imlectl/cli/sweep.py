@@ -13,7 +13,10 @@ from imlectl.cli.console import console, error_console, print_error
 
 def sweep(
     spec: Annotated[Path, typer.Argument(help="Sweep spec (TOML), e.g. sweeps/maze2d-table-iii.toml.")],
-    out: Annotated[Path, typer.Option("--out", help="Sweep folder: every job's artifacts and results.parquet.")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", help="Sweep folder: every job's artifacts and results.parquet; a rerun continues it."),
+    ],
     address: Annotated[
         str | None, typer.Option("--address", help="An existing Ray cluster (default: start a local Ray).")
     ] = None,
