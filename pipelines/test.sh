@@ -15,4 +15,4 @@ done
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy and not cluster"
-.venv-deploy/bin/python -m pytest -q -m "deploy or cluster" tests/deploy tests/sweep
+.venv-deploy/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "deploy or cluster" tests/deploy tests/sweep
