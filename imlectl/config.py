@@ -65,6 +65,8 @@ class IMLEConfig:
     inner_steps: int = 10  # L: mini-batches drawn from S before the next selection (paper's code: 1, every batch)
     latent_noise: float = 0.1  # std of Gaussian jitter added to a selected latent (paper's code: noise_coef)
     action_weight: float = 1.0  # loss weight of the first step's action (Diffuser's action_weight; locomotion 10)
+    adaptive: bool = False  # Adaptive IMLE: a latent and threshold kept per window (paper's code: ada_imle)
+    adaptive_threshold: float = 0.98  # a window's new threshold, as a fraction of its distance (eps_threshold)
 
     def __post_init__(self) -> None:
         for name in ("num_candidates", "select_size", "inner_steps"):
@@ -73,6 +75,10 @@ class IMLEConfig:
             raise ConfigError(f"imle.latent_noise must be >= 0, got {self.latent_noise}")
         if not self.action_weight > 0:
             raise ConfigError(f"imle.action_weight must be > 0, got {self.action_weight}")
+        if not 0 < self.adaptive_threshold <= 1:
+            raise ConfigError(f"imle.adaptive_threshold must be in (0, 1], got {self.adaptive_threshold}")
+        if self.adaptive and self.inner_steps != 1:
+            raise ConfigError("imle.adaptive selects for every mini-batch: set imle.inner_steps=1")
 
 
 @dataclass(frozen=True)

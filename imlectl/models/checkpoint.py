@@ -9,7 +9,7 @@ Files: `model.safetensors` (training weights), `ema.safetensors` (EMA weights, u
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from imlectl.errors import ArtifactError
 
 CHECKPOINT_KIND = "checkpoint"
 CHECKPOINT_SCHEMA_VERSION = 1
+OBJECTIVE_STATE_FILE = "objective.safetensors"  # present when the objective keeps state of its own
 
 
 @dataclass
@@ -38,6 +39,7 @@ class TrainingState:
     optimizer: dict[str, Any]
     rng: torch.Tensor
     log: list[dict[str, float]]
+    objective: dict[str, torch.Tensor] = field(default_factory=dict)  # an objective's own state (adaptive IMLE)
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,8 @@ def save_checkpoint(run_dir: Path, info: CheckpointInfo, state: TrainingState, i
         (tmp / "state.json").write_text(json.dumps({"step": state.step, "param_groups": groups}, indent=2) + "\n")
         if state.log:
             write_table(tmp / "train_log.parquet", {k: [row[k] for row in state.log] for k in state.log[0]})
+        if state.objective:
+            save_file(state.objective, tmp / OBJECTIVE_STATE_FILE)
         manifest = Manifest(CHECKPOINT_KIND, CHECKPOINT_SCHEMA_VERSION, "train", info.as_dict(), inputs)
         write_manifest(tmp, manifest)
 
@@ -133,6 +137,7 @@ def load_training_state(run_dir: Path) -> TrainingState:
     rng = tensors.pop("rng")
     log_path = run_dir / "train_log.parquet"
     log = read_table(log_path).to_pylist() if log_path.exists() else []
+    objective_path = run_dir / OBJECTIVE_STATE_FILE
     return TrainingState(
         step=step,
         model=load_tensors(run_dir / "model.safetensors"),
@@ -140,6 +145,7 @@ def load_training_state(run_dir: Path) -> TrainingState:
         optimizer=_unflatten_optimizer(tensors, groups),
         rng=rng,
         log=log,
+        objective=load_tensors(objective_path) if objective_path.exists() else {},
     )
 
 

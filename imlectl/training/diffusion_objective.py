@@ -23,6 +23,7 @@ from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import DDPMSampler
 from imlectl.training.data import WindowTensors
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
+from imlectl.training.loop import StatelessObjective
 from imlectl.training.loss_weights import loss_element_weights
 
 
@@ -45,7 +46,7 @@ def weighted_regression_loss(
     return (weights * err.mean(dim=(1, 2))).mean()
 
 
-class DiffusionObjective:
+class DiffusionObjective(StatelessObjective):
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
     def __init__(

@@ -21,9 +21,10 @@ from imlectl.models.samplers import FlowEulerSampler
 from imlectl.training.data import WindowTensors
 from imlectl.training.diffusion_objective import weighted_regression_loss
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
+from imlectl.training.loop import StatelessObjective
 
 
-class FlowMatchingObjective:
+class FlowMatchingObjective(StatelessObjective):
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
     def __init__(

@@ -31,6 +31,25 @@ class Objective(Protocol):
         self, batch: int, generator: torch.Generator, autocast: bool = False
     ) -> tuple[torch.Tensor, dict[str, float]]: ...
 
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """State the objective carries from step to step (saved with the checkpoint); {} for most."""
+        ...
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore what `state_dict` returned, on resume."""
+        ...
+
+
+class StatelessObjective:
+    """The state methods of an objective that keeps none between steps."""
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        if state:
+            raise ValueError(f"this objective keeps no state; the checkpoint holds {sorted(state)}")
+
 
 def learning_rate(step: int, config: TrainConfig) -> float:
     """The learning rate of optimizer step `step` (0-based): linear warm-up to config.lr over
@@ -90,6 +109,7 @@ def run_loop(
         ema.load_state_dict(resume.ema)
         optimizer.load_state_dict(resume.optimizer)
         generator.set_state(resume.rng)
+        objective.load_state_dict(resume.objective)
         step, log = resume.step, list(resume.log)
     params, ema_params = list(model.parameters()), list(ema.parameters())
     autocast = config.precision == "bf16"
@@ -97,7 +117,13 @@ def run_loop(
 
     def snapshot() -> TrainingState:
         return TrainingState(
-            step, model.state_dict(), ema.state_dict(), optimizer.state_dict(), generator.get_state(), log
+            step,
+            model.state_dict(),
+            ema.state_dict(),
+            optimizer.state_dict(),
+            generator.get_state(),
+            log,
+            objective.state_dict(),
         )
 
     model.train()

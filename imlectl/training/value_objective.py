@@ -20,6 +20,7 @@ from imlectl.models.diffusion import condition_inpainting
 from imlectl.models.samplers import DDPMSampler
 from imlectl.training.data import WindowTensors
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
+from imlectl.training.loop import StatelessObjective
 
 
 def value_scale(data: WindowTensors) -> float:
@@ -28,7 +29,7 @@ def value_scale(data: WindowTensors) -> float:
     return scale if scale > 0 else 1.0
 
 
-class ValueObjective:
+class ValueObjective(StatelessObjective):
     """`loss(step, generator, autocast) -> (loss, metrics)` for the training loop."""
 
     def __init__(

@@ -28,11 +28,13 @@ from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.families import build_objective
 from imlectl.training.run import train_model
 
-FAMILY_PRESETS = {
-    "imle": ("maze2d-umaze", []),
-    "diffusion": ("diffuser-maze2d-umaze", ["diffusion.num_train_steps=16"]),
-    "cfm": ("cfm-maze2d-umaze", []),
-    "value": ("diffuser-loco-hopper", ["diffusion.num_train_steps=16", "value.base_dim=8", "value.dim_mults=[1, 2]"]),
+SMALL_VALUE = ["value.base_dim=8", "value.dim_mults=[1, 2]"]
+FAMILY_PRESETS = {  # case: (family, preset, overrides)
+    "imle": ("imle", "maze2d-umaze", []),
+    "adaptive imle": ("imle", "maze2d-umaze", ["imle.adaptive=true", "imle.inner_steps=1"]),
+    "diffusion": ("diffusion", "diffuser-maze2d-umaze", ["diffusion.num_train_steps=16"]),
+    "cfm": ("cfm", "cfm-maze2d-umaze", []),
+    "value": ("value", "diffuser-loco-hopper", ["diffusion.num_train_steps=16", *SMALL_VALUE]),
 }
 WEIGHT_FILES = ("model", "ema")
 
@@ -45,9 +47,9 @@ def _windows(conditioning: str) -> WindowTensors:
     return WindowTensors(rows, starts, None, 32, 4, conditioning, returns)
 
 
-def _gradients(family: str, shard: Shard) -> list[torch.Tensor]:
-    """The gradients of one mini-batch of `family`'s objective, computed on `shard`'s share and averaged."""
-    preset, extra = FAMILY_PRESETS[family]
+def _gradients(case: str, shard: Shard) -> list[torch.Tensor]:
+    """The gradients of one mini-batch of a case's objective, computed on `shard`'s share and averaged."""
+    family, preset, extra = FAMILY_PRESETS[case]
     config = resolve_preset(preset, [*TINY, *extra])
     conditioning = "start" if family == "value" else "start-goal"
     unit = LimitsNormalizer(np.zeros(6, np.float32), np.ones(6, np.float32))
@@ -67,7 +69,7 @@ def _rank(rank: int, world_size: int, store: str, out: str) -> None:
     torch.set_num_threads(1)
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=world_size)
     shard = Shard(rank, world_size)
-    grads = {family: _gradients(family, shard) for family in FAMILY_PRESETS}
+    grads = {case: _gradients(case, shard) for case in FAMILY_PRESETS}
     if rank == 0:
         torch.save(grads, out)
     dist.destroy_process_group()
@@ -76,10 +78,10 @@ def _rank(rank: int, world_size: int, store: str, out: str) -> None:
 def test_every_familys_sharded_gradient_is_the_whole_batchs(tmp_path: Path) -> None:
     mp.spawn(_rank, args=(2, str(tmp_path / "store"), str(tmp_path / "grads.pt")), nprocs=2)
     sharded = torch.load(tmp_path / "grads.pt")
-    for family in FAMILY_PRESETS:
-        whole = _gradients(family, SINGLE_PROCESS)
-        assert all(torch.allclose(a, b, atol=1e-6, rtol=1e-4) for a, b in zip(sharded[family], whole, strict=True))
-        assert any(float(g.abs().max()) > 1e-4 for g in whole), family  # a real gradient, not zeros
+    for case in FAMILY_PRESETS:
+        whole = _gradients(case, SINGLE_PROCESS)
+        assert all(torch.allclose(a, b, atol=1e-6, rtol=1e-4) for a, b in zip(sharded[case], whole, strict=True))
+        assert any(float(g.abs().max()) > 1e-4 for g in whole), case  # a real gradient, not zeros
 
 
 def test_a_mini_batch_that_does_not_split_evenly_is_refused() -> None:
