@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -49,6 +52,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 def _hash_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Keep the sha256 cache of artifact reads (imlectl/artifacts/hash_cache.py) out of the user's cache folder."""
     os.environ["IMLECTL_CACHE_DIR"] = str(tmp_path_factory.mktemp("hash-cache"))
+
+
+def stop_at_first_checkpoint(command: list[str], out: Path, timeout_s: float = 180) -> tuple[int, str]:
+    """Start `imlectl train` COMMAND, send it SIGTERM once `out` holds its first checkpoint; (exit code, stderr)."""
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=os.environ | {"COLUMNS": "200"})
+    deadline = time.monotonic() + timeout_s
+    while not (out / "manifest.json").exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    return process.returncode, stderr
 
 
 def tiny_config(*extra: str) -> RunConfig:

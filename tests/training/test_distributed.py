@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
-from conftest import TINY, tiny_config
+from conftest import TINY, stop_at_first_checkpoint, tiny_config
 from safetensors.torch import load_file
 
 from imlectl.config import resolve_preset
@@ -124,14 +123,8 @@ def test_two_ranks_give_the_one_rank_weights_and_resume_on_one(
 def test_sigterm_stops_every_rank_at_a_checkpoint_that_one_rank_resumes(umaze_windows: Path, tmp_path: Path) -> None:
     sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1"]
     out = tmp_path / "run"
-    process = subprocess.Popen(_train_command(umaze_windows, out, sets, "--nproc", "2"), stderr=subprocess.PIPE,
-                               text=True, env=os.environ | {"COLUMNS": "200"})  # fmt: skip
-    deadline = time.monotonic() + 180
-    while not (out / "manifest.json").exists() and time.monotonic() < deadline and process.poll() is None:
-        time.sleep(0.2)  # until the first checkpoint, at step 5
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 128 + signal.SIGTERM, stderr
+    code, stderr = stop_at_first_checkpoint(_train_command(umaze_windows, out, sets, "--nproc", "2"), out)
+    assert code == 128 + signal.SIGTERM, stderr
     assert stderr.count("stopped by SIGTERM at step") == 1, stderr  # rank 0 speaks for both
     stopped_at = read_checkpoint_info(out).step
     assert 5 <= stopped_at < 100_000

@@ -1,14 +1,11 @@
 """SIGTERM / SIGINT stop `imlectl train` at its next resumable step with a checkpoint; --resume continues exactly."""
 
-import os
 import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from conftest import TINY
+from conftest import TINY, stop_at_first_checkpoint
 from safetensors.torch import load_file
 
 from imlectl.config import resolve_preset
@@ -28,13 +25,8 @@ def test_sigterm_saves_a_checkpoint_that_resumes_exactly(umaze_windows: Path, tm
     out = tmp_path / "run"
     command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(umaze_windows)]
     command += ["--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)]]
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, env=os.environ | {"COLUMNS": "200"})
-    deadline = time.monotonic() + 120
-    while not (out / "manifest.json").exists() and time.monotonic() < deadline and process.poll() is None:
-        time.sleep(0.2)  # until the first checkpoint, at step 5
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 128 + signal.SIGTERM, stderr
+    code, stderr = stop_at_first_checkpoint(command, out)  # at the first checkpoint, step 5
+    assert code == 128 + signal.SIGTERM, stderr
     assert "stopped by SIGTERM at step" in stderr and "--resume continues" in stderr
     stopped_at = read_checkpoint_info(out).step
     assert 5 <= stopped_at < 100_000
