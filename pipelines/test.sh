@@ -14,5 +14,14 @@ done
 .venv-deploy/bin/pip install -q -e '.[dev,deploy,cluster]'
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
-.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy and not cluster"
-.venv-deploy/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "deploy or cluster" tests/deploy tests/sweep
+# The second environment's tests (ONNX, Ray) run beside the first's, whose last minutes leave a core idle;
+# their output follows once both are done.
+deploy_log=$(mktemp)
+.venv-deploy/bin/python -m pytest -q -m "deploy or cluster" tests/deploy tests/sweep >"$deploy_log" 2>&1 &
+deploy=$!
+status=0
+.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy and not cluster" || status=$?
+wait "$deploy" || status=$?
+cat "$deploy_log"
+rm -f "$deploy_log"
+exit "$status"

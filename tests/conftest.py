@@ -38,14 +38,16 @@ TINY = [
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Tests marked bf16 count as slow on a CPU without bfloat16 kernels (AVX2 only), where bf16 is ~11x fp32."""
+    """Tests marked bf16 count as slow on a CPU without bfloat16 kernels (AVX2 only), where bf16 is ~11x fp32.
+    The modules with slow tests run first, so that under pytest-xdist the long ones do not start last, on one core."""
     from imlectl.cpu_features import has_bf16_kernels
 
-    if has_bf16_kernels():
-        return
-    for item in items:
-        if item.get_closest_marker("bf16") is not None:
-            item.add_marker(pytest.mark.slow)
+    if not has_bf16_kernels():
+        for item in items:
+            if item.get_closest_marker("bf16") is not None:
+                item.add_marker(pytest.mark.slow)
+    slow_modules = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow_modules)  # whole modules (their fixtures), order kept
 
 
 @pytest.fixture(scope="session", autouse=True)
