@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -54,6 +55,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 def _hash_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Keep the sha256 cache of artifact reads (imlectl/artifacts/hash_cache.py) out of the user's cache folder."""
     os.environ["IMLECTL_CACHE_DIR"] = str(tmp_path_factory.mktemp("hash-cache"))
+
+
+def train_command(data: Path, out: Path, sets: list[str], *extra: str) -> list[str]:
+    """`python -m imlectl train` of the maze2d-umaze preset with `--set` SETS, one thread, and EXTRA options."""
+    command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(data)]
+    return [*command, "--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)], *extra]
+
+
+def resume_beside_straight(data: Path, out: Path, sets: list[str], straight: Path) -> None:
+    """Resume the stopped run in `out` for 3 steps past its checkpoint, and train `straight` there without a stop."""
+    from imlectl.models.checkpoint import read_checkpoint_info
+    from imlectl.training.run import train_model
+
+    config = resolve_preset("maze2d-umaze", [*sets, f"train.steps={read_checkpoint_info(out).step + 3}"])
+    train_model(data, out, config, seed=0, resume=True)
+    train_model(data, straight, config, seed=0)
 
 
 def stop_at_first_checkpoint(command: list[str], out: Path, timeout_s: float = 180) -> tuple[int, str]:

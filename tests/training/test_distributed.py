@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
-from conftest import TINY, stop_at_first_checkpoint, tiny_config
+from conftest import TINY, resume_beside_straight, stop_at_first_checkpoint, tiny_config, train_command
 from safetensors.torch import load_file
 
 from imlectl.config import resolve_preset
@@ -88,11 +87,6 @@ def test_a_mini_batch_that_does_not_split_evenly_is_refused() -> None:
         Shard(0, 3).take(torch.zeros(8))
 
 
-def _train_command(data: Path, out: Path, sets: list[str], *extra: str) -> list[str]:
-    command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(data)]
-    return [*command, "--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)], *extra]
-
-
 def _max_difference(a: Path, b: Path) -> float:
     worst = 0.0
     for name in WEIGHT_FILES:
@@ -106,7 +100,7 @@ def test_two_ranks_give_the_one_rank_weights_and_resume_on_one(
     umaze_windows: Path, tiny_run: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "two-ranks"
-    done = subprocess.run(_train_command(umaze_windows, out, [*TINY, "train.steps=10"], "--nproc", "2"), text=True,
+    done = subprocess.run(train_command(umaze_windows, out, [*TINY, "train.steps=10"], "--nproc", "2"), text=True,
                           capture_output=True, env=os.environ | {"COLUMNS": "200"})  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "on 2 processes" in done.stdout
@@ -123,13 +117,10 @@ def test_two_ranks_give_the_one_rank_weights_and_resume_on_one(
 def test_sigterm_stops_every_rank_at_a_checkpoint_that_one_rank_resumes(umaze_windows: Path, tmp_path: Path) -> None:
     sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1"]
     out = tmp_path / "run"
-    code, stderr = stop_at_first_checkpoint(_train_command(umaze_windows, out, sets, "--nproc", "2"), out)
+    code, stderr = stop_at_first_checkpoint(train_command(umaze_windows, out, sets, "--nproc", "2"), out)
     assert code == 128 + signal.SIGTERM, stderr
     assert stderr.count("stopped by SIGTERM at step") == 1, stderr  # rank 0 speaks for both
     stopped_at = read_checkpoint_info(out).step
     assert 5 <= stopped_at < 100_000
-    target = stopped_at + 3
-    config = resolve_preset("maze2d-umaze", [*sets, f"train.steps={target}"])
-    train_model(umaze_windows, out, config, seed=0, resume=True)
-    train_model(umaze_windows, tmp_path / "straight", config, seed=0)
+    resume_beside_straight(umaze_windows, out, sets, tmp_path / "straight")  # on one rank
     assert _max_difference(out, tmp_path / "straight") < 1e-6

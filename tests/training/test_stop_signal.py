@@ -1,16 +1,15 @@
 """SIGTERM / SIGINT stop `imlectl train` at its next resumable step with a checkpoint; --resume continues exactly."""
 
 import signal
-import sys
 from pathlib import Path
 
 import pytest
-from conftest import TINY, stop_at_first_checkpoint
+from conftest import TINY, resume_beside_straight, stop_at_first_checkpoint, train_command
 from safetensors.torch import load_file
 
 from imlectl.config import resolve_preset
 from imlectl.models.checkpoint import read_checkpoint_info
-from imlectl.training.run import resumable_step_multiple, train_model
+from imlectl.training.run import resumable_step_multiple
 
 
 def test_the_resumable_step_multiple_ends_on_a_selection_boundary() -> None:
@@ -23,17 +22,12 @@ def test_the_resumable_step_multiple_ends_on_a_selection_boundary() -> None:
 def test_sigterm_saves_a_checkpoint_that_resumes_exactly(umaze_windows: Path, tmp_path: Path) -> None:
     sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1", "train.log_every=1"]
     out = tmp_path / "run"
-    command = [sys.executable, "-m", "imlectl", "train", "--preset", "maze2d-umaze", "--data", str(umaze_windows)]
-    command += ["--out", str(out), "--threads", "1", *[a for s in sets for a in ("--set", s)]]
-    code, stderr = stop_at_first_checkpoint(command, out)  # at the first checkpoint, step 5
+    code, stderr = stop_at_first_checkpoint(train_command(umaze_windows, out, sets), out)  # at step 5 or later
     assert code == 128 + signal.SIGTERM, stderr
     assert "stopped by SIGTERM at step" in stderr and "--resume continues" in stderr
     stopped_at = read_checkpoint_info(out).step
     assert 5 <= stopped_at < 100_000
     # the stopped run, resumed to a step beyond, equals a run that went there without a stop
-    target = stopped_at + 3
-    config = resolve_preset("maze2d-umaze", [*sets, f"train.steps={target}"])
-    train_model(umaze_windows, out, config, seed=0, resume=True)
-    train_model(umaze_windows, tmp_path / "straight", config, seed=0)
+    resume_beside_straight(umaze_windows, out, sets, tmp_path / "straight")
     resumed, straight = load_file(out / "model.safetensors"), load_file(tmp_path / "straight" / "model.safetensors")
     assert all((resumed[k] == straight[k]).all() for k in straight)
