@@ -6,22 +6,26 @@
 # except the ONNX and Ray tests, .venv-deploy runs those.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-for venv in .venv .venv-deploy; do
-  [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-  "$venv/bin/pip" install -q --upgrade pip
-done
-.venv/bin/pip install -q -e '.[dev,eth]'
-.venv-deploy/bin/pip install -q -e '.[dev,deploy,cluster]'
-.venv/bin/ruff check .
-.venv/bin/ruff format --check .
-# The second environment's tests (ONNX, Ray) run beside the first's, whose last minutes leave a core idle;
-# their output follows once both are done.
-deploy_log=$(mktemp)
-.venv-deploy/bin/python -m pytest -q -m "deploy or cluster" tests/deploy tests/sweep >"$deploy_log" 2>&1 &
-deploy=$!
+
+setup() {  # VENV EXTRAS: create the environment if needed and install the project editable with EXTRAS
+  [ -x "$1/bin/python" ] || python3 -m venv "$1"
+  "$1/bin/pip" install -q --upgrade pip
+  "$1/bin/pip" install -q -e ".[$2]"
+}
+
+# The second environment is installed and tested beside the first's tests: its install waits on the network
+# and the disk, and the first suite's last minutes leave a core idle. Its output follows once both are done.
+setup .venv dev,eth
+second_log=$(mktemp)
+(setup .venv-deploy dev,deploy,cluster && .venv-deploy/bin/python -m pytest -q -m "deploy or cluster" tests/deploy \
+  tests/sweep) >"$second_log" 2>&1 &
+second=$!
 status=0
-.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal -m "not deploy and not cluster" || status=$?
-wait "$deploy" || status=$?
-cat "$deploy_log"
-rm -f "$deploy_log"
+.venv/bin/ruff check . && .venv/bin/ruff format --check . || status=$?
+# whole modules per worker, those with slow tests first (tests/conftest.py): the long ones start at once, on
+# every core, and each module's fixtures are built once
+.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile -m "not deploy and not cluster" || status=$?
+wait "$second" || status=$?
+cat "$second_log"
+rm -f "$second_log"
 exit "$status"

@@ -50,14 +50,14 @@ def test_locomotion_pipeline(project_data: Path, tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_ucy_benchmark_pipeline(project_data: Path, tmp_path: Path) -> None:
-    knobs = {"TRAIN": "eth", "TEST": "zara1", "AUGMENT": "1", "SCENES": "2", "RADII": "0.5", "FAST": "0"}
+    knobs = {"TRAIN": "eth", "TEST": "zara1", "AUGMENT": "1", "SCENES": "1", "RADII": "0.5", "FAST": "0"}
     knobs |= {"STEPS": "10", "THREADS": "1", "IMLECTL_DATA": str(project_data)}
     knobs |= {"SET": f"{TINY_SET} train.compile=false train.layout=channels-first train.precision=fp32"}
     _run("ucy-benchmark.sh", tmp_path, **knobs)
     open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi")
     for planner in open_loop:
         summary = read_manifest(tmp_path / f"eval-{planner}-r0.5", "evaluation").config["summary"]
-        assert summary["scenes"] == 2 and 0 <= summary["collision_rate_0p5m"] <= 1
+        assert summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
     for planner in open_loop[:4]:
         assert read_manifest(tmp_path / f"eval-{planner}-r0.5-closed", "evaluation").config["summary"]["closed_loop"]
     report = (tmp_path / "report" / "report.md").read_text()

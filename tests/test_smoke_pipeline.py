@@ -27,8 +27,8 @@ def test_smoke_pipeline(tmp_path: Path) -> None:
         "eval": "evaluation",
         "report": "report",
     }
-    assert read_manifest(tmp_path / "run").config["step"] == 20
+    assert read_manifest(tmp_path / "run").config["step"] == 10
     report = (tmp_path / "report" / "report.md").read_text()
-    assert "| maze2d-umaze | single-task | imle | 20 | 5 |" in report
-    assert "| run | imle | maze2d-umaze | fp32 · channels-first | 0 | 20 |" in report  # the training section
+    assert "| maze2d-umaze | single-task | imle | 10 | 5 |" in report
+    assert "| run | imle | maze2d-umaze | fp32 · channels-first | 0 | 10 |" in report  # the training section
     assert list((tmp_path / "report").glob("*.png"))

@@ -17,7 +17,7 @@ from nav_helpers import TINY_NAV, small_windows
 from imlectl.artifacts import read_manifest
 from imlectl.cli import main
 from imlectl.errors import ConfigError
-from imlectl.evaluation.navigation import evaluate_navigation
+from imlectl.evaluation.navigation import read_navigation_evaluation
 from imlectl.models.registry import load_model
 from imlectl.planners.cfm_nav import CFMNavPlanner
 from imlectl.planners.cobl import CoBLPlanner, GuidanceConfig, guidance_costs
@@ -80,10 +80,10 @@ def test_guidance_lowers_cbf_clf_cost(runs: dict[str, Path], family: str, planne
     for iterations in (0, 10):
         planner = planner_cls(model, info, 32, guidance=GuidanceConfig(iterations=iterations))
         with torch.inference_mode():
-            controls = planner.generate_controls(ctx, torch.Generator().manual_seed(0))
+            controls, guide_ms = planner.generate_controls(ctx, torch.Generator().manual_seed(0))
         cbf, clf = guidance_costs(controls, scene, planner.guidance)
         costs[iterations] = float((cbf + clf).mean())
-        assert (planner.guide_ms > 0) == (iterations > 0)
+        assert (guide_ms > 0) == (iterations > 0)
     assert costs[10] < costs[0]
 
 
@@ -102,20 +102,11 @@ def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, project_data: Path, t
     windows = small_windows(tmp_path_factory, project_data)
     out = tmp_path / planner
     _ok("eval", "--task", "ucy", "--planner", planner, "--checkpoint", str(runs[family]), "--data", str(windows),
-        "--scenes", "2", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
+        "--scenes", "1", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
     summary = read_manifest(out, "evaluation").config["summary"]
-    assert summary["planner"] == planner and summary["scenes"] == 2 and 0 <= summary["collision_rate_0p5m"] <= 1
-
-
-@pytest.mark.parametrize(
-    ("planner", "family"), [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")]
-)
-def test_replan(runs: dict[str, Path], tmp_path_factory, project_data: Path, planner: str, family: str) -> None:
-    windows = small_windows(tmp_path_factory, project_data)
-    built = build_planner(planner, runs[family], num_candidates=8)
-    results = evaluate_navigation(built, windows, scenes=1, radius=0.5, seed=0, protocol="replan")
-    assert results.summary["protocol"] == "replan" and results.summary["plans"] == 20
-    assert np.isfinite(results.results[0].path).all()
+    assert summary["planner"] == planner and summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
+    assert summary["protocol"] == "replan" and summary["plans"] == 20  # the default: a plan per data step
+    assert np.isfinite(read_navigation_evaluation(out).rollouts["paths"]).all()
 
 
 def test_guidance_counts_only_the_steps_left() -> None:

@@ -3,9 +3,7 @@ batch, and a run resumes on another world size."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +11,7 @@ import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
-from conftest import TINY, resume_beside_straight, stop_at_first_checkpoint, tiny_config, train_command
+from conftest import TINY, resume_beside_straight, stop_at_first_checkpoint, train_command
 from safetensors.torch import load_file
 
 from imlectl.config import resolve_preset
@@ -24,7 +22,6 @@ from imlectl.models.registry import build_model
 from imlectl.training.data import WindowTensors
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.families import build_objective
-from imlectl.training.run import train_model
 
 SMALL_VALUE = ["value.base_dim=8", "value.dim_mults=[1, 2]"]
 FAMILY_PRESETS = {  # case: (family, preset, overrides)
@@ -95,26 +92,10 @@ def _max_difference(a: Path, b: Path) -> float:
     return worst
 
 
-@pytest.mark.slow  # two ranks launched through torchrun's launcher
-def test_two_ranks_give_the_one_rank_weights_and_resume_on_one(
-    umaze_windows: Path, tiny_run: Path, tmp_path: Path
-) -> None:
-    out = tmp_path / "two-ranks"
-    done = subprocess.run(train_command(umaze_windows, out, [*TINY, "train.steps=10"], "--nproc", "2"), text=True,
-                          capture_output=True, env=os.environ | {"COLUMNS": "200"})  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert "on 2 processes" in done.stdout
-    one_rank = tmp_path / "one-rank"
-    train_model(umaze_windows, one_rank, tiny_config("train.steps=10"), seed=0)
-    assert _max_difference(out, one_rank) < 1e-6
-    # the 2-rank run's state does not depend on the world size: one rank continues it to the 1-rank run's step 20
-    train_model(umaze_windows, out, tiny_config(), seed=0, resume=True)
-    assert read_checkpoint_info(out).step == 20
-    assert _max_difference(out, tiny_run) < 1e-6
-
-
-@pytest.mark.slow  # a 2-rank run killed with SIGTERM, then resumed on one rank
-def test_sigterm_stops_every_rank_at_a_checkpoint_that_one_rank_resumes(umaze_windows: Path, tmp_path: Path) -> None:
+@pytest.mark.slow  # two ranks launched through torchrun's launcher, killed with SIGTERM, resumed on one rank
+def test_two_ranks_follow_one_and_stop_where_one_rank_resumes(umaze_windows: Path, tmp_path: Path) -> None:
+    """The 2-rank steps, then 3 on one rank, give the weights and EMA of a straight 1-rank run: so the 2 ranks
+    followed the 1-rank run, and their saved state does not depend on the world size."""
     sets = [*TINY, "train.steps=100000", "train.checkpoint_every=5", "imle.inner_steps=1"]
     out = tmp_path / "run"
     code, stderr = stop_at_first_checkpoint(train_command(umaze_windows, out, sets, "--nproc", "2"), out)
