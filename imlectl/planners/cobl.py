@@ -40,7 +40,7 @@ from imlectl.control.nav_cost import NavScene, remaining_steps
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step, sampling_timesteps
-from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, SampledControls
 from imlectl.planners.nav_base import NavPlanContext, cost_scene
 
 
@@ -102,7 +102,6 @@ class GuidedNavSampling:
     info: CheckpointInfo
     num_candidates: int
     horizon: int
-    guide_ms: float
     sampler: Sampler  # set by the subclass: the checkpoint family's sampler
     condition: Callable[[NavPlanContext], torch.Tensor]  # NavIMLEPlanner.condition
 
@@ -138,8 +137,8 @@ class GuidedNavSampling:
                 x = x.detach() + step
         return x
 
-    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
-        """World-frame candidate controls (B, K, H, 2), float32; `guide_ms` is the time spent guiding."""
+    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> SampledControls:
+        """World-frame candidate controls (B, K, H, 2), float32, and the time spent guiding them."""
         weight = next(self.model.parameters())
         cond = self.condition(ctx).repeat_interleave(self.num_candidates, dim=0).to(weight.dtype)
         scene = cost_scene(ctx)
@@ -152,9 +151,10 @@ class GuidedNavSampling:
                 begin = time.perf_counter()
                 x = self.guide(x, scene)
                 guide_s += time.perf_counter() - begin
-        self.guide_ms = guide_s * 1e3
         controls = self.info.normalizer.unnormalize(x.float())
-        return controls.view(ctx.observation.shape[0], self.num_candidates, self.horizon, 2)
+        return SampledControls(
+            controls.view(ctx.observation.shape[0], self.num_candidates, self.horizon, 2), guide_s * 1e3
+        )
 
 
 class _DDIMSampling(GuidedNavSampling):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -65,13 +66,18 @@ def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], tor
     return cost
 
 
+class SampledControls(NamedTuple):
+    """A navigation planner's candidate controls and the time its sampler spent guiding them."""
+
+    controls: torch.Tensor  # (B, K, H, 2) world-frame velocities, float32, on the CPU
+    guide_ms: float  # refinement inside the sampler (guided samplers), reported as refine time; 0 for IMLE
+
+
 class NavIMLEPlanner:
     """K candidates from one forward pass of the navigation generator; the lowest-cost one is chosen."""
 
     name = "imle"
     navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
-    # ms of the last generate_controls spent refining inside the generator (guided samplers; reported as refine)
-    guide_ms: float = 0.0
 
     def __init__(
         self,
@@ -111,15 +117,15 @@ class NavIMLEPlanner:
         cond = nav_condition(self.layout, ctx.observation, goal, ctx.neighbours, ctx.neighbour_mask, ctx.ego_history)
         return torch.from_numpy(self._cond_norm.normalize(cond))
 
-    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> torch.Tensor:
+    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> SampledControls:
         """World-frame candidate controls (B, K, H, 2), float32, on the CPU (wherever the network runs)."""
         normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator, self._forward)
-        return self.info.normalizer.unnormalize(normalised.float().cpu())
+        return SampledControls(self.info.normalizer.unnormalize(normalised.float().cpu()), 0.0)
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
         start = time.perf_counter()
-        controls = self.generate_controls(ctx, generator)
+        controls, guide_ms = self.generate_controls(ctx, generator)
         generated = time.perf_counter()
         scene = cost_scene(ctx)
         costs = self._cost(controls, scene, self.cost)
@@ -127,8 +133,8 @@ class NavIMLEPlanner:
         best = costs.argmin(dim=1)
         trajectory = candidates[torch.arange(len(best)), best]
         done = time.perf_counter()
-        generate_ms = (generated - start) * 1e3 - self.guide_ms
-        timings = PlanTimings(generate_ms, self.guide_ms, (done - generated) * 1e3)
+        generate_ms = (generated - start) * 1e3 - guide_ms
+        timings = PlanTimings(generate_ms, guide_ms, (done - generated) * 1e3)
         return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)
 
 
@@ -159,7 +165,7 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
         start = time.perf_counter()
-        proposals = self.generate_controls(ctx, generator)  # (B, P, H, 2)
+        proposals, guide_ms = self.generate_controls(ctx, generator)  # (B, P, H, 2)
         generated = time.perf_counter()
         scene = cost_scene(ctx)
         cost = nav_cost_fn(scene, self.cost, self._cost)
@@ -168,8 +174,8 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         trajectory = nav_trajectories(scene.position, result.actions[:, None], ctx.dt_s)[:, 0]
         candidates = nav_trajectories(scene.position, result.candidates, ctx.dt_s)
         done = time.perf_counter()
-        generate_ms = (generated - start) * 1e3 - self.guide_ms
-        refine_ms = (refined - generated) * 1e3 + self.guide_ms
+        generate_ms = (generated - start) * 1e3 - guide_ms
+        refine_ms = (refined - generated) * 1e3 + guide_ms
         timings = PlanTimings(generate_ms, refine_ms, (done - refined) * 1e3)
         return Plan(trajectory.numpy(), candidates.numpy(), result.costs.numpy(), timings)
 

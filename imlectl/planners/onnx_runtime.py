@@ -10,8 +10,9 @@ is read from the model's `metadata_props` under the key `imlectl` (written by im
 Deviations from `IMLEPlanner`, and why:
 - Latents come from a numpy `Generator`, so the same seed gives different draws than torch's; feeding
   the same latents (`plan_with_latents`) gives the same plan. An object with `initial_seed()` (the
-  `torch.Generator` the evaluation loop passes) seeds a numpy Generator, so evaluation stays seeded
-  without this module importing torch.
+  `torch.Generator` the evaluation loop passes) seeds one numpy Generator the first time it is passed, and
+  that Generator advances on every later plan with it (a receding-horizon loop gets fresh latents at every
+  plan), so evaluation stays seeded without this module importing torch.
 - The normaliser (Diffuser's LimitsNormalizer, imlectl/datasets/normalization.py) is re-done here in
   numpy with the same formula and epsilon, because that module imports torch.
 - Latent, condition and output buffers are allocated once per batch shape and bound to the session
@@ -26,7 +27,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -45,6 +46,7 @@ _EPS: Final = 1e-6  # as LimitsNormalizer's
 _DEPLOY_HINT: Final = "install the deploy extra in its own environment: pip install 'imlectl[deploy]' (docs/deploy.md)"
 
 
+@runtime_checkable
 class SupportsInitialSeed(Protocol):
     """A seeded generator of another library (torch.Generator) whose seed we can reuse."""
 
@@ -205,6 +207,8 @@ class OnnxIMLEPlanner:
         self.num_candidates = num_candidates or self.info.num_candidates
         self.threads = threads
         self._rng = np.random.default_rng(seed)
+        self._seeded_by: SupportsInitialSeed | None = None  # the last foreign generator passed to plan()
+        self._seeded_rng = self._rng  # the numpy Generator it seeded, advancing from plan to plan
         obs = self.info.observation_dim
         low, high = self.info.normalizer_low, self.info.normalizer_high
         self._low, self._scale = low, np.maximum(high - low, _EPS)  # (D,) LimitsNormalizer's
@@ -223,7 +227,7 @@ class OnnxIMLEPlanner:
         start = time.perf_counter()
         batch = self._check(ctx)
         self._bind(batch)
-        _numpy_generator(generator, self._rng).standard_normal(out=self._latents, dtype=np.float32)
+        self._generator(generator).standard_normal(out=self._latents, dtype=np.float32)
         return self._plan(ctx, batch, start)
 
     def plan_with_latents(self, ctx: PlanContext, latents: np.ndarray) -> Plan:
@@ -238,6 +242,19 @@ class OnnxIMLEPlanner:
         except ValueError:
             raise ValueError(f"latents of shape {np.shape(latents)}, need {self._latents.shape}") from None
         return self._plan(ctx, batch, start)
+
+    def _generator(self, generator: np.random.Generator | SupportsInitialSeed | None) -> np.random.Generator:
+        """The numpy Generator a plan draws from: the planner's own, the one given, or the one a foreign
+        generator seeded when first passed (kept, so that its draws advance)."""
+        if generator is None:
+            return self._rng
+        if isinstance(generator, np.random.Generator):
+            return generator
+        if not isinstance(generator, SupportsInitialSeed):
+            raise TypeError(f"generator must be a numpy Generator, got {type(generator).__name__}")
+        if generator is not self._seeded_by:
+            self._seeded_by, self._seeded_rng = generator, np.random.default_rng(generator.initial_seed())
+        return self._seeded_rng
 
     def _check(self, ctx: PlanContext) -> int:
         if ctx.goal is None:
@@ -287,15 +304,3 @@ class OnnxIMLEPlanner:
 
     def _normalize_obs(self, x: np.ndarray) -> np.ndarray:
         return (2.0 * (x - self._obs_low) / self._obs_scale - 1.0).astype(np.float32)
-
-
-def _numpy_generator(
-    generator: np.random.Generator | SupportsInitialSeed | None, default: np.random.Generator
-) -> np.random.Generator:
-    if generator is None:
-        return default
-    if isinstance(generator, np.random.Generator):
-        return generator
-    if hasattr(generator, "initial_seed"):
-        return np.random.default_rng(generator.initial_seed())
-    raise TypeError(f"generator must be a numpy Generator, got {type(generator).__name__}")

@@ -102,9 +102,14 @@ def test_seeded_plans_repeat_and_reuse_buffers(exported: Path) -> None:
     a = planner.plan(ctx, generator=np.random.default_rng(1))
     buffer = planner._latents
     b = planner.plan(ctx, generator=np.random.default_rng(1))
-    c = planner.plan(ctx, generator=torch.Generator().manual_seed(1))  # the evaluation loop's kind
+    torch_generator = torch.Generator().manual_seed(1)  # the evaluation loop's kind
+    c = planner.plan(ctx, generator=torch_generator)
     assert planner._latents is buffer  # same batch: no reallocation
     assert np.array_equal(a.trajectory, b.trajectory) and np.array_equal(a.trajectory, c.trajectory)
+    # a receding-horizon loop passes one generator to every plan: its draws advance, as torch's would
+    d = planner.plan(ctx, generator=torch_generator)
+    assert not np.array_equal(c.candidates, d.candidates)
+    assert np.array_equal(planner.plan(ctx, generator=torch.Generator().manual_seed(1)).trajectory, a.trajectory)
     assert a.candidates.shape == (2, 5, 32, 6) and not np.shares_memory(a.candidates, b.candidates)
     assert planner.plan(_contexts(1)).trajectory.shape == (1, 32, 6)
 
