@@ -39,15 +39,17 @@ from imlectl.control.weights_artifact import (
     read_window_returns,
     weight_by_episode_offset,
 )
+from imlectl.datasets.eth_ucy.prepare import NAV_WINDOWS_KIND
+from imlectl.datasets.eth_ucy.windows import read_nav_windows
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.datasets.windows import WINDOWS_KIND, window_conditioning
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.nav_condition import nav_condition
 from imlectl.models.registry import load_model
 from imlectl.planners.imle_nav import navigation_facts
 from imlectl.training.data import WindowTensors
-from imlectl.training.nav_data import NAV_WINDOWS_KIND, nav_condition, read_nav_windows
 from imlectl.training.run import training_data
 
 DIAGNOSTICS_KIND: Final[str] = "diagnostics"

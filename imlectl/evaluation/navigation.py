@@ -51,13 +51,13 @@ from imlectl.artifacts import (
     write_table,
 )
 from imlectl.artifacts.manifest import check_schema
+from imlectl.datasets.eth_ucy.windows import read_nav_windows
 from imlectl.errors import ArtifactError, ConfigError
 from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scene_metrics
 from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION
 from imlectl.evaluation.stats import mean_and_stderr
 from imlectl.planners.base import Plan, Planner
 from imlectl.planners.nav_base import NavPlanContext
-from imlectl.training.nav_data import read_nav_windows
 
 TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)

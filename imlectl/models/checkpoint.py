@@ -57,7 +57,7 @@ class CheckpointInfo:
     seed: int
     data_sha256: str
     # Navigation runs only (eth-ucy-windows data): condition layout, dt, condition normaliser; see
-    # imlectl/training/nav_data.py. None for other data; absent from older manifests.
+    # imlectl/models/nav_condition.py. None for other data; absent from older manifests.
     navigation: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:

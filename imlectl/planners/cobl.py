@@ -3,7 +3,7 @@
 Follows CoBL-Diffusion (Mizuta & Leung, IROS 2024) as the paper uses it (imle_gmpc.tex V-B and the appendix
 planning table: DDIM with 50 sampling steps, 10 guidance iterations per step; docs/sources.md, "CoBL-Diffusion"). The
 denoiser is the diffusion family's U-Net FiLM-conditioned on the IMLE navigation condition vector
-(imlectl/training/nav_data.py) and generates ego-centric single-integrator controls u; positions follow by
+(imlectl/models/nav_condition.py) and generates ego-centric single-integrator controls u; positions follow by
 p = p_0 + cumsum(dt u). After every DDIM step the sample takes `GuidanceConfig.iterations` steps
 
     x <- x + s_cbf grad R_cbf / ||grad R_cbf|| + s_clf grad R_clf / ||grad R_clf||

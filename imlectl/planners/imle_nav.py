@@ -2,7 +2,7 @@
 
 Paper: imle_gmpc.tex IV-D ("IMLE replaces the standard Gaussian proposal distribution with a learned multi-modal
 trajectory generator") and V-B; appendix planning table: 64 trajectory samples, 32 MPPI perturbation samples,
-temperature 0.5. The generator is conditioned on `nav_condition` (imlectl/training/nav_data.py) and outputs
+temperature 0.5. The generator is conditioned on `nav_condition` (imlectl/models/nav_condition.py) and outputs
 ego-centric single-integrator controls; positions follow by p = p_0 + cumsum(dt u).
 
 `imle-mppi` refines each of the 64 proposals with its own 32 Gaussian perturbations (the proposal itself kept
@@ -29,10 +29,10 @@ from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.frozen import compiled_function, network_forward
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator
 from imlectl.planners.nav_base import MAX_SPEED_MPS, NavPlanContext, cost_scene, nav_trajectories
-from imlectl.training.nav_data import NavLayout, nav_condition
 
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
 MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1

@@ -15,6 +15,7 @@ from torch import nn
 from imlectl.artifacts import claim_output, input_record, read_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME
 from imlectl.config import RunConfig, TrainConfig
+from imlectl.datasets.eth_ucy.prepare import NAV_WINDOWS_KIND
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
 from imlectl.errors import ArtifactError, ConfigError, ImlectlError
 from imlectl.models.checkpoint import (
@@ -33,7 +34,7 @@ from imlectl.training.data import WindowTensors
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
-from imlectl.training.nav_data import NAV_ENV, NAV_WINDOWS_KIND, NavWindowTensors, load_nav_tensors
+from imlectl.training.nav_data import NAV_ENV, NavWindowTensors, load_nav_tensors
 
 NAV_FAMILIES = ("imle", "diffusion", "cfm")  # families that train on eth-ucy-windows (diffusion, cfm: FiLM only)
 

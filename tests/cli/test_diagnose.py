@@ -15,6 +15,7 @@ from imlectl.cli import main
 from imlectl.config import resolve_preset
 from imlectl.control.reward_weights import WeightConfig
 from imlectl.control.weights_artifact import read_weights, write_weights
+from imlectl.datasets.eth_ucy.windows import read_nav_windows
 from imlectl.datasets.windows import load_windows, prepare_d4rl_windows
 from imlectl.diagnostics.generator import (
     PLOT_FILE,
@@ -24,7 +25,6 @@ from imlectl.diagnostics.generator import (
     prepare_diagnosis,
     run_diagnosis,
 )
-from imlectl.training.nav_data import read_nav_windows
 from imlectl.training.run import train_model
 
 

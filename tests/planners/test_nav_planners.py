@@ -17,13 +17,13 @@ from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.nav_condition import NavLayout
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost
 from imlectl.planners.mppi import PROPOSAL_RULES, MPPIConfig, MPPIPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene, shifted_controls
 from imlectl.planners.registry import build_planner
 from imlectl.planners.straight import StraightPlanner
-from imlectl.training.nav_data import NavLayout
 
 H, DT = 20, 0.4
 

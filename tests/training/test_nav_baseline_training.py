@@ -11,8 +11,8 @@ from nav_helpers import TINY_NAV, small_windows
 from imlectl.config import resolve_preset
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.models.nav_condition import NavLayout
 from imlectl.models.registry import load_model
-from imlectl.training.nav_data import NavLayout
 from imlectl.training.run import train_model
 
 TINY_BASELINE = [s for s in TINY_NAV if not s.startswith("imle.")] + ["train.steps=10"]

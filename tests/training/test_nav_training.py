@@ -13,8 +13,9 @@ from imlectl.artifacts import read_arrays
 from imlectl.config import resolve_preset
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.models.registry import load_model
-from imlectl.training.nav_data import NavLayout, load_nav_tensors, nav_condition
+from imlectl.training.nav_data import load_nav_tensors
 from imlectl.training.run import train_model
 
 

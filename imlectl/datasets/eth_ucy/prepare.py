@@ -41,8 +41,8 @@ from imlectl.datasets.eth_ucy.raw import longest_track_s, parse_raw_file, read_r
 from imlectl.datasets.eth_ucy.source import RAW_NAMES, SCENES
 from imlectl.errors import DataError
 
-WINDOWS_KIND: Final[str] = "eth-ucy-windows"
-WINDOWS_SCHEMA_VERSION: Final[int] = 1
+NAV_WINDOWS_KIND: Final[str] = "eth-ucy-windows"
+NAV_WINDOWS_SCHEMA_VERSION: Final[int] = 1
 WINDOWS_FILE: Final[str] = "windows.hdf5"
 INDEX_FILE: Final[str] = "index.parquet"
 
@@ -78,7 +78,7 @@ def prepare_eth_ucy(
     """Write the `eth-ucy-windows` artifact `out` from the raw files in `raw` (see the module docstring)."""
     raw, out = Path(raw), Path(out)
     checksums = check_inputs(raw, config)
-    with claim_output(out, WINDOWS_KIND, [raw]):  # the lock, held from the first read to the write
+    with claim_output(out, NAV_WINDOWS_KIND, [raw]):  # the lock, held from the first read to the write
         with scratch_directory(out) as cache:  # trajdata's cache
             train_set = open_dataset(raw, config.train_scenes, config, cache)
             test_set = open_dataset(raw, config.test_scenes, config, cache)
@@ -178,8 +178,8 @@ def write_windows_artifact(
         "smoothed": transforms.smoothed,
         **columns,
     }
-    with atomic_directory(out, WINDOWS_KIND, [raw]) as tmp:
+    with atomic_directory(out, NAV_WINDOWS_KIND, [raw]) as tmp:
         write_arrays(tmp / WINDOWS_FILE, arrays, attrs={"dt_s": config.dt_s, "horizon": config.horizon})
         write_table(tmp / INDEX_FILE, index)
         stage = "data prepare eth-ucy"
-        write_manifest(tmp, Manifest(WINDOWS_KIND, WINDOWS_SCHEMA_VERSION, stage, record, [input_record(raw)]))
+        write_manifest(tmp, Manifest(NAV_WINDOWS_KIND, NAV_WINDOWS_SCHEMA_VERSION, stage, record, [input_record(raw)]))

@@ -11,7 +11,7 @@ from imlectl.artifacts import read_manifest, read_table
 from imlectl.artifacts.manifest import check_schema
 from imlectl.control.reward_weights import summarize_weights
 from imlectl.datasets.eth_ucy.labels import collision_column
-from imlectl.datasets.eth_ucy.prepare import INDEX_FILE, WINDOWS_KIND, WINDOWS_SCHEMA_VERSION
+from imlectl.datasets.eth_ucy.prepare import INDEX_FILE, NAV_WINDOWS_KIND, NAV_WINDOWS_SCHEMA_VERSION
 
 LABEL_COLUMNS = ("min_clearance_gt_m", "min_clearance_cv_m", "safety_return", "safety_return_cv", "clf_return")
 
@@ -23,8 +23,8 @@ def summarize_eth_ucy_windows(path: Path) -> dict[str, Any]:
     their own originals ("paired").
     """
     path = Path(path)
-    manifest = read_manifest(path, WINDOWS_KIND)
-    check_schema(path, manifest, WINDOWS_SCHEMA_VERSION)
+    manifest = read_manifest(path, NAV_WINDOWS_KIND)
+    check_schema(path, manifest, NAV_WINDOWS_SCHEMA_VERSION)
     index = read_table(path / INDEX_FILE).to_pandas()
     radius = float(manifest.config["safety_radius_m"])
     radii = [float(r) for r in manifest.config["collision_radii_m"]]
