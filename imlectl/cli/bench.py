@@ -81,6 +81,7 @@ def bench(
     from imlectl.devices import device_description, resolve_device
     from imlectl.evaluation import bench as lib
     from imlectl.evaluation.bench_results import BENCH_KIND, write_bench
+    from imlectl.training.bench import bench_training
 
     configure_compute(threads)
     check_output(out, BENCH_KIND, [path for path in (checkpoint, data) if path])
@@ -95,7 +96,7 @@ def bench(
             )
         warnings = slow_bf16_warnings(*dtypes)
         with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes), warnings) as advance:
-            summary = lib.bench_training(
+            summary = bench_training(
                 preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, data=data,
                 progress=advance,
             )  # fmt: skip

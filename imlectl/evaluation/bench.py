@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.config import RunConfig, check_layout, resolve_preset
+from imlectl.config import check_layout, resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
@@ -289,87 +289,3 @@ def precision_error(task: str, case: BenchCase, checkpoint: Path | None, seed: i
         x_ref = reference.plan(ctx, generator=torch.Generator().manual_seed(seed + index)).candidates[..., generated]
         errors.append(np.linalg.norm(x - x_ref) / np.linalg.norm(x_ref))
     return float(np.median(errors))
-
-
-def bench_training(
-    preset: str,
-    family: str,
-    precisions: list[str],
-    *,
-    steps: int,
-    warmup: int,
-    seed: int,
-    overrides: list[str] | None = None,
-    data: Path | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Training steps/s of a preset, per precision, timed through the real loop.
-
-    The data: a windows artifact `data` (D4RL-format or eth-ucy-windows, as `imlectl train --data`), or else
-    freshly generated Maze2D data of the preset's maze. `overrides` are `section.key=value` changes to the
-    preset, as `imlectl train --set`.
-    """
-    from imlectl.training.families import build_objective
-    from imlectl.training.loop import LoopCallbacks, run_loop
-    from imlectl.training.run import configure_network, training_data
-
-    if steps <= 0 or warmup < 0:
-        raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
-    base = resolve_preset(preset, overrides)
-    tensors, facts = training_data(Path(data), base, family) if data is not None else _generated_maze2d(base, seed)
-    results = []
-    for precision in precisions:
-        total = warmup + steps
-        config = resolve_preset(
-            preset,
-            [*(overrides or []), f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"],
-        )
-        info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256="")
-        torch.manual_seed(seed)
-        model = build_model(info)
-        configure_network(model, config.train)
-        objective = build_objective(family, model, tensors, config)
-        stamps: list[float] = []
-
-        def tick(_: int, stamps: list[float] = stamps) -> None:
-            stamps.append(time.perf_counter())
-            if progress:
-                progress(1)
-
-        start = time.perf_counter()
-        run_loop(
-            model, objective, config.train, torch.Generator().manual_seed(seed), LoopCallbacks(lambda s: None, tick)
-        )
-        durations = np.diff([start, *stamps])[warmup:]
-        results.append(
-            {
-                "preset": preset,
-                "family": family,
-                "precision": config.train.precision,  # "auto" resolved
-                "steps": len(durations),
-                "median_step_ms": float(np.median(durations) * 1e3),
-                "steps_per_s": float(len(durations) / durations.sum()),
-            }
-        )
-    return results
-
-
-def _generated_maze2d(config: RunConfig, seed: int) -> tuple[Any, dict[str, Any]]:
-    """20,000 steps of the preset's maze from D4RL's generator, as resident windows and checkpoint facts."""
-    from imlectl.datasets.maze2d.generate import generate_maze2d
-    from imlectl.datasets.windows import WindowSet, build_windows
-    from imlectl.training.data import WindowTensors
-
-    maze = config.task.name.removeprefix("maze2d-")
-    built = build_windows(generate_maze2d(maze, 20_000, seed), f"maze2d-{maze}-v1", config.task.horizon, stride=1)
-    windows = WindowSet(
-        built["rows"], built["starts"], config.task.horizon, built["observation_dim"], built["normalizer"], "bench"
-    )
-    facts = {
-        "env": "bench",
-        "observation_dim": windows.observation_dim,
-        "transition_dim": windows.transition_dim,
-        "condition_dim": windows.condition_dim,
-        "normalizer": windows.normalizer,
-    }
-    return WindowTensors.from_windows(windows), facts

@@ -6,13 +6,11 @@ import torch
 
 from imlectl.artifacts import read_manifest, read_table
 from imlectl.cli import main
-from imlectl.cpu_features import auto_precision
 from imlectl.errors import ConfigError
 from imlectl.evaluation.bench import (
     BenchCase,
     bench_cases,
     bench_planning,
-    bench_training,
     precision_error,
     summarize_planning,
 )
@@ -100,20 +98,6 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
     assert (tmp_path / "b" / "latency.png").stat().st_size > 0
 
 
-@pytest.mark.slow  # the full preset's network
-def test_training_bench_times_the_real_loop() -> None:
-    [result] = bench_training("maze2d-umaze", "imle", ["fp32"], steps=2, warmup=1, seed=0)
-    assert result["steps"] == 2 and result["steps_per_s"] > 0
-    with pytest.raises(ConfigError, match="unknown key"):
-        bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, overrides=["imle.nope=1"])
-
-
-@pytest.mark.slow  # the full preset's network
-def test_training_bench_reports_what_auto_resolved_to() -> None:
-    [result] = bench_training("maze2d-umaze", "imle", ["auto"], steps=1, warmup=0, seed=0)
-    assert result["precision"] == auto_precision()
-
-
 def test_bench_rejects_unknown_planner_and_task() -> None:
     with pytest.raises(ConfigError, match="known planners"):
         bench_planning("maze2d", [BenchCase("nope", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
@@ -136,19 +120,6 @@ def test_loco_bench_times_hopper_sized_planners_on_hopper_states(tiny_run: Path)
     assert all(r > 0 for p, r in zip(rows["planner"], rows["refine_ms"], strict=True) if p == "diffuser")
     with pytest.raises(ConfigError, match="random weights"):
         bench_planning("loco", cases[:1], checkpoint=tiny_run, repeats=1, warmup=0, seed=0)
-
-
-def test_training_bench_on_given_windows(tmp_path_factory, project_data: Path, umaze_windows: Path) -> None:
-    from nav_helpers import small_windows
-
-    tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", "imle.select_size=8", "train.batch_size=4"]
-    [nav] = bench_training(
-        "nav-h20", "imle", ["fp32"], steps=2, warmup=1, seed=0, overrides=tiny,
-        data=small_windows(tmp_path_factory, project_data),
-    )  # fmt: skip
-    assert nav["preset"] == "nav-h20" and nav["steps"] == 2 and nav["steps_per_s"] > 0
-    with pytest.raises(ConfigError, match="horizon 32, preset maze2d-umaze needs 128"):
-        bench_training("maze2d-umaze", "imle", ["fp32"], steps=1, warmup=0, seed=0, data=umaze_windows)
 
 
 def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, project_data: Path) -> None:
