@@ -27,15 +27,7 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.planners.base import PlanContext, Planner
-from imlectl.planners.registry import (
-    CHECKPOINT_FREE_PLANNERS,
-    FROZEN_GRAPH_PLANNERS,
-    ONNX_PLANNERS,
-    PLANNERS,
-    build_planner,
-    check_planner,
-    wrap_model,
-)
+from imlectl.planners.registry import build_planner, planner_spec, wrap_model
 
 # (task, planner) -> preset whose architecture a random-weight benchmark uses.
 RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
@@ -77,9 +69,9 @@ def bench_cases(
         check_precision("mixed", layouts[0])
     cases = []
     for planner in planners:
-        own_graphs = graphs if planner in FROZEN_GRAPH_PLANNERS else ["eager"]
-        no_network = planner in CHECKPOINT_FREE_PLANNERS or planner in ONNX_PLANNERS
-        own_layouts = ["channels-first"] if no_network else layouts
+        spec = planner_spec(planner)
+        own_graphs = graphs if spec.frozen_graph else ["eager"]
+        own_layouts = layouts if spec.torch_network else ["channels-first"]
         cases += [
             BenchCase(planner, b, d, g, lay)
             for b in batches
@@ -100,7 +92,7 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     obs, act = _MAZE2D_DIMS
     info = CheckpointInfo(
         run=config,
-        family=PLANNERS[planner][0][0],
+        family=planner_spec(planner).families[0],
         env="random-weights",
         observation_dim=obs,
         transition_dim=obs + act,
@@ -115,12 +107,13 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 
 
 def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str) -> Planner:
-    graph = case.graph if case.planner in FROZEN_GRAPH_PLANNERS else "frozen"
+    spec = planner_spec(case.planner)
+    graph = case.graph if spec.frozen_graph else "frozen"
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco times random weights (latency needs no training); drop --checkpoint")
         return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout, device)
-    if case.planner in CHECKPOINT_FREE_PLANNERS:
+    if not spec.needs_checkpoint:
         return build_planner(case.planner, None, case.batch, case.dtype, graph, device=device)
     if task == "nav" and checkpoint is None:
         raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
@@ -185,7 +178,7 @@ def bench_planning(
         raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
     for case in cases:
         if task != "loco":
-            check_planner(case.planner)
+            planner_spec(case.planner)
     planners = {case: _bench_planner(task, case, checkpoint, seed, device) for case in cases}
     contexts = bench_contexts(task, repeats, seed, data)
     rows: dict[str, list] = {k: [] for k in (*_CASE_COLUMNS, "repeat", "generate_ms")}
@@ -250,7 +243,7 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     first_graph, first_layout = timed[0] if timed else (None, None)
     ref_layouts = {lay for _, lay in timed}
     for s in summary:
-        graph = s["graph"] if s["planner"] in FROZEN_GRAPH_PLANNERS else first_graph
+        graph = s["graph"] if planner_spec(s["planner"]).frozen_graph else first_graph
         layout = s["layout"] if s["layout"] in ref_layouts else first_layout
         ref = by_key.get((reference, s["batch"], s["dtype"], graph, layout))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")

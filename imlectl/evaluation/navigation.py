@@ -57,7 +57,7 @@ from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scen
 from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION
 from imlectl.evaluation.stats import mean_and_stderr
 from imlectl.planners.base import Plan, Planner
-from imlectl.planners.nav_base import NavPlanContext
+from imlectl.planners.nav_base import NavigationPlanner, NavPlanContext
 
 TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
@@ -358,17 +358,17 @@ def run_closed_loop(
 
 
 def _check_planner(planner: Planner, scenes: NavScenes) -> None:
-    if not getattr(planner, "navigation", False):
+    if not isinstance(planner, NavigationPlanner):
         raise ConfigError(f"planner {planner.name!r} is not a navigation planner")
-    horizon, dt = getattr(planner, "horizon", None), getattr(planner, "dt_s", None)
-    if horizon is not None and (horizon != scenes.horizon or abs(dt - scenes.dt_s) > 1e-9):
+    horizon, dt = planner.horizon, planner.dt_s
+    if horizon is not None and dt is not None and (horizon != scenes.horizon or abs(dt - scenes.dt_s) > 1e-9):
         raise ConfigError(
             f"the checkpoint was trained for H {horizon} at dt {dt:g} s, the scenes have H {scenes.horizon} "
             f"at dt {scenes.dt_s:g} s; use a checkpoint of the matching nav preset"
         )
 
 
-def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None:
+def warm_up(planner: NavigationPlanner, data: NavScenes, radius: float, seed: int) -> None:
     """Untimed plans before the first scene: WARMUP_PLANS of scene 0, and for a planner with compiled graphs
     (`compiled` true) one plan through each graph it has: the busiest scene and that scene with one pedestrian
     (fewer than two are padded with empty slots, another graph), each planned cold and then warm-started from
@@ -378,7 +378,7 @@ def warm_up(planner: Planner, data: NavScenes, radius: float, seed: int) -> None
     warm = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, WARMUP_STREAM]).generate_state(1)[0]))
     for _ in range(WARMUP_PLANS):
         planner.plan(scene_context(data, 0, radius), generator=warm)
-    if not getattr(planner, "compiled", False):
+    if not planner.compiled:
         return
     busiest = scene_context(data, int(np.argmax(data.neighbour_mask.sum(axis=1))), radius)
     alone = np.zeros_like(busiest.neighbour_mask)
@@ -536,7 +536,8 @@ def evaluate_navigation(
         "pedestrians": pedestrians,
         "observe": observe,
         "start": start,
-        "mppi_proposals": getattr(planner, "proposals", None),  # how MPPI refines proposals (imle-mppi & co.)
+        # how MPPI refines proposals (imle-mppi & co.)
+        "mppi_proposals": planner.mppi.proposals if planner.refines_proposals and planner.mppi else None,
         **data.windows_options,
         # scenes left with no pedestrian to meet (full-track drops all of some): none can collide
         "scenes_without_pedestrians": int((~data.neighbour_mask.any(axis=1)).sum()),

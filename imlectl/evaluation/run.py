@@ -19,7 +19,8 @@ from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
 from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.planners.base import Planner
-from imlectl.planners.registry import build_planner, check_planner
+from imlectl.planners.nav_base import NavigationPlanner
+from imlectl.planners.registry import build_planner, planner_spec
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
 NAVIGATION_TASK = "ucy"
@@ -32,7 +33,7 @@ def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     if task not in TASKS:
         raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
     if task not in LOCOMOTION_TASKS:
-        check_planner(planner)
+        planner_spec(planner)
     if episodes <= 0:
         raise ConfigError(f"--episodes must be > 0, got {episodes}")
 
@@ -97,7 +98,7 @@ def evaluate(
         "graph": graph,
         "layout": layout,
         "device": device_description(resolve_device(device)),
-        "threads": getattr(built, "threads", torch.get_num_threads()),  # ONNX Runtime planners own theirs
+        "threads": built.threads if planner_spec(planner).onnx else torch.get_num_threads(),  # ONNX owns its own
         "workers": workers,
     }
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
@@ -143,7 +144,7 @@ def evaluate_ucy(
         write_navigation_evaluation,
     )
 
-    check_planner(planner)
+    planner_spec(planner)
     check_protocol(protocol, closed_loop)
     check_workers(workers, closed_loop)
     check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
@@ -165,9 +166,9 @@ def evaluate_ucy(
     results.config["workers"] = workers
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
-    if hasattr(built, "mppi"):  # the proposal rule only where there are proposals (mppi refines one nominal)
+    if built.mppi is not None:  # the proposal rule only where there are proposals (mppi refines one nominal)
         settings = asdict(built.mppi)
-        results.config["mppi"] = settings if hasattr(built, "proposals") else settings | {"proposals": None}
+        results.config["mppi"] = settings if built.refines_proposals else settings | {"proposals": None}
     results.config["dtype"] = dtype
     results.config["graph"] = graph
     results.config["layout"] = layout
@@ -190,7 +191,7 @@ def _navigation_planner(
     from imlectl.control.nav_cost import cost_config
 
     built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
-    if getattr(built, "navigation", False):  # others are refused by evaluate_navigation
+    if isinstance(built, NavigationPlanner):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     if mppi:
         _set_mppi(built, planner, mppi)
@@ -201,12 +202,12 @@ def _set_mppi(built: Any, planner: str, overrides: list[str]) -> None:
     """Apply `--mppi name=value` overrides to a planner's MPPIConfig; ConfigError for a planner without one."""
     from imlectl.planners.mppi import mppi_config
 
-    if not hasattr(built, "mppi"):
+    if not isinstance(built, NavigationPlanner) or built.mppi is None:
         raise ConfigError(f"--mppi sets MPPI's refinement; --planner {planner} has none")
     keys = {item.partition("=")[0].strip() for item in overrides}
     if planner == "mppi" and "num_samples" in keys:
         raise ConfigError("--mppi num_samples: the mppi planner's samples per plan are --batch")
-    if "proposals" in keys and not hasattr(built, "proposals"):
+    if "proposals" in keys and not built.refines_proposals:
         raise ConfigError(
             f"--mppi proposals: --planner {planner} refines no proposals (imle-mppi, cobl-mppi and cfm-mppi do)"
         )

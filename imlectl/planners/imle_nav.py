@@ -32,7 +32,7 @@ from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator
-from imlectl.planners.nav_base import MAX_SPEED_MPS, NavPlanContext, cost_scene, nav_trajectories
+from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, cost_scene, nav_trajectories
 
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
 MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1
@@ -73,11 +73,10 @@ class SampledControls(NamedTuple):
     guide_ms: float  # refinement inside the sampler (guided samplers), reported as refine time; 0 for IMLE
 
 
-class NavIMLEPlanner:
+class NavIMLEPlanner(NavigationPlanner):
     """K candidates from one forward pass of the navigation generator; the lowest-cost one is chosen."""
 
     name = "imle"
-    navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
 
     def __init__(
         self,
@@ -98,9 +97,6 @@ class NavIMLEPlanner:
         self.dt_s = self.layout.dt_s
         self.num_candidates = num_candidates
         self.cost = cost or NavCostConfig()
-
-    def reset(self) -> None:
-        """Stateless: the previous plan comes in the context."""
 
     def check_context(self, ctx: NavPlanContext) -> None:
         """ConfigError when the context's time grid is not the one the model was trained for."""
@@ -143,6 +139,7 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
     (or another `MPPIConfig.proposals` rule)."""
 
     name = "imle-mppi"
+    refines_proposals = True
 
     def __init__(
         self,
@@ -154,7 +151,7 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         graph: str = "frozen",
     ):
         super().__init__(model, info, num_candidates, cost, graph)
-        self.mppi = mppi or MPPIConfig(
+        self.mppi: MPPIConfig = mppi or MPPIConfig(
             num_samples=PERTURBATIONS,
             temperature=0.5,
             noise_sigma=PROPOSAL_NOISE_MPS,
@@ -178,8 +175,3 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         refine_ms = (refined - generated) * 1e3 + guide_ms
         timings = PlanTimings(generate_ms, refine_ms, (done - refined) * 1e3)
         return Plan(trajectory.numpy(), candidates.numpy(), result.costs.numpy(), timings)
-
-    @property
-    def proposals(self) -> str:
-        """How MPPI refines the proposals (`MPPIConfig.proposals`), recorded in the evaluation's summary."""
-        return self.mppi.proposals

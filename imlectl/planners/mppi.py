@@ -39,6 +39,7 @@ from imlectl.errors import ConfigError
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.nav_base import (
     MAX_SPEED_MPS,
+    NavigationPlanner,
     NavPlanContext,
     cost_scene,
     nav_trajectories,
@@ -259,11 +260,10 @@ def nav_cost_fn(scene: NavScene, config: NavCostConfig, total: Callable[..., tor
     return cost
 
 
-class MPPIPlanner:
+class MPPIPlanner(NavigationPlanner):
     """Gaussian MPPI around the shifted previous plan, or else the straight line to the goal."""
 
     name = "mppi"
-    navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
 
     def __init__(
         self,
@@ -274,12 +274,9 @@ class MPPIPlanner:
         base = config or MPPIConfig(max_action_norm=MAX_SPEED_MPS)
         if num_candidates is not None:
             base = replace(base, num_samples=num_candidates)
-        self.mppi = base
+        self.mppi: MPPIConfig = base
         self.cost = cost or NavCostConfig()
         self.num_candidates = base.num_samples
-
-    def reset(self) -> None:
-        """Stateless: the warm start comes in the context."""
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:

@@ -9,13 +9,17 @@ the safety radius chosen at inference, and the time grid; the warm start travels
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from imlectl.control.nav_cost import NavScene
+from imlectl.control.nav_cost import NavCostConfig, NavScene
 from imlectl.errors import ConfigError
 from imlectl.planners.base import Plan, PlanContext
+
+if TYPE_CHECKING:
+    from imlectl.planners.mppi import MPPIConfig
 
 NAV_TRAJECTORY_DIM = 4  # x, y, u_x, u_y
 MAX_SPEED_MPS = 2.5  # control bound of sampled plans (pedestrian speeds in ETH/UCY stay below ~2 m/s; ours)
@@ -48,6 +52,28 @@ class NavPlanContext(PlanContext):
     def goal_step(self) -> int:
         """The step at which the goal is due: steps_left, or the horizon."""
         return self.horizon if self.steps_left is None else self.steps_left
+
+
+class NavigationPlanner:
+    """Base of the planners that plan `NavPlanContext` problems: what the navigation evaluation asks of them.
+
+    Subclasses set `name`, `num_candidates` and `cost`, and override the class defaults where they apply.
+    """
+
+    name: str
+    num_candidates: int  # K trajectory samples per plan (`--batch`)
+    cost: NavCostConfig  # the shared planning cost (imlectl/control/nav_cost.py)
+    horizon: int | None = None  # the time grid a checkpoint was trained for (None: any grid)
+    dt_s: float | None = None
+    compiled: bool = False  # compiled graphs: the evaluation plans through each one before timing
+    mppi: MPPIConfig | None = None  # MPPI's settings, where the planner refines with MPPI
+    refines_proposals: bool = False  # MPPI refines a generator's proposals, by the rule `mppi.proposals`
+
+    def reset(self) -> None:
+        """Stateless by default: the warm start comes in the context."""
+
+    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
+        raise NotImplementedError
 
 
 def shifted_controls(previous: Plan, shift_s: float, dt: float, horizon: int) -> np.ndarray:

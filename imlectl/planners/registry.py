@@ -8,6 +8,7 @@ in memory first (needs the deploy extra either way).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -45,32 +46,58 @@ def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candida
     return onnx_planner_from_model(model, info, num_candidates)
 
 
-# name -> (model families it plans with, factory(model, info, num_candidates))
-PLANNERS: dict[str, tuple[tuple[str, ...], Callable[..., Planner]]] = {
-    "imle": (("imle",), _imle_planner),
-    "imle-onnx": (("imle",), _onnx_planner_from_model),
-    "diffuser": (("diffusion",), DiffuserPlanner),
-    "cfm": (("cfm",), CFMPlanner),
-    "imle-mppi": (("imle",), IMLEMPPIPlanner),
-    "cobl": (("diffusion",), CoBLPlanner),
-    "cobl-mppi": (("diffusion",), CoBLMPPIPlanner),
-    "cfm-nav": (("cfm",), CFMNavPlanner),
-    "cfm-mppi": (("cfm",), CFMMPPIPlanner),
-    "straight": ((), lambda model, info, num_candidates: StraightPlanner(num_candidates=num_candidates)),
-    "mppi": ((), lambda model, info, num_candidates: MPPIPlanner(num_candidates=num_candidates)),
+@dataclass(frozen=True)
+class PlannerSpec:
+    """What a planner name builds and what it can do: the one table every caller asks."""
+
+    name: str
+    families: tuple[str, ...]  # checkpoint families it plans with; () for planners that need no checkpoint
+    factory: Callable[..., Planner]  # factory(model, info, num_candidates[, graph=...])
+    frozen_graph: bool = False  # its network runs as a frozen or compiled graph unless built with graph "eager"
+    device: bool = False  # its network can run on another device (imlectl/devices.py)
+    onnx: bool = False  # it also loads an exported .onnx file (float32, channels-first)
+
+    @property
+    def needs_checkpoint(self) -> bool:
+        return bool(self.families)
+
+    @property
+    def torch_network(self) -> bool:
+        """Whether it runs a torch network, whose layout can be chosen (not straight, mppi or ONNX)."""
+        return self.needs_checkpoint and not self.onnx
+
+
+def _checkpoint_free(factory: Callable[..., Planner]) -> Callable[..., Planner]:
+    return lambda model, info, num_candidates: factory(num_candidates=num_candidates)
+
+
+PLANNERS: dict[str, PlannerSpec] = {
+    spec.name: spec
+    for spec in (
+        PlannerSpec("imle", ("imle",), _imle_planner, frozen_graph=True, device=True),
+        PlannerSpec("imle-onnx", ("imle",), _onnx_planner_from_model, onnx=True),
+        PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner),
+        PlannerSpec("cfm", ("cfm",), CFMPlanner),
+        PlannerSpec("imle-mppi", ("imle",), IMLEMPPIPlanner, frozen_graph=True, device=True),
+        PlannerSpec("cobl", ("diffusion",), CoBLPlanner),
+        PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner),
+        PlannerSpec("cfm-nav", ("cfm",), CFMNavPlanner),
+        PlannerSpec("cfm-mppi", ("cfm",), CFMMPPIPlanner),
+        PlannerSpec("straight", (), _checkpoint_free(StraightPlanner)),
+        PlannerSpec("mppi", (), _checkpoint_free(MPPIPlanner)),
+    )
 }
-# planners that need no checkpoint (navigation baselines); build_planner(name, None) makes them
-CHECKPOINT_FREE_PLANNERS = ("straight", "mppi")
-ONNX_PLANNERS = ("imle-onnx",)  # planners that also load an exported .onnx file; float32 only
-# planners whose network runs as a frozen graph (imlectl/models/frozen.py) unless built with graph "eager"
-FROZEN_GRAPH_PLANNERS = ("imle", "imle-mppi")
-DEVICE_PLANNERS = ("imle", "imle-mppi")  # planners whose network can run on another device (imlectl/devices.py)
 
 
-def check_planner(name: str) -> None:
-    """Reject an unknown planner name, listing the known ones."""
+def planner_spec(name: str) -> PlannerSpec:
+    """The spec of planner `name`; ConfigError for an unknown name, listing the known ones."""
     if name not in PLANNERS:
         raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
+    return PLANNERS[name]
+
+
+def _checkpoint_free_names() -> str:
+    return ", ".join(name for name, spec in PLANNERS.items() if not spec.needs_checkpoint)
 
 
 def build_planner(
@@ -88,23 +115,22 @@ def build_planner(
     inputs to the weights' dtype and their outputs back to float32. "mixed" keeps float32 and multiplies the
     wide convolutions in bfloat16 (imlectl/models/precision.py; time-major layout only). A `.onnx` checkpoint (from
     `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
-    CHECKPOINT_FREE_PLANNERS (straight, mppi) take `checkpoint` None and ignore a given one. `graph` "eager"
-    runs the network of a FROZEN_GRAPH_PLANNERS planner as the eager module (others always do). `layout`
+    planners that need no checkpoint (straight, mppi) take `checkpoint` None and ignore a given one. `graph`
+    "eager" runs the network of a `frozen_graph` planner as the eager module (others always do). `layout`
     is the network's memory layout (imlectl/models/unet.py; channels-last pays at large batches and in bf16).
-    `device` "cuda" runs the network of a DEVICE_PLANNERS planner on the GPU (imlectl/devices.py).
+    `device` "cuda" runs the network of a `device` planner on the GPU (imlectl/devices.py).
     """
-    if name in CHECKPOINT_FREE_PLANNERS:
-        _check_options(name, num_candidates, dtype, graph, layout, device)
-        return PLANNERS[name][1](None, None, num_candidates)
+    spec = planner_spec(name)
+    if not spec.needs_checkpoint:
+        _check_options(spec, num_candidates, dtype, graph, layout, device)
+        return spec.factory(None, None, num_candidates)
     if checkpoint is None:
-        check_planner(name)
-        free = ", ".join(CHECKPOINT_FREE_PLANNERS)
-        raise ConfigError(f"--planner {name} needs --checkpoint (only {free} run without one)")
+        raise ConfigError(f"--planner {name} needs --checkpoint (only {_checkpoint_free_names()} run without one)")
     if Path(checkpoint).suffix == ".onnx":
-        check_planner(name)
-        if name not in ONNX_PLANNERS:
-            raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {' or '.join(ONNX_PLANNERS)}")
-        _check_options(name, num_candidates, dtype, graph, layout, device)
+        if not spec.onnx:
+            onnx = " or ".join(n for n, s in PLANNERS.items() if s.onnx)
+            raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {onnx}")
+        _check_options(spec, num_candidates, dtype, graph, layout, device)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
@@ -126,19 +152,19 @@ def wrap_model(
     device: str = "cpu",
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
-    check_planner(name)
-    families, factory = PLANNERS[name]
-    _check_options(name, num_candidates, dtype, graph, layout, device)
+    spec = planner_spec(name)
+    _check_options(spec, num_candidates, dtype, graph, layout, device)
     model = set_precision(model, dtype, resolve_device(device))
     set_layout(model, layout)
-    if info.family not in families:
-        raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {', '.join(families)}")
-    options = {"graph": graph} if name in FROZEN_GRAPH_PLANNERS else {}
-    return factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
+    if info.family not in spec.families:
+        needs = ", ".join(spec.families)
+        raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {needs}")
+    options = {"graph": graph} if spec.frozen_graph else {}
+    return spec.factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
 def _check_options(
-    name: str,
+    spec: PlannerSpec,
     num_candidates: int | None,
     dtype: str,
     graph: str = "frozen",
@@ -147,16 +173,16 @@ def _check_options(
 ) -> None:
     check_layout(layout)
     resolve_device(device)
-    if device != "cpu" and name not in DEVICE_PLANNERS:
-        raise ConfigError(
-            f"planner {name!r} runs on the CPU only; --device {device} works for {', '.join(DEVICE_PLANNERS)}"
-        )
-    if name in ONNX_PLANNERS and layout != "channels-first":
+    name = spec.name
+    if device != "cpu" and not spec.device:
+        on_device = ", ".join(n for n, s in PLANNERS.items() if s.device)
+        raise ConfigError(f"planner {name!r} runs on the CPU only; --device {device} works for {on_device}")
+    if spec.onnx and layout != "channels-first":
         raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
     if graph not in GRAPHS:
         raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
     check_precision(dtype, layout)
-    if name in ONNX_PLANNERS and dtype != "fp32":
+    if spec.onnx and dtype != "fp32":
         raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {dtype} is not supported")

@@ -13,21 +13,23 @@ import torch
 
 from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.planners.base import Plan, PlanTimings
-from imlectl.planners.nav_base import NavPlanContext, cost_scene, nav_trajectories, straight_controls
+from imlectl.planners.nav_base import (
+    NavigationPlanner,
+    NavPlanContext,
+    cost_scene,
+    nav_trajectories,
+    straight_controls,
+)
 
 
-class StraightPlanner:
+class StraightPlanner(NavigationPlanner):
     """One candidate: the straight line to the goal at constant speed."""
 
     name = "straight"
-    navigation = True  # plans NavPlanContext problems (imlectl.evaluation.navigation checks this)
 
     def __init__(self, cost: NavCostConfig | None = None, num_candidates: int | None = None):
         self.cost = cost or NavCostConfig()
         self.num_candidates = 1  # a single line, whatever `num_candidates` asks
-
-    def reset(self) -> None:
-        """Stateless: nothing to reset."""
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:

@@ -213,7 +213,7 @@ def test_bad_onnx_inputs_are_one_error_line(capsys, tiny_run: Path, exported: Pa
 
 def test_unknown_planner_lists_imle_onnx() -> None:
     from imlectl.errors import ConfigError
-    from imlectl.planners.registry import check_planner
+    from imlectl.planners.registry import planner_spec
 
     with pytest.raises(ConfigError, match="known planners: .*imle-onnx"):
-        check_planner("nope")
+        planner_spec("nope")

@@ -20,6 +20,7 @@ from imlectl.evaluation.navigation import (
     warm_up,
     write_navigation_evaluation,
 )
+from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import build_planner
 from imlectl.reports.navigation import (
     navigation_table,
@@ -99,12 +100,12 @@ def test_closed_loop_one_scene(setup: tuple[Path, Path], tmp_path: Path) -> None
     assert navigation_table([out]).splitlines()[0] == "| Metric | imle-mppi (closed loop 5 Hz) |"
 
 
-class _SlowOnSomeCalls:
+class _SlowOnSomeCalls(NavigationPlanner):
     """A real planner whose calls number 3 and 6 take 0.25 s longer (a busy CPU), to exercise the deadline."""
 
     def __init__(self, planner, slow: tuple[int, ...] = (3, 6)):
         self.planner, self.slow, self.calls = planner, slow, 0
-        self.name, self.navigation, self.num_candidates = planner.name, True, planner.num_candidates
+        self.name, self.num_candidates, self.cost = planner.name, planner.num_candidates, planner.cost
 
     def reset(self) -> None:
         self.calls = 0
@@ -125,7 +126,7 @@ def test_closed_loop_deadline_misses_keep_the_previous_plan(setup: tuple[Path, P
     assert results.summary["deadline_misses"] == 2 and results.summary["achieved_rate_hz"] == 38 / 8
 
 
-def test_bad_input(setup: tuple[Path, Path]) -> None:
+def test_bad_input(setup: tuple[Path, Path], tiny_run: Path) -> None:
     windows, run = setup
     straight = build_planner("straight", None)
     with pytest.raises(ConfigError, match="radius"):
@@ -136,8 +137,7 @@ def test_bad_input(setup: tuple[Path, Path]) -> None:
         evaluate_navigation(straight, windows, scenes=[123456], radius=0.5, seed=0)
     with pytest.raises(ConfigError, match="--scenes"):
         evaluate_navigation(straight, windows, scenes=11, radius=0.5, seed=0)
-    maze = build_planner("straight", None)
-    maze.navigation = False
+    maze = build_planner("imle", tiny_run)  # the Maze2D IMLE planner
     with pytest.raises(ConfigError, match="not a navigation planner"):
         evaluate_navigation(maze, windows, scenes=1, radius=0.5, seed=0)
     other = _planner("imle", run)
@@ -170,12 +170,12 @@ def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[P
         load_eval_scenes(windows, 2, "everyone")
 
 
-class _CountsPedestrians:
+class _CountsPedestrians(NavigationPlanner):
     """A real planner that records how many pedestrians each planned context holds, and its warm starts."""
 
     def __init__(self, planner, compiled: bool):
         self.planner, self.compiled, self.seen, self.warm_started = planner, compiled, [], 0
-        self.name, self.navigation, self.num_candidates = planner.name, True, planner.num_candidates
+        self.name, self.num_candidates, self.cost = planner.name, planner.num_candidates, planner.cost
 
     def reset(self) -> None:
         """Stateless."""

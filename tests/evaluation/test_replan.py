@@ -14,7 +14,7 @@ from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.errors import ConfigError
 from imlectl.evaluation.navigation import NavScenes, check_protocol, navigation_metrics, run_scenes
 from imlectl.planners.mppi import MPPIConfig, MPPIPlanner
-from imlectl.planners.nav_base import MAX_SPEED_MPS, NavPlanContext, cost_scene, straight_controls
+from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, cost_scene, straight_controls
 from imlectl.planners.registry import build_planner
 
 H, DT, PAST = 20, 0.4, 4  # 8 s at 0.4 s, as nav-h20; the robot goes (0, 0) -> (8, 0) at 1 m/s on the line
@@ -81,12 +81,12 @@ def test_replanning_avoids_a_group_that_starts_walking_after_the_first_plan(seed
     assert replan.goal_error_m[0] < 1.0
 
 
-class _Recording:
+class _Recording(NavigationPlanner):
     """A real planner that records the steps left, the observed pedestrian y and the warm start of each plan."""
 
     def __init__(self, name: str):
         self.planner = build_planner(name, None)
-        self.name, self.navigation, self.num_candidates = name, True, self.planner.num_candidates
+        self.name, self.num_candidates, self.cost = name, self.planner.num_candidates, self.planner.cost
         self.steps_left: list[int | None] = []
         self.observed_y: list[float] = []
         self.warm: list[tuple[bool, float]] = []

@@ -67,8 +67,8 @@ def _blocked_scene() -> NavPlanContext:
 
 
 def test_registered() -> None:
-    assert PLANNERS["cobl"][0] == PLANNERS["cobl-mppi"][0] == ("diffusion",)
-    assert PLANNERS["cfm-nav"][0] == PLANNERS["cfm-mppi"][0] == ("cfm",)
+    assert PLANNERS["cobl"].families == PLANNERS["cobl-mppi"].families == ("diffusion",)
+    assert PLANNERS["cfm-nav"].families == PLANNERS["cfm-mppi"].families == ("cfm",)
 
 
 @pytest.mark.parametrize(("family", "planner_cls"), [("diffusion", CoBLPlanner), ("cfm", CFMNavPlanner)])

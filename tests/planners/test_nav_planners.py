@@ -145,7 +145,8 @@ def test_imle_mppi_proposal_rules() -> None:
         planner = IMLEMPPIPlanner(model, info, num_candidates=8)
         planner.mppi = dataclasses.replace(planner.mppi, proposals=rule)
         plan = planner.plan(_context(), generator=torch.Generator().manual_seed(0))
-        assert planner.proposals == rule and plan.candidates.shape == (1, 8, H, 4) and plan.costs.shape == (1, 8)
+        assert planner.refines_proposals and planner.mppi.proposals == rule
+        assert plan.candidates.shape == (1, 8, H, 4) and plan.costs.shape == (1, 8)
         np.testing.assert_allclose(plan.trajectory[0, :, :2], DT * np.cumsum(plan.trajectory[0, :, 2:], 0), atol=1e-5)
         if rule == "per-proposal":
             np.testing.assert_allclose(plan.trajectory[0], plan.candidates[0, plan.costs[0].argmin()], atol=1e-6)
