@@ -22,9 +22,10 @@ second_log=$(mktemp)
 second=$!
 status=0
 .venv/bin/ruff check . && .venv/bin/ruff format --check . || status=$?
-# whole modules per worker, those with slow tests first (tests/conftest.py): the long ones start at once, on
-# every core, and each module's fixtures are built once
-.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile -m "not deploy and not cluster" || status=$?
+# whole modules per worker, in the collection's order, where those with slow tests come first
+# (tests/conftest.py): the long ones start at once, on every core, and each module's fixtures are built once
+.venv/bin/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile --no-loadscope-reorder \
+  -m "not deploy and not cluster" || status=$?
 wait "$second" || status=$?
 cat "$second_log"
 rm -f "$second_log"

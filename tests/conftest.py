@@ -40,8 +40,9 @@ TINY = [
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Tests marked bf16 count as slow on a CPU without bfloat16 kernels (AVX2 only), where bf16 is ~11x fp32.
-    The modules with slow tests run first: under pytest-xdist's `--dist loadfile` (pipelines/test.sh) they are the
-    first modules handed out, one per free worker, so the long ones do not queue on one core or start last."""
+    The modules with slow tests run first: under pytest-xdist's `--dist loadfile --no-loadscope-reorder`
+    (pipelines/test.sh) they are the first modules handed out, one per free worker, so the long ones do not queue
+    on one core or start last."""
     from imlectl.cpu_features import has_bf16_kernels
 
     if not has_bf16_kernels():

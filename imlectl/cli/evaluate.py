@@ -121,9 +121,11 @@ def evaluate(
     navigation metrics."""
     from imlectl.errors import ConfigError
     from imlectl.evaluation import run
+    from imlectl.models.runtime import Runtime
 
     configure_compute(threads)
     _share_cores(threads, workers)
+    runtime = Runtime(dtype, graph, layout, device)  # validated once, for every task
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     if task == run.NAVIGATION_TASK:
         if data is None:
@@ -134,8 +136,8 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, dtype=dtype, graph=graph,
-                layout=layout, device=device, cost=cost, mppi=mppi, pedestrians=pedestrians, observe=observe,
+                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, runtime=runtime, cost=cost,
+                mppi=mppi, pedestrians=pedestrians, observe=observe,
                 start=start, progress=advance, workers=workers,
             )  # fmt: skip
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
@@ -159,16 +161,14 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance:
             summary = run.evaluate_locomotion_task(
                 task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
-                max_steps=max_steps, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout,
-                device=device, progress=advance, workers=workers,
+                max_steps=max_steps, num_candidates=candidates, runtime=runtime, progress=advance, workers=workers,
             )  # fmt: skip
         _print_scores(task, planner, summary, out)
         return
     with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
         summary = run.evaluate(
             task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, dtype=dtype, graph=graph, layout=layout, device=device,
-            progress=advance, workers=workers,
+            multi_task=multi_task, num_candidates=candidates, runtime=runtime, progress=advance, workers=workers,
         )  # fmt: skip
     _print_scores(task, planner, summary, out)
     console.print(_start_cell_table(out))

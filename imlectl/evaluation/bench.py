@@ -26,6 +26,7 @@ from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
+from imlectl.models.runtime import Runtime
 from imlectl.planners.base import PlanContext, Planner
 from imlectl.planners.registry import build_planner, planner_spec, wrap_model
 
@@ -108,17 +109,17 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 
 def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str) -> Planner:
     spec = planner_spec(case.planner)
-    graph = case.graph if spec.frozen_graph else "frozen"
+    runtime = Runtime(case.dtype, case.graph if spec.frozen_graph else "frozen", case.layout, device)
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench --task loco times random weights (latency needs no training); drop --checkpoint")
-        return loco_planner(case.planner, case.batch, case.dtype, graph, seed, case.layout, device)
+        return loco_planner(case.planner, case.batch, runtime, seed)
     if not spec.needs_checkpoint:
-        return build_planner(case.planner, None, case.batch, case.dtype, graph, device=device)
+        return build_planner(case.planner, None, case.batch, runtime)
     if task == "nav" and checkpoint is None:
         raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
-    return wrap_model(case.planner, model, info, case.batch, case.dtype, graph=graph, layout=case.layout, device=device)
+    return wrap_model(case.planner, model, info, case.batch, runtime)
 
 
 def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:

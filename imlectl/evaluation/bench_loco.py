@@ -13,42 +13,30 @@ import torch
 
 from imlectl.config import resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
-from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.precision import check_precision, set_precision
 from imlectl.models.registry import build_model
-from imlectl.models.unet import set_layout
+from imlectl.models.runtime import Runtime
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import PlanContext
-from imlectl.planners.locomotion import LocomotionDiffuserPlanner, LocomotionIMLEPlanner
-from imlectl.planners.registry import GRAPHS
+from imlectl.planners.locomotion import (
+    LocomotionDiffuserPlanner,
+    LocomotionIMLEPlanner,
+    check_locomotion_runtime,
+    locomotion_planner,
+)
 
 HOPPER_DIMS = (11, 3)  # observation, action (D4RL hopper, gymnasium Hopper-v5)
 LOCO_PRESETS = {"imle": ("loco-hopper", "imle"), "diffuser": ("diffuser-loco-hopper", "diffusion")}
 
 
 def loco_planner(
-    name: str,
-    num_candidates: int,
-    dtype: str,
-    graph: str,
-    seed: int,
-    layout: str = "channels-first",
-    device: str = "cpu",
+    name: str, num_candidates: int, runtime: Runtime, seed: int
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
-    """Planner `name` (imle or diffuser) around random-weight hopper networks in memory layout `layout`.
-
-    `device` cuda runs the imle planner's generator and value function on the GPU (Diffuser: CPU only).
-    """
+    """Planner `name` (imle or diffuser) around random-weight hopper networks, run as `runtime` says."""
     if name not in LOCO_PRESETS:
         raise ConfigError(f"no locomotion planner {name!r}; bench --task loco knows: {', '.join(LOCO_PRESETS)}")
-    check_precision(dtype, layout)
-    if graph not in GRAPHS:
-        raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
-    target = resolve_device(device)
-    if device != "cpu" and name != "imle":
-        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {device} works for imle")
+    check_locomotion_runtime(name, runtime)
     preset, family = LOCO_PRESETS[name]
     config = resolve_preset(preset)
     obs, act = HOPPER_DIMS
@@ -58,14 +46,9 @@ def loco_planner(
         step=0, seed=seed, data_sha256="",
     )  # fmt: skip
     torch.manual_seed(seed)
-    model = set_precision(build_model(info).eval(), dtype, target)
+    model = build_model(info).eval()
     value = ValueFunction(config.value, config.model, config.task.horizon, obs + act).eval()
-    value = set_precision(value, dtype, target)
-    set_layout(model, layout)
-    set_layout(value, layout)
-    if name == "imle":
-        return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=graph)
-    return LocomotionDiffuserPlanner(model, value, info, num_candidates)
+    return locomotion_planner(name, model, value, info, num_candidates, runtime)
 
 
 def hopper_contexts(count: int, seed: int, random_steps: int = 20) -> list[PlanContext]:

@@ -12,12 +12,12 @@ import torch
 
 from imlectl.artifacts import input_record
 from imlectl.artifacts.atomic import check_output
-from imlectl.devices import device_description, resolve_device
 from imlectl.errors import ConfigError
 from imlectl.evaluation.maze2d import evaluate_maze2d
 from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
 from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
+from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.planners.base import Planner
 from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import build_planner, planner_spec
@@ -48,10 +48,7 @@ def evaluate(
     out: Path,
     multi_task: bool = False,
     num_candidates: int | None = None,
-    dtype: str = "fp32",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
+    runtime: Runtime = DEFAULT_RUNTIME,
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
 ) -> dict[str, Any]:
@@ -76,7 +73,7 @@ def evaluate(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
-    build = partial(build_planner, planner, checkpoint, num_candidates, dtype, graph, layout, device)
+    build = partial(build_planner, planner, checkpoint, num_candidates, runtime)
     torch.manual_seed(seed)
     built = build()
     maze = task.removeprefix("maze2d-")
@@ -94,10 +91,7 @@ def evaluate(
         "seed": seed,
         "multi_task": multi_task,
         "num_candidates": built.num_candidates,
-        "dtype": dtype,
-        "graph": graph,
-        "layout": layout,
-        "device": device_description(resolve_device(device)),
+        **runtime.record(),
         "threads": built.threads if planner_spec(planner).onnx else torch.get_num_threads(),  # ONNX owns its own
         "workers": workers,
     }
@@ -117,10 +111,7 @@ def evaluate_ucy(
     closed_loop: bool = False,
     rate_hz: float | None = None,
     batch: int | None = None,
-    dtype: str = "fp32",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
+    runtime: Runtime = DEFAULT_RUNTIME,
     cost: list[str] | None = None,
     mppi: list[str] | None = None,
     pedestrians: str = "present",
@@ -148,7 +139,7 @@ def evaluate_ucy(
     check_protocol(protocol, closed_loop)
     check_workers(workers, closed_loop)
     check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
-    build = partial(_navigation_planner, planner, checkpoint, dtype, graph, layout, device, cost, mppi)
+    build = partial(_navigation_planner, planner, checkpoint, runtime, cost, mppi)
     parallel = None
     if workers > 1:
         share = partial(
@@ -169,28 +160,18 @@ def evaluate_ucy(
     if built.mppi is not None:  # the proposal rule only where there are proposals (mppi refines one nominal)
         settings = asdict(built.mppi)
         results.config["mppi"] = settings if built.refines_proposals else settings | {"proposals": None}
-    results.config["dtype"] = dtype
-    results.config["graph"] = graph
-    results.config["layout"] = layout
-    results.config["device"] = device_description(resolve_device(device))
+    results.config.update(runtime.record())
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)
 
 
 def _navigation_planner(
-    planner: str,
-    checkpoint: Path | None,
-    dtype: str,
-    graph: str,
-    layout: str,
-    device: str,
-    cost: list[str] | None,
-    mppi: list[str] | None,
+    planner: str, checkpoint: Path | None, runtime: Runtime, cost: list[str] | None, mppi: list[str] | None
 ) -> Planner:
     """The navigation planner with its `--cost` and `--mppi` settings (built by the parent and every worker)."""
     from imlectl.control.nav_cost import cost_config
 
-    built = build_planner(planner, checkpoint, dtype=dtype, graph=graph, layout=layout, device=device)
+    built = build_planner(planner, checkpoint, runtime=runtime)
     if isinstance(built, NavigationPlanner):  # others are refused by evaluate_navigation
         built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
     if mppi:
@@ -225,10 +206,7 @@ def evaluate_locomotion_task(
     out: Path,
     max_steps: int,
     num_candidates: int | None = None,
-    dtype: str = "fp32",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
+    runtime: Runtime = DEFAULT_RUNTIME,
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
 ) -> dict[str, Any]:
@@ -248,7 +226,7 @@ def evaluate_locomotion_task(
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
-    build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, dtype, graph, layout, device)
+    build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, runtime)
     torch.manual_seed(seed)
     built = build()
     if workers == 1:
@@ -267,10 +245,7 @@ def evaluate_locomotion_task(
         "max_steps": max_steps,
         "seed": seed,
         "num_candidates": built.num_candidates,
-        "dtype": dtype,
-        "graph": graph,
-        "layout": layout,
-        "device": device_description(resolve_device(device)),
+        **runtime.record(),
         "threads": torch.get_num_threads(),
         "workers": workers,
     }

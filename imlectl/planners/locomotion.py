@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from imlectl.config import ValueConfig
 from imlectl.devices import synchronize
@@ -30,6 +31,7 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import Inpainting, TemporalDenoiser, start_inpainting
 from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
@@ -162,29 +164,21 @@ def load_locomotion_planner(
     checkpoint: Path,
     value_checkpoint: Path,
     num_candidates: int | None = None,
-    dtype: str = "fp32",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
+    runtime: Runtime = DEFAULT_RUNTIME,
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
     """Planner `name` around a trained generator (imle) or denoiser (diffuser) and a trained value function.
 
-    `device` cuda runs the imle planner's networks on the GPU (imlectl/devices.py; Diffuser: CPU only).
+    `runtime` (imlectl/models/runtime.py): device cuda runs the imle planner's networks on the GPU (Diffuser:
+    CPU only).
 
     Both runs must come from the same windows (the value scores candidates in the generator's normalised
     units); the diffuser's value must share its diffusion schedule. ConfigError names the mismatch.
     """
-    from imlectl.devices import resolve_device
-    from imlectl.models.precision import check_precision, set_precision
     from imlectl.models.registry import load_model
-    from imlectl.models.unet import set_layout
 
     if name not in LOCOMOTION_PLANNERS:
         raise ConfigError(f"unknown locomotion --planner {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
-    check_precision(dtype, layout)
-    if device != "cpu" and name != "imle":
-        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {device} works for imle")
-    target = resolve_device(device)
+    check_locomotion_runtime(name, runtime)
     model, info = load_model(checkpoint)
     value, value_info = load_model(value_checkpoint)
     family = _GENERATOR_FAMILIES[name]
@@ -200,10 +194,25 @@ def load_locomotion_planner(
             f"{value_checkpoint}: trained over {value_steps} diffusion steps, the denoiser over {steps}; "
             "train the value with the denoiser's preset"
         )
-    model, value = (set_precision(net, dtype, target) for net in (model, value))
-    set_layout(model, layout)
-    set_layout(value, layout)
-    k = num_candidates or info.run.plan.num_candidates
+    return locomotion_planner(name, model, value, info, num_candidates or info.run.plan.num_candidates, runtime)
+
+
+def check_locomotion_runtime(name: str, runtime: Runtime) -> None:
+    """ConfigError for a runtime locomotion planner `name` cannot run with (Diffuser runs on the CPU only)."""
+    if runtime.device != "cpu" and name != "imle":
+        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {runtime.device} works for imle")
+
+
+def locomotion_planner(
+    name: str, model: nn.Module, value: nn.Module, info: CheckpointInfo, num_candidates: int, runtime: Runtime
+) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
+    """Planner `name` (imle or diffuser) around built networks, cast and laid out as `runtime` says."""
+    from imlectl.models.precision import set_precision
+    from imlectl.models.unet import set_layout
+
+    model, value = (set_precision(net, runtime.dtype, runtime.torch_device) for net in (model, value))
+    set_layout(model, runtime.layout)
+    set_layout(value, runtime.layout)
     if name == "imle":
-        return LocomotionIMLEPlanner(model, value, info, k, graph=graph)
-    return LocomotionDiffuserPlanner(model, value, info, k)
+        return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=runtime.graph)
+    return LocomotionDiffuserPlanner(model, value, info, num_candidates)

@@ -14,13 +14,12 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from imlectl.config import check_layout
 from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import GRAPHS
-from imlectl.models.precision import check_precision, set_precision
+from imlectl.models.precision import set_precision
 from imlectl.models.registry import load_model
+from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.models.unet import set_layout
 from imlectl.planners.base import Planner
 from imlectl.planners.cfm import CFMPlanner
@@ -101,28 +100,21 @@ def _checkpoint_free_names() -> str:
 
 
 def build_planner(
-    name: str,
-    checkpoint: Path | None,
-    num_candidates: int | None = None,
-    dtype: str = "fp32",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
+    name: str, checkpoint: Path | None, num_candidates: int | None = None, runtime: Runtime = DEFAULT_RUNTIME
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
-    `dtype` "bf16" casts the network's weights to bfloat16 (fast on CPUs with AMX); planners cast their
-    inputs to the weights' dtype and their outputs back to float32. "mixed" keeps float32 and multiplies the
-    wide convolutions in bfloat16 (imlectl/models/precision.py; time-major layout only). A `.onnx` checkpoint (from
-    `imlectl export onnx`) goes to an ONNX planner as it is, without torch. Planners in
-    planners that need no checkpoint (straight, mppi) take `checkpoint` None and ignore a given one. `graph`
-    "eager" runs the network of a `frozen_graph` planner as the eager module (others always do). `layout`
-    is the network's memory layout (imlectl/models/unet.py; channels-last pays at large batches and in bf16).
-    `device` "cuda" runs the network of a `device` planner on the GPU (imlectl/devices.py).
+    `runtime` says how the network runs (imlectl/models/runtime.py): dtype "bf16" casts its weights to bfloat16
+    (fast on CPUs with AMX), and planners cast their inputs to the weights' dtype and their outputs back to
+    float32; "mixed" keeps float32 and multiplies the wide convolutions in bfloat16 (time-major layout only).
+    Graph "eager" runs the network of a `frozen_graph` planner as the eager module (others always do); the layout
+    is the network's memory layout (imlectl/models/unet.py); device "cuda" runs the network of a `device`
+    planner on the GPU. A `.onnx` checkpoint (from `imlectl export onnx`) goes to an ONNX planner as it is,
+    without torch. Planners that need no checkpoint (straight, mppi) take `checkpoint` None and ignore a given one.
     """
     spec = planner_spec(name)
     if not spec.needs_checkpoint:
-        _check_options(spec, num_candidates, dtype, graph, layout, device)
+        _check_options(spec, num_candidates, runtime)
         return spec.factory(None, None, num_candidates)
     if checkpoint is None:
         raise ConfigError(f"--planner {name} needs --checkpoint (only {_checkpoint_free_names()} run without one)")
@@ -130,14 +122,12 @@ def build_planner(
         if not spec.onnx:
             onnx = " or ".join(n for n, s in PLANNERS.items() if s.onnx)
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {onnx}")
-        _check_options(spec, num_candidates, dtype, graph, layout, device)
+        _check_options(spec, num_candidates, runtime)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
-    return wrap_model(
-        name, model, info, num_candidates, dtype, source=str(checkpoint), graph=graph, layout=layout, device=device
-    )
+    return wrap_model(name, model, info, num_candidates, runtime, source=str(checkpoint))
 
 
 def wrap_model(
@@ -145,44 +135,31 @@ def wrap_model(
     model: nn.Module,
     info: CheckpointInfo,
     num_candidates: int | None = None,
-    dtype: str = "fp32",
+    runtime: Runtime = DEFAULT_RUNTIME,
     source: str = "model",
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     spec = planner_spec(name)
-    _check_options(spec, num_candidates, dtype, graph, layout, device)
-    model = set_precision(model, dtype, resolve_device(device))
-    set_layout(model, layout)
+    _check_options(spec, num_candidates, runtime)
+    model = set_precision(model, runtime.dtype, runtime.torch_device)
+    set_layout(model, runtime.layout)
     if info.family not in spec.families:
         needs = ", ".join(spec.families)
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {needs}")
-    options = {"graph": graph} if spec.frozen_graph else {}
+    options = {"graph": runtime.graph} if spec.frozen_graph else {}
     return spec.factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
-def _check_options(
-    spec: PlannerSpec,
-    num_candidates: int | None,
-    dtype: str,
-    graph: str = "frozen",
-    layout: str = "channels-first",
-    device: str = "cpu",
-) -> None:
-    check_layout(layout)
-    resolve_device(device)
-    name = spec.name
+def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runtime) -> None:
+    """ConfigError for a runtime or candidate count that planner `spec` cannot run with."""
+    name, device, layout = spec.name, runtime.device, runtime.layout
+    resolve_device(device)  # CUDA asked for and not usable: said before what the planner supports
     if device != "cpu" and not spec.device:
         on_device = ", ".join(n for n, s in PLANNERS.items() if s.device)
         raise ConfigError(f"planner {name!r} runs on the CPU only; --device {device} works for {on_device}")
     if spec.onnx and layout != "channels-first":
         raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
-    if graph not in GRAPHS:
-        raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
-    check_precision(dtype, layout)
-    if spec.onnx and dtype != "fp32":
-        raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {dtype} is not supported")
+    if spec.onnx and runtime.dtype != "fp32":
+        raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {runtime.dtype} is not supported")

@@ -13,6 +13,7 @@ from imlectl.evaluation.maze2d import evaluate_maze2d, track_waypoint
 from imlectl.evaluation.results import START_CELLS_FILE, read_evaluation, start_cell_scores
 from imlectl.evaluation.run import evaluate
 from imlectl.evaluation.stats import mean_and_stderr
+from imlectl.models.runtime import Runtime
 from imlectl.planners.base import Plan, PlanContext, PlanTimings
 from imlectl.planners.registry import build_planner
 
@@ -79,7 +80,7 @@ def test_layout_and_graph_are_recorded_and_keep_the_scores(tiny_run: Path, tmp_p
         out = tmp_path / layout
         evaluate(
             task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=2, seed=0, out=out,
-            graph=graph, layout=layout,
+            runtime=Runtime(graph=graph, layout=layout),
         )  # fmt: skip
         ev = read_evaluation(out)
         assert (ev.config["layout"], ev.config["graph"], ev.config["device"]) == (layout, graph, "cpu")

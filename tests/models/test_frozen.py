@@ -13,6 +13,7 @@ from imlectl.errors import ConfigError
 from imlectl.models.frozen import CompiledForward, FrozenForward, cpp_compiler
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
+from imlectl.models.runtime import Runtime
 from imlectl.models.unet import set_layout
 from imlectl.planners.base import PlanContext
 from imlectl.planners.registry import build_planner
@@ -33,7 +34,7 @@ def test_frozen_forward_matches_eager_and_traces_once_per_shape(tiny_run: Path) 
 def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str) -> None:
     ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
     plans = [
-        build_planner("imle", tiny_run, 4, dtype, graph).plan(ctx, generator=torch.Generator().manual_seed(3))
+        build_planner("imle", tiny_run, 4, Runtime(dtype, graph)).plan(ctx, generator=torch.Generator().manual_seed(3))
         for graph in ("frozen", "eager")
     ]
     tolerance = 1e-5 if dtype == "fp32" else 2e-2
@@ -45,10 +46,8 @@ def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str
 @pytest.mark.parametrize("layout", ["channels-first", "channels-last"])
 def test_compiled_planner_gives_the_eager_plan(tiny_run: Path, layout: str) -> None:
     ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
-    plans = [
-        build_planner("imle", tiny_run, 4, "fp32", graph, layout).plan(ctx, generator=torch.Generator().manual_seed(3))
-        for graph in ("compiled", "eager")
-    ]
+    planners = [build_planner("imle", tiny_run, 4, Runtime("fp32", graph, layout)) for graph in ("compiled", "eager")]
+    plans = [planner.plan(ctx, generator=torch.Generator().manual_seed(3)) for planner in planners]
     np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=1e-5)
 
 
@@ -84,9 +83,9 @@ def test_compiled_graph_without_a_compiler_is_one_clear_error(tiny_run: Path, mo
     monkeypatch.setenv("CXX", "")
     monkeypatch.setenv("PATH", "/nonexistent")
     with pytest.raises(ConfigError, match='graph "compiled" needs a C\\+\\+ compiler'):
-        build_planner("imle", tiny_run, graph="compiled")
+        build_planner("imle", tiny_run, runtime=Runtime(graph="compiled"))
 
 
-def test_unknown_graph_is_one_clear_error(tiny_run: Path) -> None:
+def test_unknown_graph_is_one_clear_error() -> None:
     with pytest.raises(ConfigError, match="unknown graph 'jit'"):
-        build_planner("imle", tiny_run, graph="jit")
+        Runtime(graph="jit")

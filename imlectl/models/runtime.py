@@ -1,0 +1,53 @@
+"""How a planner's network runs: precision, graph, memory layout and device, validated once.
+
+`imlectl eval` and `imlectl bench` build one `Runtime` from their flags; the planners are built with it
+(imlectl/planners/registry.py, imlectl/planners/locomotion.py) and every evaluation records it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import torch
+
+from imlectl.config import check_layout
+from imlectl.devices import DEVICES, device_description, resolve_device
+from imlectl.errors import ConfigError
+from imlectl.models.frozen import GRAPHS
+from imlectl.models.precision import check_precision
+
+
+@dataclass(frozen=True)
+class Runtime:
+    """A network's runtime settings; ConfigError at construction for an unknown or inconsistent one."""
+
+    dtype: str = "fp32"  # fp32, bf16 or mixed (imlectl/models/precision.py; mixed needs time-major)
+    graph: str = "frozen"  # frozen, eager or compiled (imlectl/models/frozen.py)
+    layout: str = "channels-first"  # channels-first, channels-last or time-major (imlectl/models/unet.py)
+    device: str = "cpu"  # cpu or cuda (imlectl/devices.py)
+
+    def __post_init__(self) -> None:
+        check_layout(self.layout)
+        if self.graph not in GRAPHS:
+            raise ConfigError(f"unknown graph {self.graph!r}; known: {', '.join(GRAPHS)}")
+        check_precision(self.dtype, self.layout)
+        if self.device not in DEVICES:  # whether CUDA is usable is asked where the network moves (torch_device)
+            raise ConfigError(f"unknown --device {self.device!r}; known: {', '.join(DEVICES)}")
+
+    @property
+    def torch_device(self) -> torch.device:
+        """The torch.device; ConfigError when CUDA is asked for and cannot be used."""
+        return resolve_device(self.device)
+
+    def record(self) -> dict[str, str]:
+        """What an evaluation's config records: the four settings, the device as imlectl/devices.py describes it."""
+        return {
+            "dtype": self.dtype,
+            "graph": self.graph,
+            "layout": self.layout,
+            "device": device_description(self.torch_device),
+        }
+
+
+DEFAULT_RUNTIME: Final = Runtime()  # float32, frozen graph, channels-first, on the CPU
