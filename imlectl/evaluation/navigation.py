@@ -536,8 +536,7 @@ def evaluate_navigation(
         "pedestrians": pedestrians,
         "observe": observe,
         "start": start,
-        # how MPPI refines proposals (imle-mppi & co.)
-        "mppi_proposals": planner.mppi.proposals if planner.refines_proposals and planner.mppi else None,
+        "mppi_proposals": planner.proposal_rule,  # how MPPI refines proposals (imle-mppi & co.)
         **data.windows_options,
         # scenes left with no pedestrian to meet (full-track drops all of some): none can collide
         "scenes_without_pedestrians": int((~data.neighbour_mask.any(axis=1)).sum()),

@@ -158,8 +158,7 @@ def evaluate_ucy(
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
     if built.mppi is not None:  # the proposal rule only where there are proposals (mppi refines one nominal)
-        settings = asdict(built.mppi)
-        results.config["mppi"] = settings if built.refines_proposals else settings | {"proposals": None}
+        results.config["mppi"] = asdict(built.mppi) | {"proposals": built.proposal_rule}
     results.config.update(runtime.record())
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)

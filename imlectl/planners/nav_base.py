@@ -8,6 +8,7 @@ the safety radius chosen at inference, and the time grid; the warm start travels
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -54,7 +55,7 @@ class NavPlanContext(PlanContext):
         return self.horizon if self.steps_left is None else self.steps_left
 
 
-class NavigationPlanner:
+class NavigationPlanner(ABC):
     """Base of the planners that plan `NavPlanContext` problems: what the navigation evaluation asks of them.
 
     Subclasses set `name`, `num_candidates` and `cost`, and override the class defaults where they apply.
@@ -69,11 +70,17 @@ class NavigationPlanner:
     mppi: MPPIConfig | None = None  # MPPI's settings, where the planner refines with MPPI
     refines_proposals: bool = False  # MPPI refines a generator's proposals, by the rule `mppi.proposals`
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (a default, not abstract: most planners keep no state)
         """Stateless by default: the warm start comes in the context."""
 
+    @property
+    def proposal_rule(self) -> str | None:
+        """How MPPI refines the proposals (`mppi.proposals`); None where there are no proposals to refine."""
+        return self.mppi.proposals if self.refines_proposals and self.mppi is not None else None
+
+    @abstractmethod
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
-        raise NotImplementedError
+        """The plan for ctx's problems (B of them), drawing its randomness from `generator`."""
 
 
 def shifted_controls(previous: Plan, shift_s: float, dt: float, horizon: int) -> np.ndarray:
