@@ -30,7 +30,9 @@ def bench(
         typer.Option("--data", help="nav: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
     ] = None,
     planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
-    batch: Annotated[str, typer.Option("--batch", help="Comma-separated candidates per plan.")] = "1,8,64",
+    batch: Annotated[
+        str, typer.Option("--candidates", "--batch", help="Comma-separated K, candidates per plan.")
+    ] = "1,8,64",
     dtype: Annotated[
         str,
         typer.Option(

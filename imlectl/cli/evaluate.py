@@ -39,7 +39,10 @@ def evaluate(
     ] = 1000,
     multi_task: Annotated[bool, typer.Option("--multi-task", help="Maze2D: a random target per episode.")] = False,
     candidates: Annotated[
-        int | None, typer.Option("--candidates", help="Maze2D, locomotion: candidates per plan.")
+        int | None,
+        typer.Option(
+            "--candidates", "--batch", help="K: candidate trajectories per plan (the planner's samples; --batch: ucy)."
+        ),
     ] = None,
     data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
     scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
@@ -58,7 +61,6 @@ def evaluate(
         bool, typer.Option("--closed-loop", help="ucy: replan at --rate on replayed scenes.")
     ] = False,
     rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
-    batch: Annotated[int | None, typer.Option("--batch", help="ucy: trajectory samples per plan.")] = None,
     dtype: Annotated[
         str, typer.Option("--dtype", help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major).")
     ] = "fp32",
@@ -136,7 +138,7 @@ def evaluate(
         with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
             summary = run.evaluate_ucy(
                 planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=batch, runtime=runtime, cost=cost,
+                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=candidates, runtime=runtime, cost=cost,
                 mppi=mppi, pedestrians=pedestrians, observe=observe,
                 start=start, progress=advance, workers=workers,
             )  # fmt: skip

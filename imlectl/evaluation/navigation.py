@@ -443,26 +443,14 @@ def run_scene_share(
     radius: float,
     seed: int,
     protocol: str,
-    batch: int | None,
     pedestrians: str,
     observe: str,
     start: str,
 ) -> list[SceneResult]:
     """A worker's share of `evaluate_navigation` (imlectl/evaluation/workers.py): the same scenes loaded, the
-    same batch, warm-up and protocol, only the scenes `only` run. Not for the closed loop (its deadlines)."""
-    set_batch(planner, batch)
+    same warm-up and protocol, only the scenes `only` run. Not for the closed loop (its deadlines)."""
     data = load_eval_scenes(Path(windows), scenes, pedestrians, observe, start)
     return run_scenes(planner, data, radius=radius, seed=seed, protocol=protocol, progress=progress, only=only)
-
-
-def set_batch(planner: Planner, batch: int | None) -> None:
-    """Set a planner's trajectory samples per plan (`--batch`): None keeps its own, straight always has one."""
-    if batch is None:
-        return
-    if batch <= 0:
-        raise ConfigError(f"--batch must be > 0, got {batch}")
-    if planner.name != "straight":
-        planner.num_candidates = batch
 
 
 def navigation_metrics(data: NavScenes, results: Sequence[SceneResult], radius: float) -> SceneMetrics:
@@ -490,7 +478,6 @@ def evaluate_navigation(
     protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
-    batch: int | None = None,
     pedestrians: str = "present",
     observe: str = "current",
     start: str = "recorded",
@@ -501,18 +488,17 @@ def evaluate_navigation(
 
     scenes: a count (the first N of the seeded evaluation set) or explicit window ids. radius: the safety radius
     of the planning cost, in metres; collisions are reported at 0.5 and 0.7 m and at `radius`. protocol:
-    `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). batch: trajectory
-    samples per plan (the planner's K; None keeps the planner's own). pedestrians, observe, start: the scene
-    options (load_eval_scenes). Scene i draws from the seed (seed, i). parallel: runs the scenes in worker
-    processes instead of `planner` (imlectl/evaluation/workers.py): given the scene count, their results in
-    scene order; `planner` then only describes them.
+    `open-loop` (one plan per scene) or `replan` (one per data step; the module docstring). pedestrians,
+    observe, start: the scene options (load_eval_scenes); the planner's K is its own (built with it). Scene i
+    draws from the seed (seed, i). parallel: runs the scenes in worker processes instead of `planner`
+    (imlectl/evaluation/workers.py): given the scene count, their results in scene order; `planner` then only
+    describes them.
     """
     check_protocol(protocol, closed_loop)
     if not radius > 0:
         raise ConfigError(f"--radius must be > 0, got {radius}")
     if closed_loop and (rate_hz is None or not rate_hz > 0):
         raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
-    set_batch(planner, batch)
     data = load_eval_scenes(Path(windows_path), scenes, pedestrians, observe, start)
     if parallel is None:
         results = run_scenes(

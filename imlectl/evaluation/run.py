@@ -18,9 +18,8 @@ from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
 from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
-from imlectl.planners.base import Planner
 from imlectl.planners.nav_base import NavigationPlanner
-from imlectl.planners.registry import build_planner, planner_spec
+from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for
 
 MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
 NAVIGATION_TASK = "ucy"
@@ -29,11 +28,16 @@ TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
-    """Reject an unknown task or planner, or a non-positive episode count, before any work."""
+    """Reject an unknown task or planner, a planner for another domain, or a non-positive episode count, before
+    any work."""
     if task not in TASKS:
         raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
     if task not in LOCOMOTION_TASKS:
-        planner_spec(planner)
+        domain = NAVIGATION if task == NAVIGATION_TASK else MAZE2D
+        if domain not in planner_spec(planner).domains:
+            raise ConfigError(
+                f"--planner {planner} does not plan --task {task}; its planners: {', '.join(planners_for(domain))}"
+            )
     if episodes <= 0:
         raise ConfigError(f"--episodes must be > 0, got {episodes}")
 
@@ -139,11 +143,14 @@ def evaluate_ucy(
     check_protocol(protocol, closed_loop)
     check_workers(workers, closed_loop)
     check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
-    build = partial(_navigation_planner, planner, checkpoint, runtime, cost, mppi)
+    from imlectl.control.nav_cost import cost_config
+
+    settings = {"cost": cost_config(cost), "mppi": tuple(mppi or ())}  # every navigation planner scores with it
+    build = partial(build_planner, planner, checkpoint, batch, runtime, **settings)
     parallel = None
     if workers > 1:
         share = partial(
-            run_scene_share, windows=data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, batch=batch,
+            run_scene_share, windows=data, scenes=scenes, radius=radius, seed=seed, protocol=protocol,
             pedestrians=pedestrians, observe=observe, start=start,
         )  # fmt: skip
         parallel = partial(run_in_workers, build, share, workers=workers, seed=seed, progress=progress)
@@ -151,47 +158,16 @@ def evaluate_ucy(
     built = build()
     results = evaluate_navigation(
         built, data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop,
-        rate_hz=rate_hz, batch=batch, pedestrians=pedestrians, observe=observe, start=start, progress=progress,
-        parallel=parallel,
+        rate_hz=rate_hz, pedestrians=pedestrians, observe=observe, start=start, progress=progress, parallel=parallel,
     )  # fmt: skip
     results.config["workers"] = workers
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
-    if built.mppi is not None:  # the proposal rule only where there are proposals (mppi refines one nominal)
+    if isinstance(built, NavigationPlanner) and built.mppi is not None:  # proposal rule: None for mppi
         results.config["mppi"] = asdict(built.mppi) | {"proposals": built.proposal_rule}
     results.config.update(runtime.record())
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
     return write_navigation_evaluation(out, results, inputs)
-
-
-def _navigation_planner(
-    planner: str, checkpoint: Path | None, runtime: Runtime, cost: list[str] | None, mppi: list[str] | None
-) -> Planner:
-    """The navigation planner with its `--cost` and `--mppi` settings (built by the parent and every worker)."""
-    from imlectl.control.nav_cost import cost_config
-
-    built = build_planner(planner, checkpoint, runtime=runtime)
-    if isinstance(built, NavigationPlanner):  # others are refused by evaluate_navigation
-        built.cost = cost_config(cost)  # every navigation planner scores with it (imlectl/control/nav_cost.py)
-    if mppi:
-        _set_mppi(built, planner, mppi)
-    return built
-
-
-def _set_mppi(built: Any, planner: str, overrides: list[str]) -> None:
-    """Apply `--mppi name=value` overrides to a planner's MPPIConfig; ConfigError for a planner without one."""
-    from imlectl.planners.mppi import mppi_config
-
-    if not isinstance(built, NavigationPlanner) or built.mppi is None:
-        raise ConfigError(f"--mppi sets MPPI's refinement; --planner {planner} has none")
-    keys = {item.partition("=")[0].strip() for item in overrides}
-    if planner == "mppi" and "num_samples" in keys:
-        raise ConfigError("--mppi num_samples: the mppi planner's samples per plan are --batch")
-    if "proposals" in keys and not built.refines_proposals:
-        raise ConfigError(
-            f"--mppi proposals: --planner {planner} refines no proposals (imle-mppi, cobl-mppi and cfm-mppi do)"
-        )
-    built.mppi = mppi_config(built.mppi, overrides)
 
 
 def evaluate_locomotion_task(

@@ -40,6 +40,18 @@ PROPOSAL_NOISE_MPS = 0.3  # std of those perturbations (ours)
 PROPOSAL_NOISE_KNOTS = 6  # drawn at 6 knots over the horizon, linear in between: smooth proposals stay smooth (ours)
 
 
+def proposal_mppi() -> MPPIConfig:
+    """The MPPI settings that refine generator proposals (imle-mppi, cobl-mppi, cfm-mppi): 32 perturbations of
+    0.3 m/s at 6 knots each, temperature 0.5 (paper appendix; the noise ours)."""
+    return MPPIConfig(
+        num_samples=PERTURBATIONS,
+        temperature=0.5,
+        noise_sigma=PROPOSAL_NOISE_MPS,
+        max_action_norm=MAX_SPEED_MPS,
+        noise_knots=PROPOSAL_NOISE_KNOTS,
+    )
+
+
 def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]:
     """The condition layout and condition normaliser of a navigation checkpoint; ConfigError for any other."""
     if info.navigation is None:
@@ -139,7 +151,6 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
     (or another `MPPIConfig.proposals` rule)."""
 
     name = "imle-mppi"
-    refines_proposals = True
 
     def __init__(
         self,
@@ -151,13 +162,12 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         graph: str = "frozen",
     ):
         super().__init__(model, info, num_candidates, cost, graph)
-        self.mppi: MPPIConfig = mppi or MPPIConfig(
-            num_samples=PERTURBATIONS,
-            temperature=0.5,
-            noise_sigma=PROPOSAL_NOISE_MPS,
-            max_action_norm=MAX_SPEED_MPS,
-            noise_knots=PROPOSAL_NOISE_KNOTS,
-        )
+        self.mppi: MPPIConfig = mppi or proposal_mppi()
+
+    @property
+    def proposal_rule(self) -> str:
+        """How MPPI refines the proposals (`mppi.proposals`)."""
+        return self.mppi.proposals
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:

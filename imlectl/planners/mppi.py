@@ -260,6 +260,11 @@ def nav_cost_fn(scene: NavScene, config: NavCostConfig, total: Callable[..., tor
     return cost
 
 
+def gaussian_mppi() -> MPPIConfig:
+    """The mppi planner's settings: MPPIConfig's defaults, actions bounded at the robot's top speed."""
+    return MPPIConfig(max_action_norm=MAX_SPEED_MPS)
+
+
 class MPPIPlanner(NavigationPlanner):
     """Gaussian MPPI around the shifted previous plan, or else the straight line to the goal."""
 
@@ -267,16 +272,18 @@ class MPPIPlanner(NavigationPlanner):
 
     def __init__(
         self,
-        config: MPPIConfig | None = None,
+        mppi: MPPIConfig | None = None,
         cost: NavCostConfig | None = None,
         num_candidates: int | None = None,
     ):
-        base = config or MPPIConfig(max_action_norm=MAX_SPEED_MPS)
-        if num_candidates is not None:
-            base = replace(base, num_samples=num_candidates)
-        self.mppi: MPPIConfig = base
+        base = mppi or gaussian_mppi()
+        self.mppi: MPPIConfig = base if num_candidates is None else replace(base, num_samples=num_candidates)
         self.cost = cost or NavCostConfig()
-        self.num_candidates = base.num_samples
+
+    @property
+    def num_candidates(self) -> int:  # type: ignore[override]
+        """Its K: the perturbed samples per plan."""
+        return self.mppi.num_samples
 
     @torch.inference_mode()
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
@@ -288,9 +295,8 @@ class MPPIPlanner(NavigationPlanner):
         nominal_t = torch.as_tensor(np.ascontiguousarray(nominal), dtype=torch.float32)
         scene = cost_scene(ctx)
         generated = time.perf_counter()
-        config = replace(self.mppi, num_samples=self.num_candidates)
         result = mppi_update(
-            nominal_t, scene.position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), config, generator
+            nominal_t, scene.position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), self.mppi, generator
         )
         refined = time.perf_counter()
         chosen = nav_trajectories(scene.position, result.actions[:, None], ctx.dt_s)[:, 0]

@@ -58,7 +58,8 @@ class NavPlanContext(PlanContext):
 class NavigationPlanner(ABC):
     """Base of the planners that plan `NavPlanContext` problems: what the navigation evaluation asks of them.
 
-    Subclasses set `name`, `num_candidates` and `cost`, and override the class defaults where they apply.
+    Subclasses set `name`, `num_candidates` and `cost` at construction (imlectl/planners/registry.py builds
+    them complete), and override the class defaults where they apply.
     """
 
     name: str
@@ -68,15 +69,14 @@ class NavigationPlanner(ABC):
     dt_s: float | None = None
     compiled: bool = False  # compiled graphs: the evaluation plans through each one before timing
     mppi: MPPIConfig | None = None  # MPPI's settings, where the planner refines with MPPI
-    refines_proposals: bool = False  # MPPI refines a generator's proposals, by the rule `mppi.proposals`
 
     def reset(self) -> None:  # noqa: B027 (a default, not abstract: most planners keep no state)
         """Stateless by default: the warm start comes in the context."""
 
     @property
     def proposal_rule(self) -> str | None:
-        """How MPPI refines the proposals (`mppi.proposals`); None where there are no proposals to refine."""
-        return self.mppi.proposals if self.refines_proposals and self.mppi is not None else None
+        """How MPPI refines a generator's proposals (`mppi.proposals`); None where there are none to refine."""
+        return None
 
     @abstractmethod
     def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:

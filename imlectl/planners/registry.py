@@ -7,13 +7,15 @@ in memory first (needs the deploy extra either way).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Final
 
 import torch
 from torch import nn
 
+from imlectl.control.nav_cost import NavCostConfig
 from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
@@ -27,15 +29,26 @@ from imlectl.planners.cfm_nav import CFMMPPIPlanner, CFMNavPlanner
 from imlectl.planners.cobl import CoBLMPPIPlanner, CoBLPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
-from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
-from imlectl.planners.mppi import MPPIPlanner
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, navigation_facts, proposal_mppi
+from imlectl.planners.mppi import MPPIConfig, MPPIPlanner, gaussian_mppi, mppi_config
 from imlectl.planners.straight import StraightPlanner
 
+MAZE2D: Final[str] = "maze2d"  # the domains a planner plans for (PlannerSpec.domains)
+NAVIGATION: Final[str] = "navigation"
 
-def _imle_planner(model: nn.Module, info: CheckpointInfo, num_candidates: int, graph: str = "frozen") -> Planner:
+
+def _imle_planner(
+    model: nn.Module,
+    info: CheckpointInfo,
+    num_candidates: int,
+    graph: str = "frozen",
+    cost: NavCostConfig | None = None,
+) -> Planner:
     """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
     if info.navigation is not None:
-        return NavIMLEPlanner(model, info, num_candidates, graph=graph)
+        return NavIMLEPlanner(model, info, num_candidates, cost, graph=graph)
+    if cost is not None:
+        navigation_facts(info)  # ConfigError: not a navigation model
     return IMLEPlanner(model, info, num_candidates, graph=graph)
 
 
@@ -51,14 +64,23 @@ class PlannerSpec:
 
     name: str
     families: tuple[str, ...]  # checkpoint families it plans with; () for planners that need no checkpoint
-    factory: Callable[..., Planner]  # factory(model, info, num_candidates[, graph=...])
+    # factory(model, info, num_candidates[, graph=][, cost=][, mppi=]): graph where frozen_graph, cost for
+    # navigation planners, mppi (an MPPIConfig) where `mppi` is set
+    factory: Callable[..., Planner]
+    domains: tuple[str, ...]  # the problems it plans: MAZE2D and / or NAVIGATION
     frozen_graph: bool = False  # its network runs as a frozen or compiled graph unless built with graph "eager"
     device: bool = False  # its network can run on another device (imlectl/devices.py)
     onnx: bool = False  # it also loads an exported .onnx file (float32, channels-first)
+    mppi: Callable[[], MPPIConfig] | None = None  # its default MPPI settings, where it refines with MPPI
 
     @property
     def needs_checkpoint(self) -> bool:
         return bool(self.families)
+
+    @property
+    def refines_proposals(self) -> bool:
+        """MPPI refines a generator's proposals (by the rule `mppi.proposals`), not one nominal plan."""
+        return self.mppi is not None and self.needs_checkpoint
 
     @property
     def torch_network(self) -> bool:
@@ -67,25 +89,32 @@ class PlannerSpec:
 
 
 def _checkpoint_free(factory: Callable[..., Planner]) -> Callable[..., Planner]:
-    return lambda model, info, num_candidates: factory(num_candidates=num_candidates)
+    return lambda model, info, num_candidates, **options: factory(num_candidates=num_candidates, **options)
 
 
 PLANNERS: dict[str, PlannerSpec] = {
     spec.name: spec
     for spec in (
-        PlannerSpec("imle", ("imle",), _imle_planner, frozen_graph=True, device=True),
-        PlannerSpec("imle-onnx", ("imle",), _onnx_planner_from_model, onnx=True),
-        PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner),
-        PlannerSpec("cfm", ("cfm",), CFMPlanner),
-        PlannerSpec("imle-mppi", ("imle",), IMLEMPPIPlanner, frozen_graph=True, device=True),
-        PlannerSpec("cobl", ("diffusion",), CoBLPlanner),
-        PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner),
-        PlannerSpec("cfm-nav", ("cfm",), CFMNavPlanner),
-        PlannerSpec("cfm-mppi", ("cfm",), CFMMPPIPlanner),
-        PlannerSpec("straight", (), _checkpoint_free(StraightPlanner)),
-        PlannerSpec("mppi", (), _checkpoint_free(MPPIPlanner)),
+        PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), frozen_graph=True, device=True),
+        PlannerSpec("imle-onnx", ("imle",), _onnx_planner_from_model, (MAZE2D,), onnx=True),
+        PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner, (MAZE2D,)),
+        PlannerSpec("cfm", ("cfm",), CFMPlanner, (MAZE2D,)),
+        PlannerSpec(
+            "imle-mppi", ("imle",), IMLEMPPIPlanner, (NAVIGATION,), frozen_graph=True, device=True, mppi=proposal_mppi
+        ),
+        PlannerSpec("cobl", ("diffusion",), CoBLPlanner, (NAVIGATION,)),
+        PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
+        PlannerSpec("cfm-nav", ("cfm",), CFMNavPlanner, (NAVIGATION,)),
+        PlannerSpec("cfm-mppi", ("cfm",), CFMMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
+        PlannerSpec("straight", (), _checkpoint_free(StraightPlanner), (NAVIGATION,)),
+        PlannerSpec("mppi", (), _checkpoint_free(MPPIPlanner), (NAVIGATION,), mppi=gaussian_mppi),
     )
 }
+
+
+def planners_for(domain: str) -> tuple[str, ...]:
+    """The planner names that plan `domain` (MAZE2D or NAVIGATION), in the registry's order."""
+    return tuple(name for name, spec in PLANNERS.items() if domain in spec.domains)
 
 
 def planner_spec(name: str) -> PlannerSpec:
@@ -100,7 +129,13 @@ def _checkpoint_free_names() -> str:
 
 
 def build_planner(
-    name: str, checkpoint: Path | None, num_candidates: int | None = None, runtime: Runtime = DEFAULT_RUNTIME
+    name: str,
+    checkpoint: Path | None,
+    num_candidates: int | None = None,
+    runtime: Runtime = DEFAULT_RUNTIME,
+    *,
+    cost: NavCostConfig | None = None,
+    mppi: Sequence[str] = (),
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
@@ -111,11 +146,13 @@ def build_planner(
     is the network's memory layout (imlectl/models/unet.py); device "cuda" runs the network of a `device`
     planner on the GPU. A `.onnx` checkpoint (from `imlectl export onnx`) goes to an ONNX planner as it is,
     without torch. Planners that need no checkpoint (straight, mppi) take `checkpoint` None and ignore a given one.
+    A navigation planner is built complete with `cost` (None: the default weights) and `mppi`, `name=value`
+    changes to its default MPPI settings (PlannerSpec.mppi).
     """
     spec = planner_spec(name)
     if not spec.needs_checkpoint:
         _check_options(spec, num_candidates, runtime)
-        return spec.factory(None, None, num_candidates)
+        return spec.factory(None, None, num_candidates, **_options(spec, runtime, cost, mppi))
     if checkpoint is None:
         raise ConfigError(f"--planner {name} needs --checkpoint (only {_checkpoint_free_names()} run without one)")
     if Path(checkpoint).suffix == ".onnx":
@@ -127,7 +164,7 @@ def build_planner(
 
         return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
     model, info = load_model(checkpoint)
-    return wrap_model(name, model, info, num_candidates, runtime, source=str(checkpoint))
+    return wrap_model(name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi)
 
 
 def wrap_model(
@@ -137,6 +174,9 @@ def wrap_model(
     num_candidates: int | None = None,
     runtime: Runtime = DEFAULT_RUNTIME,
     source: str = "model",
+    *,
+    cost: NavCostConfig | None = None,
+    mppi: Sequence[str] = (),
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
     spec = planner_spec(name)
@@ -146,8 +186,33 @@ def wrap_model(
     if info.family not in spec.families:
         needs = ", ".join(spec.families)
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {needs}")
-    options = {"graph": runtime.graph} if spec.frozen_graph else {}
+    options = _options(spec, runtime, cost, mppi)
     return spec.factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
+
+
+def _options(spec: PlannerSpec, runtime: Runtime, cost: NavCostConfig | None, mppi: Sequence[str]) -> dict[str, Any]:
+    """The factory's keyword arguments besides the network: graph, navigation cost, MPPI settings."""
+    options: dict[str, Any] = {"graph": runtime.graph} if spec.frozen_graph else {}
+    if cost is not None:
+        if NAVIGATION not in spec.domains:
+            raise ConfigError(f"--cost weighs navigation plans; --planner {spec.name} plans Maze2D")
+        options["cost"] = cost
+    if mppi:
+        options["mppi"] = _mppi_settings(spec, mppi)
+    return options
+
+
+def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
+    """The planner's default MPPI settings with `name=value` overrides; ConfigError where they do not apply."""
+    if spec.mppi is None:
+        raise ConfigError(f"--mppi sets MPPI's refinement; --planner {spec.name} has none")
+    keys = {item.partition("=")[0].strip() for item in overrides}
+    if not spec.needs_checkpoint and "num_samples" in keys:
+        raise ConfigError(f"--mppi num_samples: the {spec.name} planner's samples per plan are --candidates")
+    if "proposals" in keys and not spec.refines_proposals:
+        proposing = ", ".join(n for n, s in PLANNERS.items() if s.refines_proposals)
+        raise ConfigError(f"--mppi proposals: --planner {spec.name} refines no proposals ({proposing} do)")
+    return mppi_config(spec.mppi(), list(overrides))
 
 
 def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runtime) -> None:

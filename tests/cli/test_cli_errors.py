@@ -90,6 +90,10 @@ def test_unknown_planner_and_task(capsys, tiny_run: Path, tmp_path: Path) -> Non
     args = ["--checkpoint", str(tiny_run), "--out", str(tmp_path / "ev")]
     _one_error_line(*_run(capsys, "eval", "--planner", "nope", "--task", "maze2d-umaze", *args), "known planners: imle")
     _one_error_line(*_run(capsys, "eval", "--planner", "imle", "--task", "x", *args), "known tasks: maze2d-umaze")
+    _one_error_line(  # a navigation planner on Maze2D: the Maze2D planners listed
+        *_run(capsys, "eval", "--planner", "mppi", "--task", "maze2d-umaze", *args),
+        "--planner mppi does not plan --task maze2d-umaze; its planners: imle, imle-onnx, diffuser, cfm",
+    )
 
 
 def test_unknown_layout_and_graph(capsys, tiny_run: Path, tmp_path: Path) -> None:

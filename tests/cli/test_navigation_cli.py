@@ -98,7 +98,7 @@ def test_mppi_settings_from_the_cli(tmp_path_factory, project_data: Path, tmp_pa
     assert "noise_knots" in _error(capsys, *mppi, "--mppi", "knots=4", *out)
     assert "not an integer" in _error(capsys, *mppi, "--mppi", "noise_knots=2.5", *out)
     assert "at least 2" in _error(capsys, *mppi, "--mppi", "noise_knots=1", *out)
-    assert "--batch" in _error(capsys, *mppi, "--mppi", "num_samples=8", *out)
+    assert "--candidates" in _error(capsys, *mppi, "--mppi", "num_samples=8", *out)
     assert "has none" in _error(capsys, "eval", "--planner", "straight", *common, "--mppi", "iterations=2", *out)
     assert "--planner mppi refines no proposals" in _error(capsys, *mppi, "--mppi", "proposals=joint", *out)
     imle_mppi = ["eval", "--planner", "imle-mppi", "--checkpoint", str(tiny_nav_run(tmp_path_factory, project_data))]

@@ -4,7 +4,6 @@ scenes, closed loop on one scene, the evaluation artifacts, the report table and
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +84,13 @@ def test_closed_loop_one_scene(setup: tuple[Path, Path], tmp_path: Path) -> None
     windows, run = setup
     scene = int(load_eval_scenes(windows, 2).window_id[1])
     results = evaluate_navigation(
-        _planner("imle-mppi", run), windows, scenes=[scene], radius=0.7, seed=0, closed_loop=True, rate_hz=5, batch=8
+        _planner("imle-mppi", run, num_candidates=8),
+        windows,
+        scenes=[scene],
+        radius=0.7,
+        seed=0,
+        closed_loop=True,
+        rate_hz=5,
     )
     s = results.summary
     assert s["closed_loop"] and s["batch"] == 8 and s["scenes"] == 1
@@ -224,8 +229,7 @@ def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path:
 
 def test_proposal_rule_is_recorded(setup: tuple[Path, Path], tmp_path: Path) -> None:
     windows, run = setup
-    planner = _planner("imle-mppi", run)
-    planner.mppi = replace(planner.mppi, proposals="best")
+    planner = _planner("imle-mppi", run, mppi=["proposals=best"])
     results = evaluate_navigation(planner, windows, scenes=2, radius=0.5, seed=0)
     summary = write_navigation_evaluation(tmp_path / "best", results)
     back = read_navigation_evaluation(tmp_path / "best")

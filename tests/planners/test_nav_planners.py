@@ -19,10 +19,10 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout
 from imlectl.planners.base import Plan, PlanTimings
-from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost, proposal_mppi
 from imlectl.planners.mppi import PROPOSAL_RULES, MPPIConfig, MPPIPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene, shifted_controls
-from imlectl.planners.registry import build_planner
+from imlectl.planners.registry import PLANNERS, build_planner
 from imlectl.planners.straight import StraightPlanner
 
 H, DT = 20, 0.4
@@ -142,10 +142,9 @@ def test_imle_mppi_proposal_rules() -> None:
     model, info = _nav_info()
     imle = NavIMLEPlanner(model, info, num_candidates=8).plan(_context(), generator=torch.Generator().manual_seed(0))
     for rule in PROPOSAL_RULES:
-        planner = IMLEMPPIPlanner(model, info, num_candidates=8)
-        planner.mppi = dataclasses.replace(planner.mppi, proposals=rule)
+        planner = IMLEMPPIPlanner(model, info, 8, mppi=dataclasses.replace(proposal_mppi(), proposals=rule))
         plan = planner.plan(_context(), generator=torch.Generator().manual_seed(0))
-        assert planner.refines_proposals and planner.mppi.proposals == rule
+        assert planner.proposal_rule == rule
         assert plan.candidates.shape == (1, 8, H, 4) and plan.costs.shape == (1, 8)
         np.testing.assert_allclose(plan.trajectory[0, :, :2], DT * np.cumsum(plan.trajectory[0, :, 2:], 0), atol=1e-5)
         if rule == "per-proposal":
@@ -161,6 +160,15 @@ def test_time_grid_and_registry_checks() -> None:
         NavIMLEPlanner(model, info, 8).plan(_context())
     assert build_planner("straight", None).name == "straight"
     assert build_planner("mppi", None, num_candidates=32).num_candidates == 32
+    refined = build_planner("mppi", None, mppi=["temperature=5", "noise_sigma=0.3"], cost=NavCostConfig(goal_weight=2))
+    assert (refined.mppi.temperature, refined.mppi.noise_sigma, refined.cost.goal_weight) == (5.0, 0.3, 2.0)
+    assert PLANNERS["imle-mppi"].refines_proposals and not PLANNERS["mppi"].refines_proposals
+    with pytest.raises(ConfigError, match="refines no proposals"):
+        build_planner("mppi", None, mppi=["proposals=joint"])
+    with pytest.raises(ConfigError, match="samples per plan are --candidates"):
+        build_planner("mppi", None, mppi=["num_samples=8"])
+    with pytest.raises(ConfigError, match="--planner straight has none"):
+        build_planner("straight", None, mppi=["temperature=5"])
     with pytest.raises(ConfigError, match="needs --checkpoint"):
         build_planner("imle-mppi", None)
     with pytest.raises(ConfigError, match="radius"):
