@@ -48,10 +48,10 @@ def prepare_d4rl(
     from dataclasses import replace
 
     from imlectl.artifacts import read_manifest
-    from imlectl.datasets.d4rl.schema import RAW_KIND
+    from imlectl.datasets.d4rl.schema import TRAJECTORIES_KIND
     from imlectl.datasets.windows import WindowOptions, prepare_d4rl_windows
 
-    env = str(read_manifest(raw, RAW_KIND).config.get("env", "unknown"))
+    env = str(read_manifest(raw, TRAJECTORIES_KIND).config.get("env", "unknown"))
     chosen = {
         "normalizer": normalizer,
         "padding": padding,

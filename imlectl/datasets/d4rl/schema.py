@@ -16,8 +16,8 @@ from imlectl.artifacts import Manifest, atomic_directory, read_arrays, read_mani
 from imlectl.artifacts.manifest import check_schema
 from imlectl.errors import DataError
 
-RAW_KIND = "trajectories"
-RAW_SCHEMA_VERSION = 1
+TRAJECTORIES_KIND = "trajectories"
+TRAJECTORIES_SCHEMA_VERSION = 1
 RAW_FILE = "data.hdf5"
 
 # Keys every D4RL file has; per-step arrays share their first dimension N.
@@ -98,11 +98,11 @@ def write_raw_artifact(
 ) -> Path:
     """Validate and atomically write a raw trajectories artifact; `config` must name the `env`."""
     clean = validate_d4rl_arrays(arrays, out)
-    with atomic_directory(Path(out), RAW_KIND, [Path(r["path"]) for r in inputs or []]) as tmp:
+    with atomic_directory(Path(out), TRAJECTORIES_KIND, [Path(r["path"]) for r in inputs or []]) as tmp:
         write_arrays(tmp / RAW_FILE, clean)
         manifest = Manifest(
-            kind=RAW_KIND,
-            schema_version=RAW_SCHEMA_VERSION,
+            kind=TRAJECTORIES_KIND,
+            schema_version=TRAJECTORIES_SCHEMA_VERSION,
             stage=stage,
             config=dict(config),
             inputs=inputs or [],
@@ -114,7 +114,7 @@ def write_raw_artifact(
 def read_raw_artifact(path: Path) -> tuple[Manifest, dict[str, np.ndarray]]:
     """Read a raw trajectories artifact and re-validate its arrays."""
     path = Path(path)
-    manifest = read_manifest(path, RAW_KIND)
-    check_schema(path, manifest, RAW_SCHEMA_VERSION)
+    manifest = read_manifest(path, TRAJECTORIES_KIND)
+    check_schema(path, manifest, TRAJECTORIES_SCHEMA_VERSION)
     arrays = read_arrays(path / RAW_FILE)
     return manifest, validate_d4rl_arrays(arrays, path / RAW_FILE)

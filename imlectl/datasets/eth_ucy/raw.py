@@ -27,8 +27,8 @@ from imlectl.errors import DataError
 
 logger = logging.getLogger(__name__)
 
-RAW_KIND: Final[str] = "raw-eth-ucy"
-RAW_SCHEMA_VERSION: Final[int] = 1
+RAW_ETH_UCY_KIND: Final[str] = "raw-eth-ucy"
+RAW_ETH_UCY_SCHEMA_VERSION: Final[int] = 1
 FileProgress = Callable[[str], None]  # called with each file's name once it is in place
 
 
@@ -71,12 +71,12 @@ def import_eth_ucy(source: Path | None, out: Path, progress: FileProgress | None
     expected = raw_files()
     _check_checksums(source, expected)
     config = _raw_config(str(source), expected)
-    with atomic_directory(Path(out), RAW_KIND, [source]) as tmp:
+    with atomic_directory(Path(out), RAW_ETH_UCY_KIND, [source]) as tmp:
         for name in RAW_NAMES:
             shutil.copyfile(source / name, tmp / name)
             if progress is not None:
                 progress(name)
-        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", config))
+        write_manifest(tmp, Manifest(RAW_ETH_UCY_KIND, RAW_ETH_UCY_SCHEMA_VERSION, "data download eth-ucy", config))
     return Path(out)
 
 
@@ -88,12 +88,12 @@ def download_eth_ucy(out: Path, progress: FileProgress | None = None, timeout_s:
     expected = {name: str(file.sha256) for name, file in sources.items()}
     origin = sources[RAW_NAMES[0]].url.rsplit("/", 1)[0] + "/<file>"
     config = _raw_config(origin, expected)
-    with atomic_directory(Path(out), RAW_KIND) as tmp:
+    with atomic_directory(Path(out), RAW_ETH_UCY_KIND) as tmp:
         for name, file in sources.items():
             download_file(file.url, tmp / name, sha256=file.sha256, timeout_s=timeout_s)
             if progress is not None:
                 progress(name)
-        write_manifest(tmp, Manifest(RAW_KIND, RAW_SCHEMA_VERSION, "data download eth-ucy", config))
+        write_manifest(tmp, Manifest(RAW_ETH_UCY_KIND, RAW_ETH_UCY_SCHEMA_VERSION, "data download eth-ucy", config))
     return Path(out)
 
 
@@ -101,8 +101,8 @@ def read_raw_folder(path: Path) -> Path:
     """The folder holding the eight files: a raw-eth-ucy artifact, or a plain folder (not checksummed)."""
     path = Path(path)
     if (path / MANIFEST_NAME).is_file():
-        manifest = read_manifest(path, RAW_KIND)
-        check_schema(path, manifest, RAW_SCHEMA_VERSION)
+        manifest = read_manifest(path, RAW_ETH_UCY_KIND)
+        check_schema(path, manifest, RAW_ETH_UCY_SCHEMA_VERSION)
     elif not path.is_dir():
         raise DataError(f"{path}: no such folder")
     else:

@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from imlectl.artifacts import check_output, file_sha256
-from imlectl.datasets.d4rl.schema import RAW_KIND, write_raw_artifact
+from imlectl.datasets.d4rl.schema import TRAJECTORIES_KIND, write_raw_artifact
 from imlectl.datasets.loco.policy import Actor, load_actor, resolve_policy
 from imlectl.errors import ConfigError, DataError
 
@@ -147,7 +147,7 @@ def write_loco_dataset(
     """
     env_id = check_env(env)
     check_steps(steps)
-    check_output(out, RAW_KIND)
+    check_output(out, TRAJECTORIES_KIND)
     parts = [resolve_policy(env, name, policies_dir) for name in MIXES.get(policy, (policy,))]
     level = policy if policy in MIXES else parts[0][1]
     halves = [generate_loco(env, load_actor(path), steps, seed, progress) for path, _ in parts]

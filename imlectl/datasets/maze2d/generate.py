@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from imlectl.artifacts import check_output
-from imlectl.datasets.d4rl.schema import RAW_KIND, write_raw_artifact
+from imlectl.datasets.d4rl.schema import TRAJECTORIES_KIND, write_raw_artifact
 from imlectl.datasets.maze2d.controller import WaypointController
 from imlectl.envs.maze2d.env import Maze2DEnv
 from imlectl.envs.maze2d.layouts import DATASET_STEPS, check_maze, env_name, goal_cell, parse_layout
@@ -105,7 +105,7 @@ def write_maze2d_dataset(
     out: Path, maze: str, steps: int | None, seed: int, progress: Callable[[int], None] | None = None
 ) -> Path:
     """Generate a Maze2D dataset and write it as a raw trajectories artifact at `out`."""
-    check_output(out, RAW_KIND)
+    check_output(out, TRAJECTORIES_KIND)
     arrays = generate_maze2d(maze, steps, seed, progress)
     config = {
         "env": env_name(maze),
