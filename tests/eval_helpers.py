@@ -8,6 +8,7 @@ import numpy as np
 import pyarrow as pa
 
 from imlectl.artifacts import read_arrays, read_manifest, read_table
+from imlectl.evaluation.kinds import EVALUATION_KINDS
 
 TIMINGS = ("_ms", "plans_per_s")  # columns and summary keys that measure time, not results
 
@@ -26,7 +27,7 @@ def assert_same_results(one: Path, two: Path) -> None:
     assert arrays.keys() == others.keys()
     for key, value in arrays.items():
         assert np.array_equal(value, others[key]), key
-    configs = [read_manifest(path, "evaluation").config for path in (one, two)]
+    configs = [read_manifest(path, EVALUATION_KINDS).config for path in (one, two)]
     assert (configs[0]["workers"], configs[1]["workers"]) == (1, 2)
     for config in configs:
         config["summary"] = {k: v for k, v in config["summary"].items() if not k.endswith(TIMINGS)}

@@ -42,7 +42,7 @@ def test_locomotion_pipeline(project_data: Path, tmp_path: Path) -> None:
         config = read_manifest(Path(f"{name}-{run}"), "checkpoint").config
         assert config["step"] == 10 and config["family"] == family
     for planner in ("imle", "diffuser"):
-        summary = read_manifest(Path(f"{name}-eval-{planner}"), "evaluation").config["summary"]
+        summary = read_manifest(Path(f"{name}-eval-{planner}"), "locomotion-evaluation").config["summary"]
         assert summary["planner"] == planner and summary["episodes"] == 1 and 1 <= summary["plans"] <= 3
     report = Path(f"{name}-report") / "report.md"
     assert "## D4RL locomotion scores" in report.read_text()
@@ -56,9 +56,10 @@ def test_ucy_benchmark_pipeline(project_data: Path, tmp_path: Path) -> None:
     _run("ucy-benchmark.sh", tmp_path, **knobs)
     open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi")
     for planner in open_loop:
-        summary = read_manifest(tmp_path / f"eval-{planner}-r0.5", "evaluation").config["summary"]
+        summary = read_manifest(tmp_path / f"eval-{planner}-r0.5", "navigation-evaluation").config["summary"]
         assert summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
     for planner in open_loop[:4]:
-        assert read_manifest(tmp_path / f"eval-{planner}-r0.5-closed", "evaluation").config["summary"]["closed_loop"]
+        closed = read_manifest(tmp_path / f"eval-{planner}-r0.5-closed", "navigation-evaluation")
+        assert closed.config["summary"]["closed_loop"]
     report = (tmp_path / "report" / "report.md").read_text()
     assert "## UCY navigation" in report and all(f"| {planner} |" in report for planner in open_loop)

@@ -24,7 +24,7 @@ def test_smoke_pipeline(tmp_path: Path) -> None:
         "raw": "trajectories",
         "windows": "windows",
         "run": "checkpoint",
-        "eval": "evaluation",
+        "eval": "maze2d-evaluation",
         "report": "report",
     }
     assert read_manifest(tmp_path / "run").config["step"] == 10

@@ -24,6 +24,7 @@ import shutil
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from imlectl.artifacts.registry import current_kind
 from imlectl.errors import ArtifactError
 
 MANIFEST_NAME = "manifest.json"
@@ -130,7 +131,8 @@ def scratch_directory(path: Path) -> Iterator[Path]:
 def check_output(path: Path, kind: str, inputs: Iterable[Path] = ()) -> None:
     """Refuse, with one ArtifactError line and nothing touched, an artifact folder `path` that must not be written.
 
-    Allowed: absent, an empty folder, or an artifact of kind `kind` (replaced by the write).
+    Allowed: absent, an empty folder, or an artifact of kind `kind` (replaced by the write), a legacy kind that
+    maps to `kind` included (`registry.current_kind`).
     """
     path = Path(path)
     _check_placement(path, inputs)
@@ -147,8 +149,9 @@ def check_output(path: Path, kind: str, inputs: Iterable[Path] = ()) -> None:
             "choose another --out"
         )
     try:
-        found = json.loads(manifest.read_text())["kind"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        record = json.loads(manifest.read_text())
+        found = current_kind(record["kind"], record.get("config", {}))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ArtifactError(f"{manifest}: not a valid manifest ({exc}); imlectl will not replace {path}") from None
     if found != kind:
         raise ArtifactError(f"{path}: holds a {found!r} artifact, this command writes {kind!r}; choose another --out")

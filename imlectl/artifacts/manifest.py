@@ -6,13 +6,14 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from imlectl import __version__
 from imlectl.artifacts.atomic import MANIFEST_NAME, backup_path
 from imlectl.artifacts.hash_cache import cached_sha256, hash_file, remember
+from imlectl.artifacts.registry import artifact_kind, current_kind
 from imlectl.errors import ArtifactError
 
 _CHUNK = 1 << 20
@@ -24,7 +25,7 @@ _RETRY_S = 0.1
 class Manifest:
     """The manifest of one artifact folder."""
 
-    kind: str  # e.g. "trajectories", "windows", "checkpoint", "metrics"
+    kind: str  # a kind of imlectl/artifacts/registry.py, e.g. "trajectories", "windows", "checkpoint"
     schema_version: int  # bumped when the files of this kind change incompatibly
     stage: str  # the command that wrote it, e.g. "data generate maze2d"
     config: dict[str, Any]  # the resolved config of that stage
@@ -69,6 +70,7 @@ def write_manifest(folder: Path, manifest: Manifest) -> None:
 def read_manifest(folder: Path, kind: str | tuple[str, ...] | None = None) -> Manifest:
     """Read and check an artifact's manifest and verify its files' sha256; one-line ArtifactError when wrong.
 
+    A legacy kind is read as the current kind it maps to (`registry.current_kind`); `kind` may name either.
     Readers rename nothing: a read that meets a writer replacing the folder tries again; a folder left only as
     `.NAME.previous` (a writer killed between its two renames) is refused until a writer restores it.
     """
@@ -107,11 +109,12 @@ def _read_checked(folder: Path, kind: str | tuple[str, ...] | None) -> Manifest:
         raise ArtifactError(f"{path}: missing; {folder} is not an imlectl artifact")
     try:
         record = json.loads(path.read_text())
-        manifest = Manifest(**record)
+        written = Manifest(**record)
+        manifest = replace(written, kind=current_kind(written.kind, written.config))
     except (json.JSONDecodeError, TypeError) as exc:
         raise ArtifactError(f"{path}: not a valid manifest ({exc})") from None
     wanted = (kind,) if isinstance(kind, str) else kind
-    if wanted and manifest.kind not in wanted:
+    if wanted and manifest.kind not in wanted and written.kind not in wanted:
         raise ArtifactError(
             f"{folder}: expected an artifact of kind {' or '.join(wanted)!s}, found kind {manifest.kind!r}"
         )
@@ -140,8 +143,14 @@ def config_value(folder: Path, manifest: Manifest, key: str, kind: type) -> Any:
     return value
 
 
-def check_schema(folder: Path, manifest: Manifest, supported: int) -> None:
-    """Refuse an artifact written with a schema this version cannot read."""
+def check_schema(folder: Path, manifest: Manifest, supported: int | None = None) -> None:
+    """Refuse an artifact written with a schema this version cannot read: one other than `supported`, by default
+    the schema version registered for the manifest's kind (imlectl/artifacts/registry.py)."""
+    if supported is None:
+        record = artifact_kind(manifest.kind)
+        if record is None:
+            raise ArtifactError(f"{folder}: kind {manifest.kind!r} is not an imlectl artifact kind")
+        supported = record.schema_version
     if manifest.schema_version != supported:
         raise ArtifactError(
             f"{folder}: {manifest.kind} schema version {manifest.schema_version}, "

@@ -30,11 +30,20 @@ from imlectl.artifacts import (
     write_table,
 )
 from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.control.reward_weights import WeightConfig, compute_weights, summarize_weights
 from imlectl.errors import DataError
 
 WEIGHTS_KIND: Final[str] = "weights"
 WEIGHTS_SCHEMA_VERSION: Final[int] = 1
+register_kind(
+    ArtifactKind(
+        WEIGHTS_KIND,
+        WEIGHTS_SCHEMA_VERSION,
+        "per-window loss weights (`weights.parquet`) with a histogram",
+        "imlectl.cli.inspectors:weights",
+    )
+)
 WEIGHTS_FILE: Final[str] = "weights.parquet"
 HISTOGRAM_FILE: Final[str] = "histogram.png"
 INDEX_FILE: Final[str] = "index.parquet"

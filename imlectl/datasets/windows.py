@@ -45,6 +45,7 @@ from imlectl.artifacts import (
     write_table,
 )
 from imlectl.artifacts.manifest import check_schema, config_value
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.datasets.d4rl.schema import read_raw_artifact
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d.layouts import goal_cell, parse_layout
@@ -52,6 +53,14 @@ from imlectl.errors import ConfigError, DataError
 
 WINDOWS_KIND = "windows"
 WINDOWS_SCHEMA_VERSION = 1
+register_kind(
+    ArtifactKind(
+        WINDOWS_KIND,
+        WINDOWS_SCHEMA_VERSION,
+        "D4RL training windows: normalised trajectories with window starts (`windows.hdf5`) and `index.parquet`",
+        "imlectl.cli.inspectors:windows",
+    )
+)
 WINDOWS_FILE = "windows.hdf5"
 INDEX_FILE = "index.parquet"
 RETURN_DISCOUNT = 0.99  # discount of the per-window return-to-go (paper's code, Diffuser's value target)

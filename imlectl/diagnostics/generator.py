@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from imlectl.artifacts import Manifest, atomic_directory, input_record, read_manifest, write_manifest, write_table
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.control.weights_artifact import (
     WEIGHTS_KIND,
     WindowReturns,
@@ -54,6 +55,13 @@ from imlectl.training.run import training_data
 
 DIAGNOSTICS_KIND: Final[str] = "diagnostics"
 DIAGNOSTICS_SCHEMA_VERSION: Final[int] = 1
+register_kind(
+    ArtifactKind(
+        DIAGNOSTICS_KIND,
+        DIAGNOSTICS_SCHEMA_VERSION,
+        "`diagnose`: per-window generator diagnostics and their plot",
+    )
+)
 TABLE_FILE: Final[str] = "windows.parquet"
 PLOT_FILE: Final[str] = "diagnostics.png"
 EPISODE_START: Final[str] = "episode-start"  # window groups: a D4RL window at step 0 of its episode,

@@ -10,10 +10,18 @@ from typing import Any
 import torch
 
 from imlectl.artifacts import Manifest, atomic_directory, write_manifest, write_table
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.cpu_features import has_bf16_kernels, instruction_set
 
 BENCH_KIND = "benchmark"
 BENCH_SCHEMA_VERSION = 1
+register_kind(
+    ArtifactKind(
+        BENCH_KIND,
+        BENCH_SCHEMA_VERSION,
+        "`bench`: planning latency per planner / batch / dtype, or training throughput",
+    )
+)
 
 
 def machine_description() -> dict[str, Any]:

@@ -18,7 +18,8 @@ import torch
 
 from imlectl.artifacts import Manifest, atomic_directory, write_arrays, write_manifest, write_table
 from imlectl.datasets.loco import make_env, normalized_score
-from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, summarize
+from imlectl.evaluation.kinds import LOCOMOTION_EVALUATION_KIND, LOCOMOTION_EVALUATION_SCHEMA_VERSION
+from imlectl.evaluation.results import summarize
 from imlectl.planners.base import Plan, PlanContext, Planner
 
 EPISODE_STEPS = 1000  # D4RL's locomotion episode length (the envs' time limit)
@@ -105,7 +106,7 @@ def evaluate_locomotion(
 def write_locomotion_evaluation(
     out: Path, results: list[LocomotionEpisode], config: dict[str, Any], inputs: list[dict[str, str]]
 ) -> dict[str, Any]:
-    """Write the evaluation artifact atomically (the Maze2D one's files, docs/artifacts.md); returns the summary."""
+    """Write the `locomotion-evaluation` artifact atomically (docs/artifacts.md); returns the summary."""
     plan_ms = np.concatenate([r.plan_ms for r in results])
     summary = summarize(
         config["task"],
@@ -115,7 +116,7 @@ def write_locomotion_evaluation(
         plan_ms[:, 3],
     ) | {"steps_mean": float(np.mean([r.steps for r in results])), "plans": len(plan_ms), "threads": config["threads"]}
     offsets = np.cumsum([0] + [len(r.path) for r in results])
-    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
+    with atomic_directory(Path(out), LOCOMOTION_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(
             tmp / "episodes.parquet",
             {
@@ -144,6 +145,12 @@ def write_locomotion_evaluation(
                 "episode_offsets": offsets.astype(np.int64),
             },
         )
-        manifest = Manifest(EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, "eval", config | {"summary": summary}, inputs)
+        manifest = Manifest(
+            LOCOMOTION_EVALUATION_KIND,
+            LOCOMOTION_EVALUATION_SCHEMA_VERSION,
+            "eval",
+            config | {"summary": summary},
+            inputs,
+        )
         write_manifest(tmp, manifest)
     return summary

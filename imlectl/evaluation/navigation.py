@@ -21,7 +21,7 @@ previous step's plan, shifted by dt, is the warm start. Collisions are checked o
 
 Deviation: the paper does not describe its evaluation loop; time is simulated (the robot does not move
 while a plan is computed), so latency affects only which plan is executed, not where the robot is.
-Artifact (kind `evaluation`, task "ucy"): `summary.parquet` (one row), `scenes.parquet` (one row per
+Artifact (kind `navigation-evaluation`, task "ucy"): `summary.parquet` (one row), `scenes.parquet` (one row per
 scene), `latency.parquet` (one row per plan), `rollouts.hdf5` (paths, plans, candidates, pedestrians for
 plots and MCAP), `manifest.json`.
 """
@@ -52,14 +52,13 @@ from imlectl.artifacts import (
 )
 from imlectl.artifacts.manifest import check_schema
 from imlectl.datasets.eth_ucy.windows import read_nav_windows
-from imlectl.errors import ArtifactError, ConfigError
+from imlectl.errors import ConfigError
+from imlectl.evaluation.kinds import NAVIGATION_EVALUATION_KIND, NAVIGATION_EVALUATION_SCHEMA_VERSION, NAVIGATION_TASK
 from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scene_metrics
-from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION
 from imlectl.evaluation.stats import mean_and_stderr
 from imlectl.planners.base import Plan, Planner
 from imlectl.planners.nav_base import NavigationPlanner, NavPlanContext
 
-TASK: Final[str] = "ucy"
 WARMUP_PLANS: Final[int] = 3  # untimed plans before the first scene (one-off start-up costs)
 WARMUP_STREAM: Final[int] = 2**31  # seed-sequence key of the warm-up draws
 PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pedestrians a scene keeps
@@ -524,7 +523,7 @@ def evaluate_navigation(
         results = parallel(len(data))
     metrics = navigation_metrics(data, results, radius)
     config = {
-        "task": TASK,
+        "task": NAVIGATION_TASK,
         "planner": planner.name,
         "windows": str(windows_path),
         "radius_m": float(radius),
@@ -559,7 +558,7 @@ def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
     records = [r for res in results.results for r in res.records]
     wall = np.array([r.wall_ms for r in records])
     summary: dict[str, Any] = {
-        "task": TASK,
+        "task": NAVIGATION_TASK,
         "planner": c["planner"],
         "radius_m": c["radius_m"],
         "scenes": c["scenes"],
@@ -642,13 +641,17 @@ def write_navigation_evaluation(
     }
     if results.results[0].tick_path is not None:
         rollouts["tick_paths"] = np.stack([r.tick_path for r in results.results]).astype(np.float32)
-    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
+    with atomic_directory(Path(out), NAVIGATION_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
         write_table(tmp / "scenes.parquet", per_scene)
         write_table(tmp / "latency.parquet", latency)
         write_arrays(tmp / "rollouts.hdf5", rollouts, attrs={"dt_s": scenes.dt_s, "horizon": scenes.horizon})
         manifest = Manifest(
-            EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, "eval", results.config | {"summary": summary}, inputs
+            NAVIGATION_EVALUATION_KIND,
+            NAVIGATION_EVALUATION_SCHEMA_VERSION,
+            "eval",
+            results.config | {"summary": summary},
+            inputs,
         )
         write_manifest(tmp, manifest)
     return summary
@@ -667,12 +670,10 @@ class NavigationEvaluation:
 
 
 def read_navigation_evaluation(path: Path) -> NavigationEvaluation:
-    """Read a navigation (task "ucy") evaluation artifact; ArtifactError for any other."""
+    """Read a `navigation-evaluation` artifact; ArtifactError for any other kind."""
     path = Path(path)
-    manifest = read_manifest(path, EVALUATION_KIND)
-    check_schema(path, manifest, EVALUATION_SCHEMA_VERSION)
-    if manifest.config.get("task") != TASK:
-        raise ArtifactError(f"{path}: a {manifest.config.get('task')!r} evaluation, not a navigation (ucy) one")
+    manifest = read_manifest(path, NAVIGATION_EVALUATION_KIND)
+    check_schema(path, manifest, NAVIGATION_EVALUATION_SCHEMA_VERSION)
     return NavigationEvaluation(
         path=path,
         config=manifest.config,

@@ -1,4 +1,6 @@
-"""The `evaluation` artifact: per-episode table, per-plan latency table, summary, and rollouts for plots.
+"""The `maze2d-evaluation` artifact: per-episode table, per-plan latency table, summary, and rollouts for plots.
+
+`read_evaluation` reads it and the `locomotion-evaluation` artifact (locomotion.py), which share these files.
 
 Files: `episodes.parquet` (episode, return, score, start, target), `start_cells.parquet` (the score by the maze
 cell the episode starts in), `latency.parquet` (one row per plan: generate_ms, refine_ms, select_ms, total_ms),
@@ -27,18 +29,21 @@ from imlectl.artifacts import (
 )
 from imlectl.artifacts.manifest import check_schema
 from imlectl.envs.maze2d.layouts import position_cells
+from imlectl.evaluation.kinds import (
+    LOCOMOTION_EVALUATION_KIND,
+    MAZE2D_EVALUATION_KIND,
+    MAZE2D_EVALUATION_SCHEMA_VERSION,
+)
 from imlectl.evaluation.maze2d import EpisodeResult
 from imlectl.evaluation.stats import latency_summary, mean_and_stderr
 
-EVALUATION_KIND = "evaluation"
-EVALUATION_SCHEMA_VERSION = 1
 START_CELLS_FILE = "start_cells.parquet"
 START_CELL_COLUMNS = ("start_row", "start_col", "episodes", "score_mean", "score_se", "return_mean", "zero_return")
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """An evaluation artifact read back."""
+    """A Maze2D or locomotion evaluation artifact read back."""
 
     path: Path
     config: dict[str, Any]
@@ -104,7 +109,7 @@ def write_maze2d_evaluation(
             "target_y": [float(r.target[1]) for r in results],
         }
     )
-    with atomic_directory(Path(out), EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
+    with atomic_directory(Path(out), MAZE2D_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
         write_table(tmp / "episodes.parquet", episodes)
         write_table(tmp / START_CELLS_FILE, start_cell_scores(episodes))
         write_table(
@@ -127,16 +132,18 @@ def write_maze2d_evaluation(
                 "targets": np.stack([r.target for r in results]).astype(np.float32),
             },
         )
-        manifest = Manifest(EVALUATION_KIND, EVALUATION_SCHEMA_VERSION, "eval", config | {"summary": summary}, inputs)
+        manifest = Manifest(
+            MAZE2D_EVALUATION_KIND, MAZE2D_EVALUATION_SCHEMA_VERSION, "eval", config | {"summary": summary}, inputs
+        )
         write_manifest(tmp, manifest)
     return summary
 
 
 def read_evaluation(path: Path) -> Evaluation:
-    """Read an evaluation artifact back."""
+    """Read a Maze2D or locomotion evaluation artifact back; ArtifactError for any other kind."""
     path = Path(path)
-    manifest = read_manifest(path, EVALUATION_KIND)
-    check_schema(path, manifest, EVALUATION_SCHEMA_VERSION)
+    manifest = read_manifest(path, (MAZE2D_EVALUATION_KIND, LOCOMOTION_EVALUATION_KIND))
+    check_schema(path, manifest)
     return Evaluation(
         path=path,
         config=manifest.config,

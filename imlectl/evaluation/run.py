@@ -13,8 +13,16 @@ import torch
 from imlectl.artifacts import input_record
 from imlectl.artifacts.atomic import check_output
 from imlectl.errors import ConfigError
+from imlectl.evaluation.kinds import (
+    LOCOMOTION_EVALUATION_KIND,
+    LOCOMOTION_TASKS,
+    MAZE2D_EVALUATION_KIND,
+    MAZE2D_TASKS,
+    NAVIGATION_EVALUATION_KIND,
+    NAVIGATION_TASK,
+)
 from imlectl.evaluation.maze2d import evaluate_maze2d
-from imlectl.evaluation.results import EVALUATION_KIND, write_maze2d_evaluation
+from imlectl.evaluation.results import write_maze2d_evaluation
 from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
@@ -22,9 +30,6 @@ from imlectl.planners.base import Planner
 from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import build_planner, planner_spec
 
-MAZE2D_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
-NAVIGATION_TASK = "ucy"
-LOCOMOTION_TASKS = ("hopper", "walker2d", "halfcheetah")  # D4RL locomotion in gymnasium's -v4 envs
 TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)
 
 
@@ -59,9 +64,9 @@ def evaluate(
     """
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
-    check_output(out, EVALUATION_KIND, [checkpoint])
     if task not in MAZE2D_TASKS:
         raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
+    check_output(out, MAZE2D_EVALUATION_KIND, [checkpoint])
     if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
         from imlectl.planners.onnx_runtime import read_onnx_info
 
@@ -138,7 +143,7 @@ def evaluate_ucy(
     planner_spec(planner)
     check_protocol(protocol, closed_loop)
     check_workers(workers, closed_loop)
-    check_output(out, EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
+    check_output(out, NAVIGATION_EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
     build = partial(_navigation_planner, planner, checkpoint, runtime, cost, mppi)
     parallel = None
     if workers > 1:
@@ -221,7 +226,7 @@ def evaluate_locomotion_task(
     check_workers(workers)
     if max_steps <= 0:
         raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
-    check_output(out, EVALUATION_KIND, [checkpoint, value])
+    check_output(out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")

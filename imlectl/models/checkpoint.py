@@ -20,12 +20,20 @@ from safetensors.torch import load_file, save_file
 
 from imlectl.artifacts import Manifest, atomic_directory, read_manifest, read_table, write_manifest, write_table
 from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.config import RunConfig
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ArtifactError
 
 CHECKPOINT_KIND = "checkpoint"
 CHECKPOINT_SCHEMA_VERSION = 1
+register_kind(
+    ArtifactKind(
+        CHECKPOINT_KIND,
+        CHECKPOINT_SCHEMA_VERSION,
+        "a training run: weights, optimizer state, training log",
+    )
+)
 OBJECTIVE_STATE_FILE = "objective.safetensors"  # present when the objective keeps state of its own
 
 

@@ -25,7 +25,7 @@ from imlectl.artifacts import read_manifest, read_table  # noqa: E402
 from imlectl.artifacts.manifest import check_schema  # noqa: E402
 from imlectl.errors import ArtifactError  # noqa: E402
 from imlectl.evaluation.bench_results import BENCH_KIND, BENCH_SCHEMA_VERSION  # noqa: E402
-from imlectl.evaluation.results import EVALUATION_KIND, EVALUATION_SCHEMA_VERSION  # noqa: E402
+from imlectl.evaluation.kinds import EVALUATION_KINDS  # noqa: E402
 
 STAGES: Final[tuple[tuple[str, str, str], ...]] = (
     # (LatencyRow attribute, legend label, colour)
@@ -72,8 +72,8 @@ def _median(values: Sequence[Any]) -> float:
 def evaluation_latency_row(path: Path) -> LatencyRow | None:
     """The row of one evaluation artifact, or None when it holds no generate / refine / select timings."""
     path = Path(path)
-    manifest = read_manifest(path, EVALUATION_KIND)
-    check_schema(path, manifest, EVALUATION_SCHEMA_VERSION)
+    manifest = read_manifest(path, EVALUATION_KINDS)
+    check_schema(path, manifest)
     config = manifest.config
     summary = read_table(path / "summary.parquet").to_pylist()[0]
     latency = read_table(path / "latency.parquet") if (path / "latency.parquet").is_file() else None
@@ -141,7 +141,7 @@ def latency_rows(paths: Sequence[Path]) -> list[LatencyRow]:
     """The rows of evaluation and plan-benchmark artifacts, in input order; a repeated label gets its folder."""
     rows: list[LatencyRow] = []
     for path in paths:
-        if read_manifest(Path(path), (EVALUATION_KIND, BENCH_KIND)).kind == BENCH_KIND:
+        if read_manifest(Path(path), (*EVALUATION_KINDS, BENCH_KIND)).kind == BENCH_KIND:
             rows += bench_latency_rows(path)
         elif (row := evaluation_latency_row(path)) is not None:
             rows.append(row)

@@ -8,10 +8,15 @@ import pyarrow as pa
 
 from imlectl.artifacts import atomic_directory, check_output, input_record
 from imlectl.artifacts.manifest import Manifest, read_manifest, write_manifest
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.evaluation.bench_results import BENCH_KIND
-from imlectl.evaluation.navigation import TASK as NAVIGATION_TASK
-from imlectl.evaluation.results import EVALUATION_KIND, Evaluation, read_evaluation, start_cell_scores
-from imlectl.evaluation.run import LOCOMOTION_TASKS
+from imlectl.evaluation.kinds import (
+    EVALUATION_KINDS,
+    LOCOMOTION_EVALUATION_KIND,
+    MAZE2D_EVALUATION_KIND,
+    NAVIGATION_EVALUATION_KIND,
+)
+from imlectl.evaluation.results import Evaluation, read_evaluation, start_cell_scores
 from imlectl.models.checkpoint import CHECKPOINT_KIND
 from imlectl.planners.registry import PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
@@ -26,6 +31,7 @@ from imlectl.sweep.results import SWEEP_KIND
 
 REPORT_KIND = "report"
 REPORT_SCHEMA_VERSION = 1
+register_kind(ArtifactKind(REPORT_KIND, REPORT_SCHEMA_VERSION, "`report`: `report.md` with its PNGs"))
 LATENCY_PNG = "latency_split.png"
 TRAINING_PNG = "training_loss.png"
 LOCOMOTION_PNG = "locomotion_episodes.png"
@@ -125,14 +131,13 @@ def write_report(inputs: list[Path], out: Path) -> Path:
     then write `report.md` and PNGs, atomically. Benchmarks only feed the latency split; runs the training section;
     sweeps their results aggregated over seeds."""
     check_output(out, REPORT_KIND, inputs)
-    kinds = {path: read_manifest(path, (EVALUATION_KIND, BENCH_KIND, CHECKPOINT_KIND, SWEEP_KIND)) for path in inputs}
-    runs = [path for path, m in kinds.items() if m.kind == CHECKPOINT_KIND]
-    sweeps = [path for path, m in kinds.items() if m.kind == SWEEP_KIND]
-    tasks = {path: m.config.get("task") for path, m in kinds.items() if m.kind == EVALUATION_KIND}
-    navigation = [path for path in inputs if path in tasks and tasks[path] == NAVIGATION_TASK]
-    scored = [read_evaluation(path) for path in inputs if path in tasks and tasks[path] != NAVIGATION_TASK]
-    locomotion = [ev for ev in scored if ev.config["task"] in LOCOMOTION_TASKS]
-    evaluations = [ev for ev in scored if ev.config["task"] not in LOCOMOTION_TASKS]
+    wanted = (*EVALUATION_KINDS, BENCH_KIND, CHECKPOINT_KIND, SWEEP_KIND)
+    kinds = {path: read_manifest(path, wanted).kind for path in inputs}
+    runs = [path for path, kind in kinds.items() if kind == CHECKPOINT_KIND]
+    sweeps = [path for path, kind in kinds.items() if kind == SWEEP_KIND]
+    navigation = [path for path in inputs if kinds[path] == NAVIGATION_EVALUATION_KIND]
+    locomotion = [read_evaluation(path) for path in inputs if kinds[path] == LOCOMOTION_EVALUATION_KIND]
+    evaluations = [read_evaluation(path) for path in inputs if kinds[path] == MAZE2D_EVALUATION_KIND]
     timings = latency_rows([path for path in inputs if path not in runs and path not in sweeps])
     with atomic_directory(Path(out), REPORT_KIND, inputs) as tmp:
         sections = ["# imlectl report", ""]

@@ -19,13 +19,21 @@ import pyarrow as pa
 from imlectl.artifacts import Manifest, atomic_file, file_sha256, input_record, read_manifest, read_table, write_table
 from imlectl.artifacts.atomic import MANIFEST_NAME
 from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.errors import ArtifactError
-from imlectl.evaluation.results import EVALUATION_KIND
+from imlectl.evaluation.kinds import EVALUATION_KINDS
 from imlectl.sweep.plan import Unit
 from imlectl.sweep.spec import RESULT_COLUMNS, Spec
 
 SWEEP_KIND = "sweep"
 SWEEP_SCHEMA_VERSION = 1
+register_kind(
+    ArtifactKind(
+        SWEEP_KIND,
+        SWEEP_SCHEMA_VERSION,
+        "`sweep`: its spec, its stages' artifacts and `results.parquet`, one row per job",
+    )
+)
 SPEC_FILE = "spec.toml"
 RESULTS_FILE = "results.parquet"
 
@@ -51,7 +59,7 @@ def job_row(spec: Spec, job: Unit, failure: str | None, log: str | None, attempt
     row: dict[str, Any] = {"job": job.id, **job.point, "status": "failed" if failure else "done"}
     row |= {"attempts": attempts, "reused": reused, "error": failure, "log": log}
     out = next(stage.out for stage in job.stages if stage.name == spec.result_stage)
-    if failure is None and read_manifest(out).kind == EVALUATION_KIND:
+    if failure is None and read_manifest(out).kind in EVALUATION_KINDS:
         summary = read_table(out / "summary.parquet").to_pylist()[0]
         row |= {(f"summary_{key}" if key in row else key): value for key, value in summary.items()}
     return row

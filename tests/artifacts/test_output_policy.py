@@ -3,6 +3,7 @@ inside one or around one, never a user's file or folder. A refusal is one red li
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -20,6 +21,7 @@ from imlectl.artifacts import (
     write_arrays,
     write_manifest,
 )
+from imlectl.artifacts.atomic import MANIFEST_NAME
 from imlectl.cli import main
 from imlectl.errors import ArtifactError
 
@@ -93,9 +95,21 @@ def test_report_refuses_its_input(capsys, evaluation: Path, tmp_path: Path) -> N
 def test_report_refuses_an_artifact_of_another_kind(capsys, evaluation: Path, tiny_run: Path, tmp_path: Path) -> None:
     ev = shutil.copytree(evaluation, tmp_path / "ev")
     before = _snapshot(tmp_path)
-    _refused(capsys, "ev: holds a 'evaluation' artifact, this command writes 'report'",
+    _refused(capsys, "ev: holds a 'maze2d-evaluation' artifact, this command writes 'report'",
              "report", "--in", str(tiny_run), "--out", str(ev))  # fmt: skip
     assert _snapshot(tmp_path) == before
+
+
+def test_eval_replaces_a_legacy_evaluation_of_its_task(evaluation: Path, tiny_run: Path, tmp_path: Path) -> None:
+    from imlectl.evaluation.results import read_evaluation
+    from imlectl.evaluation.run import evaluate
+
+    ev = shutil.copytree(evaluation, tmp_path / "ev")
+    record = json.loads((ev / MANIFEST_NAME).read_text())
+    (ev / MANIFEST_NAME).write_text(json.dumps(record | {"kind": "evaluation"}))  # the legacy kind name
+    assert read_evaluation(ev).summary == read_evaluation(evaluation).summary
+    evaluate(task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=1, seed=0, out=ev)
+    assert json.loads((ev / MANIFEST_NAME).read_text())["kind"] == "maze2d-evaluation"
 
 
 def test_report_replaces_its_own_earlier_report(capsys, tiny_run: Path, tmp_path: Path) -> None:
@@ -125,7 +139,7 @@ def test_export_mcap_refuses_a_file_inside_its_evaluation(
     _refused(capsys, "folder.mcap: exists and is not a .mcap file",
              "export", "mcap", "--in", str(ev), "--out", str(tmp_path / "folder.mcap"))  # fmt: skip
     assert _snapshot(tmp_path) == before
-    read_manifest(ev, "evaluation")  # still whole: its sha256s verify
+    read_manifest(ev, "navigation-evaluation")  # still whole: its sha256s verify
 
 
 def test_an_input_inside_the_output_and_the_output_inside_an_input(tmp_path: Path) -> None:

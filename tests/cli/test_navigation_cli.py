@@ -43,7 +43,7 @@ def test_navigation_cli_settings_the_pipeline_leaves_out(
     fast = tmp_path / "fast"  # the fastest settings on an AVX2 CPU: compiled network and cost, time-major, fp32
     _ok("eval", "--planner", "imle-mppi", "--checkpoint", str(run), *common, "--layout", "time-major",
         "--graph", "compiled", "--dtype", "fp32", "--out", str(fast))  # fmt: skip
-    config = read_manifest(fast, "evaluation").config
+    config = read_manifest(fast, "navigation-evaluation").config
     assert (config["dtype"], config["graph"], config["layout"]) == ("fp32", "compiled", "time-major")
     assert config["summary"]["protocol"] == "replan" and config["summary"]["plans"] == 3 * 20  # the default
     closed = tmp_path / "closed"
@@ -69,7 +69,7 @@ def test_cost_weights_from_the_cli(tmp_path_factory, project_data: Path, tmp_pat
     common = ["eval", "--planner", "mppi", "--task", "ucy", "--data", str(windows), "--scenes", "2", "--threads", "1"]
     _ok(*common, "--out", str(tmp_path / "default"))
     _ok(*common, "--cost", "clearance_weight=0", "--cost", "cbf_weight=0", "--out", str(tmp_path / "blind"))
-    default, blind = (read_manifest(tmp_path / n, "evaluation").config for n in ("default", "blind"))
+    default, blind = (read_manifest(tmp_path / n, "navigation-evaluation").config for n in ("default", "blind"))
     assert default["cost"]["clearance_weight"] == 100.0 and default["cost"]["cbf_weight"] == 1.0
     assert blind["cost"]["clearance_weight"] == 0.0 and blind["cost"]["cbf_weight"] == 0.0
     assert blind["cost"]["goal_weight"] == default["cost"]["goal_weight"]
@@ -88,7 +88,7 @@ def test_mppi_settings_from_the_cli(tmp_path_factory, project_data: Path, tmp_pa
     mppi = ["eval", "--planner", "mppi", *common]
     _ok(*mppi, "--out", str(tmp_path / "white"))
     _ok(*mppi, "--mppi", "noise_knots=4", "--mppi", "noise_sigma=0.3", "--out", str(tmp_path / "knots"))
-    white, knots = (read_manifest(tmp_path / n, "evaluation").config for n in ("white", "knots"))
+    white, knots = (read_manifest(tmp_path / n, "navigation-evaluation").config for n in ("white", "knots"))
     assert white["mppi"]["noise_knots"] == 0 and white["mppi"]["noise_sigma"] == 0.1
     assert white["mppi"]["proposals"] is None and white["mppi_proposals"] is None  # one nominal, no proposals
     assert knots["mppi"]["noise_knots"] == 4 and knots["mppi"]["noise_sigma"] == 0.3
@@ -103,7 +103,7 @@ def test_mppi_settings_from_the_cli(tmp_path_factory, project_data: Path, tmp_pa
     assert "--planner mppi refines no proposals" in _error(capsys, *mppi, "--mppi", "proposals=joint", *out)
     imle_mppi = ["eval", "--planner", "imle-mppi", "--checkpoint", str(tiny_nav_run(tmp_path_factory, project_data))]
     _ok(*imle_mppi, *common, "--mppi", "proposals=joint", "--out", str(tmp_path / "joint"))
-    joint = read_manifest(tmp_path / "joint", "evaluation").config
+    joint = read_manifest(tmp_path / "joint", "navigation-evaluation").config
     assert joint["mppi"]["proposals"] == joint["mppi_proposals"] == joint["summary"]["mppi_proposals"] == "joint"
     capsys.readouterr()
     bad = "mppi.proposals must be one of per-proposal, joint, best, got 'mean'"
@@ -114,7 +114,7 @@ def test_pedestrian_rule_from_the_cli(tmp_path_factory, project_data: Path, tmp_
     windows = small_windows(tmp_path_factory, project_data)
     common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "4"]
     _ok(*common, "--pedestrians", "full-track", "--out", str(tmp_path / "full"))
-    config = read_manifest(tmp_path / "full", "evaluation").config
+    config = read_manifest(tmp_path / "full", "navigation-evaluation").config
     assert config["pedestrians"] == "full-track" and config["summary"]["pedestrians"] == "full-track"
     capsys.readouterr()
     assert "--pedestrians must be one of present, full-track" in _error(
@@ -132,7 +132,7 @@ def test_protocol_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: P
     windows = small_windows(tmp_path_factory, project_data)
     common = ["eval", "--planner", "straight", "--task", "ucy", "--data", str(windows), "--scenes", "2"]
     _ok(*common, "--protocol", "replan", "--observe", "next", "--start", "rest", "--out", str(tmp_path / "replan"))
-    config = read_manifest(tmp_path / "replan", "evaluation").config
+    config = read_manifest(tmp_path / "replan", "navigation-evaluation").config
     assert config["protocol"] == config["summary"]["protocol"] == "replan" and config["summary"]["plans"] == 40
     assert (config["observe"], config["start"]) == (config["summary"]["observe"], config["summary"]["start"])
     assert (config["observe"], config["start"]) == ("next", "rest")

@@ -103,7 +103,7 @@ def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, project_data: Path, t
     out = tmp_path / planner
     _ok("eval", "--task", "ucy", "--planner", planner, "--checkpoint", str(runs[family]), "--data", str(windows),
         "--scenes", "1", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
-    summary = read_manifest(out, "evaluation").config["summary"]
+    summary = read_manifest(out, "navigation-evaluation").config["summary"]
     assert summary["planner"] == planner and summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
     assert summary["protocol"] == "replan" and summary["plans"] == 20  # the default: a plan per data step
     assert np.isfinite(read_navigation_evaluation(out).rollouts["paths"]).all()

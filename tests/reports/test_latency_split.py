@@ -187,6 +187,7 @@ def test_benchmarks_feed_the_split_with_ratios_at_the_same_batch(tmp_path: Path)
 
 
 def _bare_evaluation(out: Path, summary: dict, latency: dict) -> Path:
+    """A UCY evaluation under the legacy kind `evaluation`, read as a `navigation-evaluation`."""
     with atomic_directory(out, "evaluation") as tmp:
         write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
         write_table(tmp / "latency.parquet", latency)

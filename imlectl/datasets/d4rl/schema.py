@@ -14,10 +14,18 @@ import numpy as np
 
 from imlectl.artifacts import Manifest, atomic_directory, read_arrays, read_manifest, write_arrays, write_manifest
 from imlectl.artifacts.manifest import check_schema
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.errors import DataError
 
 TRAJECTORIES_KIND = "trajectories"
 TRAJECTORIES_SCHEMA_VERSION = 1
+register_kind(
+    ArtifactKind(
+        TRAJECTORIES_KIND,
+        TRAJECTORIES_SCHEMA_VERSION,
+        "raw trajectories with D4RL's key names (`data.hdf5`), imported, downloaded or generated",
+    )
+)
 RAW_FILE = "data.hdf5"
 
 # Keys every D4RL file has; per-step arrays share their first dimension N.

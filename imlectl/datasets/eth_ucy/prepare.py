@@ -33,6 +33,7 @@ from imlectl.artifacts import (
     write_table,
 )
 from imlectl.artifacts.atomic import scratch_directory
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.datasets.eth_ucy.augment import Transforms, augment_windows, identity_transforms
 from imlectl.datasets.eth_ucy.config import PrepareConfig
 from imlectl.datasets.eth_ucy.extract import Windows, concatenate, draw_eval_windows, extract_windows, open_dataset
@@ -43,6 +44,14 @@ from imlectl.errors import DataError
 
 NAV_WINDOWS_KIND: Final[str] = "eth-ucy-windows"
 NAV_WINDOWS_SCHEMA_VERSION: Final[int] = 1
+register_kind(
+    ArtifactKind(
+        NAV_WINDOWS_KIND,
+        NAV_WINDOWS_SCHEMA_VERSION,
+        "ETH/UCY navigation windows with CBF/CLF labels and the seeded UCY evaluation set",
+        "imlectl.cli.inspectors:eth_ucy_windows",
+    )
+)
 WINDOWS_FILE: Final[str] = "windows.hdf5"
 INDEX_FILE: Final[str] = "index.parquet"
 

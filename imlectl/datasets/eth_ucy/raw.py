@@ -21,6 +21,7 @@ import numpy as np
 
 from imlectl.artifacts import Manifest, atomic_directory, file_sha256, read_manifest, write_manifest
 from imlectl.artifacts.manifest import MANIFEST_NAME, check_schema
+from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.datasets.eth_ucy.source import DATASET, FRAME_STEP, RAW_DT_S, RAW_NAMES, raw_files, raw_sources
 from imlectl.datasets.sources import dataset, local_folder
 from imlectl.errors import DataError
@@ -29,6 +30,13 @@ logger = logging.getLogger(__name__)
 
 RAW_ETH_UCY_KIND: Final[str] = "raw-eth-ucy"
 RAW_ETH_UCY_SCHEMA_VERSION: Final[int] = 1
+register_kind(
+    ArtifactKind(
+        RAW_ETH_UCY_KIND,
+        RAW_ETH_UCY_SCHEMA_VERSION,
+        "the eight ETH/UCY text files with their checksums",
+    )
+)
 FileProgress = Callable[[str], None]  # called with each file's name once it is in place
 
 
