@@ -26,7 +26,14 @@ def evaluate(
         str,
         typer.Option("--task", help="maze2d-umaze, maze2d-medium, maze2d-large, ucy, hopper, walker2d or halfcheetah."),
     ],
-    out: Annotated[Path, typer.Option("--out", help="Evaluation artifact folder to write.")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            help="Evaluation artifact folder to write (kind maze2d-evaluation, locomotion-evaluation or "
+            "navigation-evaluation, by task).",
+        ),
+    ],
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Run folder from `imlectl train` (or an .onnx file).")
     ] = None,
