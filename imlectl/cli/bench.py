@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -20,19 +21,73 @@ def _split(value: str, cast: type = str) -> list:
         raise ConfigError(f"could not parse {value!r} as a comma-separated list of {cast.__name__}") from None
 
 
+PLANNING = "Planning benchmarks"  # the help panels, one per mode
+TRAINING = "Training benchmarks (--train)"
+
+
+@dataclass(frozen=True)
+class PlanBench:
+    """The options of a planning benchmark: planners x K x dtype x graph x layout cases, timed interleaved."""
+
+    task: str = "maze2d"
+    planners: str = "imle"
+    candidates: str = "1,8,64"
+    graph: str = "frozen"
+    layout: str = "channels-first"
+    device: str = "cpu"
+    reference: str | None = None
+    checkpoint: Path | None = None
+    repeats: int = 100
+    burst: int = 1
+
+
+@dataclass(frozen=True)
+class TrainBench:
+    """The options of a training benchmark (`--train`): steps/s of a preset through the real training loop."""
+
+    preset: str = "maze2d-umaze"
+    model: str = "imle"
+    steps: int = 50
+    overrides: tuple[str, ...] = ()
+
+
+BENCH_MODES = {"planning": PlanBench, "training": TrainBench}
+TRAIN_HINTS = {  # what --train takes instead
+    "layout": "the training layout is --set train.layout=...",
+    "graph": "compiled training is --set train.compile=true",
+    "device": "bench --train times training on the CPU",
+}
+
+
 def bench(
     out: Annotated[Path, typer.Option("--out", help="Benchmark artifact folder to write.")],
     task: Annotated[
-        str, typer.Option("--task", help="Planning problem timed: maze2d, nav or loco (hopper, random weights).")
-    ] = "maze2d",
+        str | None,
+        typer.Option(
+            "--task",
+            help="Planning problem timed: maze2d, nav or loco (hopper, random weights).",
+            show_default="maze2d",
+            rich_help_panel=PLANNING,
+        ),
+    ] = None,
     data: Annotated[
         Path | None,
         typer.Option("--data", help="nav: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
     ] = None,
-    planners: Annotated[str, typer.Option("--planners", help="Comma-separated planners.")] = "imle",
-    batch: Annotated[
-        str, typer.Option("--candidates", "--batch", help="Comma-separated K, candidates per plan.")
-    ] = "1,8,64",
+    planners: Annotated[
+        str | None,
+        typer.Option("--planners", help="Comma-separated planners.", show_default="imle", rich_help_panel=PLANNING),
+    ] = None,
+    candidates: Annotated[
+        str | None,
+        typer.Option(
+            "--candidates",
+            "--batch",
+            help="Comma-separated K, candidates per plan.",
+            show_default="1,8,64",
+            rich_help_panel=PLANNING,
+        ),
+    ] = None,
     dtype: Annotated[
         str,
         typer.Option(
@@ -40,101 +95,124 @@ def bench(
         ),
     ] = "fp32",
     graph: Annotated[
-        str,
+        str | None,
         typer.Option(
-            "--graph", help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager, compiled (inductor)."
+            "--graph",
+            help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager, compiled (inductor).",
+            show_default="frozen",
+            rich_help_panel=PLANNING,
         ),
-    ] = "frozen",
+    ] = None,
     layout: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--layout",
-            help="Comma-separated network memory layouts: channels-first, channels-last, time-major"
-            " (planning; --train: --set train.layout=...).",
+            help="Comma-separated network memory layouts: channels-first, channels-last, time-major.",
+            show_default="channels-first",
+            rich_help_panel=PLANNING,
         ),
-    ] = "channels-first",
-    device: Annotated[
-        str, typer.Option("--device", help="Where the networks run: cpu, or cuda (imle and imle-mppi planners).")
-    ] = "cpu",
-    reference: Annotated[str | None, typer.Option("--reference", help="Planner the ratios refer to.")] = None,
-    checkpoint: Annotated[
-        Path | None, typer.Option("--checkpoint", help="Trained run (default: random weights).")
     ] = None,
-    repeats: Annotated[int, typer.Option("--repeats", help="Timed plans per case.")] = 100,
+    device: Annotated[
+        str | None,
+        typer.Option(
+            "--device",
+            help="Where the networks run: cpu, or cuda (imle and imle-mppi planners).",
+            show_default="cpu",
+            rich_help_panel=PLANNING,
+        ),
+    ] = None,
+    reference: Annotated[
+        str | None,
+        typer.Option("--reference", help="Planner the ratios refer to (default: the first).", rich_help_panel=PLANNING),
+    ] = None,
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option("--checkpoint", help="Trained run (default: random weights).", rich_help_panel=PLANNING),
+    ] = None,
+    repeats: Annotated[
+        int | None,
+        typer.Option("--repeats", help="Timed plans per case.", show_default="100", rich_help_panel=PLANNING),
+    ] = None,
     warmup: Annotated[int, typer.Option("--warmup", help="Untimed plans (or steps) per case first.")] = 10,
     burst: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--burst",
             help="Plans of a case in a row per round, the last one timed: 1 times each plan right after the other "
             "cases' (caches cold), N > 1 as a robot running one planner sees it (caches warm).",
+            show_default="1",
+            rich_help_panel=PLANNING,
         ),
-    ] = 1,
-    train: Annotated[bool, typer.Option("--train", help="Time training steps of --preset instead.")] = False,
-    preset: Annotated[str, typer.Option("--preset", help="Preset for --train.")] = "maze2d-umaze",
-    model: Annotated[str, typer.Option("--model", help="Model family for --train.")] = "imle",
-    steps: Annotated[int, typer.Option("--steps", help="Timed training steps for --train.")] = 50,
+    ] = None,
+    train: Annotated[
+        bool, typer.Option("--train", help="Time training steps of --preset instead.", rich_help_panel=TRAINING)
+    ] = False,
+    preset: Annotated[
+        str | None,
+        typer.Option("--preset", help="Preset to train.", show_default="maze2d-umaze", rich_help_panel=TRAINING),
+    ] = None,
+    model: Annotated[
+        str | None,
+        typer.Option("--model", help="Model family to train.", show_default="imle", rich_help_panel=TRAINING),
+    ] = None,
+    steps: Annotated[
+        int | None,
+        typer.Option("--steps", help="Timed training steps.", show_default="50", rich_help_panel=TRAINING),
+    ] = None,
     overrides: Overrides = None,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
-    """Time planners in-process (warm-up, interleaved repetitions, median and p95), or training steps/s."""
+    """Time planners in-process (warm-up, interleaved repetitions, median and p95), or training steps/s. Each mode
+    takes its own options (grouped below); one of the other mode is refused."""
     from imlectl.artifacts import check_output
-    from imlectl.devices import device_description, resolve_device
-    from imlectl.evaluation import bench as lib
     from imlectl.evaluation.bench_results import BENCH_KIND, write_bench
-    from imlectl.training.bench import bench_training
+    from imlectl.option_groups import given_options
 
+    given = {
+        "task": task, "planners": planners, "candidates": candidates, "graph": graph, "layout": layout,
+        "device": device, "reference": reference, "checkpoint": checkpoint, "repeats": repeats, "burst": burst,
+        "preset": preset, "model": model, "steps": steps, "overrides": tuple(overrides or ()),
+    }  # fmt: skip
+    mode = "training" if train else "planning"
+    options = given_options(mode, BENCH_MODES, given, "bench --train" if train else "bench", TRAIN_HINTS)
     configure_compute(threads)
     check_output(out, BENCH_KIND, [path for path in (checkpoint, data) if path])
     dtypes = _split(dtype)
-    if train:
-        if device != "cpu":
-            raise ConfigError("bench --train times training on the CPU; --device applies to planning benchmarks")
-        if (layout, graph) != ("channels-first", "frozen"):
-            raise ConfigError(
-                "bench --train takes the layout and compilation as --set train.layout=... --set train.compile=true;"
-                " --layout and --graph apply to planning benchmarks"
-            )
+    if isinstance(options, TrainBench):
+        from imlectl.training.bench import bench_training
+
         warnings = slow_bf16_warnings(*dtypes)
-        with progress_bar(f"timing training of {preset}", (warmup + steps) * len(dtypes), warnings) as advance:
+        total = (warmup + options.steps) * len(dtypes)
+        with progress_bar(f"timing training of {options.preset}", total, warnings) as advance:
             summary = bench_training(
-                preset, model, dtypes, steps=steps, warmup=warmup, seed=seed, overrides=overrides, data=data,
-                progress=advance,
+                options.preset, options.model, dtypes, steps=options.steps, warmup=warmup, seed=seed,
+                overrides=list(options.overrides), data=data, progress=advance,
             )  # fmt: skip
-        config = {"mode": "train", "preset": preset, "family": model, "warmup": warmup, "overrides": overrides or []}
-        config["data"] = str(data) if data else "generated maze2d"
+        config = {"mode": "train", "preset": options.preset, "family": options.model, "warmup": warmup}
+        config |= {"overrides": list(options.overrides), "data": str(data) if data else "generated maze2d"}
         write_bench(out, config, summary)
     else:
-        names, sizes = _split(planners), _split(batch, int)
-        cases = lib.bench_cases(names, sizes, dtypes, _split(graph), _split(layout))
-        warnings = slow_bf16_warnings(*dtypes) if device == "cpu" else []
-        with progress_bar(f"timing {len(cases)} case(s) on {task}", repeats, warnings) as advance:
+        from imlectl.devices import device_description, resolve_device
+        from imlectl.evaluation import bench as lib
+
+        names = _split(options.planners)
+        cases = lib.bench_cases(
+            names, _split(options.candidates, int), dtypes, _split(options.graph), _split(options.layout)
+        )
+        warnings = slow_bf16_warnings(*dtypes) if options.device == "cpu" else []
+        with progress_bar(f"timing {len(cases)} case(s) on {options.task}", options.repeats, warnings) as advance:
             rows = lib.bench_planning(
-                task,
-                cases,
-                checkpoint=checkpoint,
-                repeats=repeats,
-                warmup=warmup,
-                seed=seed,
-                data=data,
-                progress=advance,
-                device=device,
-                burst=burst,
-            )
-        summary = lib.summarize_planning(rows, reference or names[0])
-        lib.add_precision_errors(summary, task, checkpoint, seed, data)
-        weights = f"checkpoint {checkpoint}" if checkpoint else "random weights"
-        config = {
-            "mode": "plan",
-            "task": task,
-            "repeats": repeats,
-            "warmup": warmup,
-            "burst": burst,
-            "weights": weights,
-        }
-        config["device"] = device_description(resolve_device(device))
-        write_bench(out, config, summary, rows, plot_title=f"{task} planning latency ({weights})")
+                options.task, cases, checkpoint=options.checkpoint, repeats=options.repeats, warmup=warmup, seed=seed,
+                data=data, progress=advance, device=options.device, burst=options.burst,
+            )  # fmt: skip
+        summary = lib.summarize_planning(rows, options.reference or names[0])
+        lib.add_precision_errors(summary, options.task, options.checkpoint, seed, data)
+        weights = f"checkpoint {options.checkpoint}" if options.checkpoint else "random weights"
+        config = {"mode": "plan", "task": options.task, "repeats": options.repeats, "warmup": warmup}
+        config |= {"burst": options.burst, "weights": weights}
+        config["device"] = device_description(resolve_device(options.device))
+        write_bench(out, config, summary, rows, plot_title=f"{options.task} planning latency ({weights})")
     _print(summary, out)
 
 

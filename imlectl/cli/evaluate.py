@@ -11,6 +11,11 @@ from rich.table import Table
 from imlectl.cli.console import console, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
 
+MAZE2D = "Maze2D"  # the help panels of `imlectl eval --help`, one per domain (imlectl/evaluation/options.py)
+LOCOMOTION = "Locomotion (hopper, walker2d, halfcheetah)"
+NAVIGATION = "Navigation (ucy)"
+RUNTIME = "How the planner runs"
+
 
 def evaluate(
     planner: Annotated[
@@ -37,150 +42,173 @@ def evaluate(
     checkpoint: Annotated[
         Path | None, typer.Option("--checkpoint", help="Run folder from `imlectl train` (or an .onnx file).")
     ] = None,
-    episodes: Annotated[int, typer.Option("--episodes", help="Maze2D, locomotion: number of episodes.")] = 50,
-    value: Annotated[
-        Path | None, typer.Option("--value", help="Locomotion: the value run (`imlectl train --model value`).")
-    ] = None,
-    max_steps: Annotated[
-        int, typer.Option("--max-steps", help="Locomotion: env steps per episode (D4RL: 1000).")
-    ] = 1000,
-    multi_task: Annotated[bool, typer.Option("--multi-task", help="Maze2D: a random target per episode.")] = False,
     candidates: Annotated[
         int | None,
+        typer.Option("--candidates", "--batch", help="K: candidate trajectories per plan (default: the checkpoint's)."),
+    ] = None,
+    episodes: Annotated[
+        int | None,
+        typer.Option("--episodes", help="Episodes.", show_default="50", rich_help_panel="Maze2D and locomotion"),
+    ] = None,
+    multi_task: Annotated[
+        bool, typer.Option("--multi-task", help="A random target per episode.", rich_help_panel=MAZE2D)
+    ] = False,
+    value: Annotated[
+        Path | None,
+        typer.Option("--value", help="The value run (`imlectl train --model value`).", rich_help_panel=LOCOMOTION),
+    ] = None,
+    max_steps: Annotated[
+        int | None,
         typer.Option(
-            "--candidates", "--batch", help="K: candidate trajectories per plan (the planner's samples; --batch: ucy)."
+            "--max-steps", help="Env steps per episode (D4RL: 1000).", show_default="1000", rich_help_panel=LOCOMOTION
         ),
     ] = None,
-    data: Annotated[Path | None, typer.Option("--data", help="ucy: eth-ucy-windows artifact.")] = None,
-    scenes: Annotated[int, typer.Option("--scenes", help="ucy: scenes of the seeded evaluation set.")] = 500,
-    radius: Annotated[float, typer.Option("--radius", help="ucy: safety radius of the planning cost (m).")] = 0.5,
+    data: Annotated[
+        Path | None, typer.Option("--data", help="eth-ucy-windows artifact.", rich_help_panel=NAVIGATION)
+    ] = None,
+    scenes: Annotated[
+        int | None,
+        typer.Option(
+            "--scenes", help="Scenes of the seeded evaluation set.", show_default="500", rich_help_panel=NAVIGATION
+        ),
+    ] = None,
+    radius: Annotated[
+        float | None,
+        typer.Option(
+            "--radius", help="Safety radius of the planning cost (m).", show_default="0.5", rich_help_panel=NAVIGATION
+        ),
+    ] = None,
     protocol: Annotated[
         str | None,
         typer.Option(
             "--protocol",
-            help="ucy: replan (a plan per data step toward the fixed goal, its first control executed, as the "
+            help="replan (a plan per data step toward the fixed goal, its first control executed, as the "
             "CFM-MPPI evaluation does; the default) or open-loop (one plan per scene, executed in full). "
             "--closed-loop runs its own loop.",
             show_default=False,
+            rich_help_panel=NAVIGATION,
         ),
     ] = None,
     closed_loop: Annotated[
-        bool, typer.Option("--closed-loop", help="ucy: replan at --rate on replayed scenes.")
+        bool, typer.Option("--closed-loop", help="Replan at --rate on replayed scenes.", rich_help_panel=NAVIGATION)
     ] = False,
-    rate: Annotated[float | None, typer.Option("--rate", help="ucy: closed-loop replanning rate (Hz).")] = None,
-    dtype: Annotated[
-        str, typer.Option("--dtype", help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major).")
-    ] = "fp32",
-    graph: Annotated[
-        str, typer.Option("--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.")
-    ] = "frozen",
-    layout: Annotated[
-        str, typer.Option("--layout", help="Network memory layout: channels-first, channels-last or time-major.")
-    ] = "channels-first",
-    device: Annotated[
-        str, typer.Option("--device", help="Where the network runs: cpu, or cuda (imle and imle-mppi planners).")
-    ] = "cpu",
+    rate: Annotated[
+        float | None, typer.Option("--rate", help="Closed-loop replanning rate (Hz).", rich_help_panel=NAVIGATION)
+    ] = None,
     cost: Annotated[
         list[str] | None,
-        typer.Option("--cost", help="ucy: a cost weight, e.g. --cost clearance_weight=50 (repeatable)."),
+        typer.Option(
+            "--cost",
+            help="A cost weight, e.g. --cost clearance_weight=50 (repeatable).",
+            rich_help_panel=NAVIGATION,
+        ),
     ] = None,
     mppi: Annotated[
         list[str] | None,
         typer.Option(
             "--mppi",
-            help="ucy, planners that refine with MPPI: a setting, e.g. --mppi noise_knots=0 (repeatable; "
+            help="For planners that refine with MPPI: a setting, e.g. --mppi noise_knots=0 (repeatable; "
             "num_samples, temperature, noise_sigma, noise_knots, iterations, max_action_norm, and for imle-mppi, "
             "cobl-mppi, cfm-mppi proposals=per-proposal|joint|best).",
+            rich_help_panel=NAVIGATION,
         ),
     ] = None,
     pedestrians: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--pedestrians",
-            help="ucy: present (every pedestrian present at the start, while recorded) or full-track (only "
+            help="present (every pedestrian present at the start, while recorded) or full-track (only "
             "those recorded at every step, as the CFM-MPPI evaluation keeps them).",
+            show_default="present",
+            rich_help_panel=NAVIGATION,
         ),
-    ] = "present",
+    ] = None,
     observe: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--observe",
-            help="ucy: current (a plan at data step t sees the pedestrians at t) or next (at t + 1, the CFM-MPPI "
+            help="current (a plan at data step t sees the pedestrians at t) or next (at t + 1, the CFM-MPPI "
             "evaluation's indexing).",
+            show_default="current",
+            rich_help_panel=NAVIGATION,
         ),
-    ] = "current",
+    ] = None,
     start: Annotated[
+        str | None,
+        typer.Option(
+            "--start",
+            help="recorded (the ego's recorded velocity and history) or rest (at rest, as CFM-MPPI).",
+            show_default="recorded",
+            rich_help_panel=NAVIGATION,
+        ),
+    ] = None,
+    dtype: Annotated[
         str,
         typer.Option(
-            "--start", help="ucy: recorded (the ego's recorded velocity and history) or rest (at rest, as CFM-MPPI)."
+            "--dtype",
+            help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major).",
+            rich_help_panel=RUNTIME,
         ),
-    ] = "recorded",
+    ] = "fp32",
+    graph: Annotated[
+        str,
+        typer.Option(
+            "--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.", rich_help_panel=RUNTIME
+        ),
+    ] = "frozen",
+    layout: Annotated[
+        str,
+        typer.Option(
+            "--layout",
+            help="Network memory layout: channels-first, channels-last or time-major.",
+            rich_help_panel=RUNTIME,
+        ),
+    ] = "channels-first",
+    device: Annotated[
+        str,
+        typer.Option(
+            "--device",
+            help="Where the network runs: cpu, or cuda (imle and imle-mppi planners).",
+            rich_help_panel=RUNTIME,
+        ),
+    ] = "cpu",
     workers: Annotated[
         int,
         typer.Option(
             "--workers",
             help="Processes to split the episodes or scenes over, the results the same as with 1 at the same "
             "--threads (per process; 0: the cores split between them). Not with --closed-loop.",
+            rich_help_panel=RUNTIME,
         ),
     ] = 1,
     seed: Seed = 0,
     threads: Threads = 0,
 ) -> None:
     """Run the task's protocol: Maze2D (also by start cell) or locomotion normalised scores (mean ± s.e.) or UCY
-    navigation metrics."""
-    from imlectl.errors import ConfigError
-    from imlectl.evaluation import run
+    navigation metrics. Each domain takes its own options (grouped below); one of another domain is refused."""
+    from imlectl.evaluation.options import Common, Maze2DOptions, NavigationOptions, task_options
     from imlectl.models.runtime import Runtime
 
+    given = {
+        "candidates": candidates, "episodes": episodes, "multi_task": multi_task, "value": value,
+        "max_steps": max_steps, "data": data, "scenes": scenes, "radius": radius, "protocol": protocol,
+        "closed_loop": closed_loop, "rate": rate, "cost": tuple(cost or ()), "mppi": tuple(mppi or ()),
+        "pedestrians": pedestrians, "observe": observe, "start": start,
+    }  # fmt: skip
+    options = task_options(task, given)  # refuses an option of another domain, before any work
     configure_compute(threads)
     _share_cores(threads, workers)
     runtime = Runtime(dtype, graph, layout, device)  # validated once, for every task
+    common = Common(task, planner, checkpoint, seed, out, runtime, workers)
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
-    if task == run.NAVIGATION_TASK:
-        if data is None:
-            raise ConfigError(
-                "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
-            )
-        protocol = protocol or ("open-loop" if closed_loop else "replan")  # the closed loop runs its own loop
-        with progress_bar(f"evaluating {planner} on {task}", scenes, warnings) as advance:
-            summary = run.evaluate_ucy(
-                planner=planner, checkpoint=checkpoint, data=data, scenes=scenes, radius=radius, seed=seed, out=out,
-                protocol=protocol, closed_loop=closed_loop, rate_hz=rate, batch=candidates, runtime=runtime, cost=cost,
-                mppi=mppi, pedestrians=pedestrians, observe=observe,
-                start=start, progress=advance, workers=workers,
-            )  # fmt: skip
+    with progress_bar(f"evaluating {planner} on {task}", options.progress_total, warnings) as advance:
+        summary = options.evaluate(common, advance)
+    if isinstance(options, NavigationOptions):
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
-    flags = {
-        "--cost": bool(cost),
-        "--mppi": bool(mppi),
-        "--pedestrians": pedestrians != "present",
-        "--protocol": protocol is not None,
-        "--observe": observe != "current",
-        "--start": start != "recorded",
-    }
-    flag = next((name for name, given in flags.items() if given), None)
-    if flag is not None:
-        raise ConfigError(f"{flag} is a navigation setting; --task {task} has no scenes (use --task ucy)")
-    if checkpoint is None:
-        raise ConfigError(f"--task {task} needs --checkpoint")
-    if task in run.LOCOMOTION_TASKS:
-        if value is None:
-            raise ConfigError(f"--task {task} needs --value (a run from `imlectl train --model value`)")
-        with progress_bar(f"evaluating {planner} on {task}", episodes * max_steps, warnings) as advance:
-            summary = run.evaluate_locomotion_task(
-                task=task, planner=planner, checkpoint=checkpoint, value=value, episodes=episodes, seed=seed, out=out,
-                max_steps=max_steps, num_candidates=candidates, runtime=runtime, progress=advance, workers=workers,
-            )  # fmt: skip
-        _print_scores(task, planner, summary, out)
-        return
-    with progress_bar(f"evaluating {planner} on {task}", episodes, warnings) as advance:
-        summary = run.evaluate(
-            task=task, planner=planner, checkpoint=checkpoint, episodes=episodes, seed=seed, out=out,
-            multi_task=multi_task, num_candidates=candidates, runtime=runtime, progress=advance, workers=workers,
-        )  # fmt: skip
     _print_scores(task, planner, summary, out)
-    console.print(_start_cell_table(out))
+    if isinstance(options, Maze2DOptions):
+        console.print(_start_cell_table(out))
 
 
 def _share_cores(threads: int, workers: int) -> None:

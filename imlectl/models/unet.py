@@ -31,8 +31,17 @@ from imlectl.models.attention import LinearAttentionBlock
 from imlectl.models.conditioning import per_sample
 
 
+class LayoutNetwork(nn.Module):
+    """A network that runs in any of config.LAYOUTS, chosen by `memory_layout` (module docstring; not saved with
+    the weights): TemporalUNet and the value function."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.memory_layout = "channels-first"
+
+
 def set_layout(model: nn.Module, layout: str) -> None:
-    """Run every network inside `model` that has a `memory_layout` (TemporalUNet, ValueFunction) in `layout`.
+    """Run every `LayoutNetwork` inside `model` (TemporalUNet, ValueFunction) in `layout`.
 
     `layout` is one of config.LAYOUTS: channels-first, channels-last, time-major (module docstring).
     """
@@ -40,7 +49,7 @@ def set_layout(model: nn.Module, layout: str) -> None:
     for module in model.modules():
         if layout == "time-major" and isinstance(module, LinearAttentionBlock):
             raise ConfigError("model.attention: the time-major layout has no attention path; use channels-first")
-        if hasattr(module, "memory_layout"):
+        if isinstance(module, LayoutNetwork):
             module.memory_layout = layout
 
 
@@ -81,7 +90,7 @@ def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tenso
     return F.conv2d(x, weight, module.bias, stride, padding)
 
 
-class TemporalUNet(nn.Module):
+class TemporalUNet(LayoutNetwork):
     """FiLM-conditioned temporal U-Net: input (B, C_in, H) and condition (B_c, cond_in) -> (B, H, D_out).
 
     B_c divides B; each condition row serves B / B_c consecutive inputs (`per_sample`), B_c = B as usual.
@@ -90,7 +99,6 @@ class TemporalUNet(nn.Module):
     def __init__(self, config: UNetConfig, in_channels: int, out_dim: int, cond_in: int):
         super().__init__()
         c = config
-        self.memory_layout = "channels-first"  # module docstring; not saved with the weights
         self.cond_encoder = nn.Sequential(
             nn.Linear(cond_in, c.cond_dim), Mish(), nn.Linear(c.cond_dim, c.cond_dim), Mish()
         )

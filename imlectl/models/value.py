@@ -21,7 +21,7 @@ from imlectl.models.activations import Mish
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.conditioning import per_sample
 from imlectl.models.diffusion import SinusoidalEmbedding
-from imlectl.models.unet import FiLMResidualBlock, conv
+from imlectl.models.unet import FiLMResidualBlock, LayoutNetwork, conv
 
 
 def _halved(length: int) -> int:
@@ -29,7 +29,7 @@ def _halved(length: int) -> int:
     return (length + 1) // 2
 
 
-class ValueFunction(nn.Module):
+class ValueFunction(LayoutNetwork):
     """Trajectory x (B, H, D) and diffusion step t (B,) or a scalar (one step for all) -> value (B,)."""
 
     def __init__(self, config: ValueConfig, unet: UNetConfig, horizon: int, transition_dim: int):
@@ -37,7 +37,6 @@ class ValueFunction(nn.Module):
         dim = config.base_dim
         self.horizon = horizon
         self.transition_dim = transition_dim
-        self.memory_layout = "channels-first"  # as TemporalUNet's; not saved with the weights
         self.time_embedding = SinusoidalEmbedding(dim)
         self.time_mlp = nn.Sequential(nn.Linear(dim, 4 * dim), Mish(), nn.Linear(4 * dim, dim))
         block = lambda i, o: FiLMResidualBlock(i, o, dim, unet.kernel_size, unet.groups)  # noqa: E731

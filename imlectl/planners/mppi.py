@@ -106,11 +106,10 @@ class MPPIResult:
 def rollout_states(dynamics: Dynamics, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """States x_1..x_T of every sample: state (..., nx), actions (..., K, T, nu) -> (..., K, T, nx).
 
-    Dynamics with a closed-form `rollout(state, actions)` (SingleIntegrator) use it instead of T steps.
+    The single integrator's closed-form rollout replaces the T steps.
     """
-    closed_form = getattr(dynamics, "rollout", None)
-    if closed_form is not None:
-        return closed_form(state, actions)
+    if isinstance(dynamics, SingleIntegrator):
+        return dynamics.rollout(state, actions)
     x = state[..., None, :].expand(*actions.shape[:-2], state.shape[-1])
     out = []
     for t in range(actions.shape[-2]):

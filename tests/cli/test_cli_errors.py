@@ -113,7 +113,11 @@ def test_unknown_or_unusable_device(capsys, monkeypatch, tiny_run: Path, tmp_pat
     bench = ["bench", "--train", "--device", "cuda", "--out", str(tmp_path / "b")]
     _one_error_line(*_run(capsys, *bench), "bench --train times training on the CPU")
     bench = ["bench", "--train", "--layout", "channels-last", "--out", str(tmp_path / "b")]
-    _one_error_line(*_run(capsys, *bench), "--set train.layout=... --set train.compile=true")
+    _one_error_line(
+        *_run(capsys, *bench), "--layout is a planning option; bench --train does not take it (the training"
+    )
+    bench = ["bench", "--planners", "imle", "--set", "train.steps=3", "--out", str(tmp_path / "b")]
+    _one_error_line(*_run(capsys, *bench), "--set is a training option; bench does not take it")
     assert not (tmp_path / "e").exists() and not (tmp_path / "b").exists()
 
 

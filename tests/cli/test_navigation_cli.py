@@ -122,7 +122,9 @@ def test_pedestrian_rule_from_the_cli(tmp_path_factory, project_data: Path, tmp_
     )
     maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--pedestrians", "full-track"]
     maze += ["--out", str(tmp_path)]
-    assert "--pedestrians is a navigation setting" in _error(capsys, *maze)
+    assert "--pedestrians is a navigation (--task ucy) option; --task maze2d-umaze does not take it" in _error(
+        capsys, *maze
+    )
 
 
 def test_protocol_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
@@ -144,7 +146,7 @@ def test_protocol_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: P
         capsys, *common, "--protocol", "replan", "--closed-loop", "--rate", "5", *out
     )
     maze = ["eval", "--planner", "imle", "--task", "maze2d-umaze", "--protocol", "replan", *out]
-    assert "--protocol is a navigation setting" in _error(capsys, *maze)
+    assert "--protocol is a navigation (--task ucy) option" in _error(capsys, *maze)
     assert "--observe must be one of current, next" in _error(capsys, *common, "--observe", "later", *out)
     # a checkpoint whose horizon (H 20, 8 s) is longer than the scenes (H 10, 4 s)
     short = tmp_path / "short-windows"
