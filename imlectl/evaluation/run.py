@@ -35,6 +35,13 @@ TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     """Reject an unknown task or planner, a planner for another domain, or a non-positive episode count, before
     any work."""
+    check_planner_for(task, planner)
+    if episodes <= 0:
+        raise ConfigError(f"--episodes must be > 0, got {episodes}")
+
+
+def check_planner_for(task: str, planner: str) -> None:
+    """Reject an unknown task or planner, or a planner for another domain, listing the task's planners."""
     if task not in TASKS:
         raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
     if task not in LOCOMOTION_TASKS:
@@ -43,8 +50,6 @@ def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
             raise ConfigError(
                 f"--planner {planner} does not plan --task {task}; its planners: {', '.join(planners_for(domain))}"
             )
-    if episodes <= 0:
-        raise ConfigError(f"--episodes must be > 0, got {episodes}")
 
 
 def evaluate(
@@ -144,7 +149,7 @@ def evaluate_ucy(
         write_navigation_evaluation,
     )
 
-    planner_spec(planner)
+    check_planner_for(NAVIGATION_TASK, planner)
     check_protocol(protocol, closed_loop)
     check_workers(workers, closed_loop)
     check_output(out, NAVIGATION_EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))

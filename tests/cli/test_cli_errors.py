@@ -94,6 +94,8 @@ def test_unknown_planner_and_task(capsys, tiny_run: Path, tmp_path: Path) -> Non
         *_run(capsys, "eval", "--planner", "mppi", "--task", "maze2d-umaze", *args),
         "--planner mppi does not plan --task maze2d-umaze; its planners: imle, imle-onnx, diffuser, cfm",
     )
+    ucy = ["--task", "ucy", "--data", str(tmp_path), "--out", str(tmp_path / "ev")]  # refused before reading data
+    _one_error_line(*_run(capsys, "eval", "--planner", "diffuser", *ucy), "--planner diffuser does not plan --task ucy")
 
 
 def test_unknown_layout_and_graph(capsys, tiny_run: Path, tmp_path: Path) -> None:
