@@ -15,6 +15,7 @@ from imlectl.artifacts.registry import ArtifactKind, register_kind
 MAZE2D_TASKS: Final[tuple[str, ...]] = ("maze2d-umaze", "maze2d-medium", "maze2d-large")
 NAVIGATION_TASK: Final[str] = "ucy"
 LOCOMOTION_TASKS: Final[tuple[str, ...]] = ("hopper", "walker2d", "halfcheetah")  # D4RL locomotion, gymnasium -v4
+TASKS: Final[tuple[str, ...]] = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)  # `imlectl eval --task`
 
 MAZE2D_EVALUATION_KIND: Final[str] = "maze2d-evaluation"
 MAZE2D_EVALUATION_SCHEMA_VERSION: Final[int] = 1

@@ -2,8 +2,8 @@
 
 They are the one place that says which option a task takes and what it defaults to: `task_options` builds
 the task's dataclass from the options given and refuses one that belongs to another domain, naming it
-(imlectl/option_groups.py). Each
-runs its domain's evaluation (imlectl/evaluation/run.py) with the options every task shares (`Common`).
+(imlectl/option_groups.py). Each runs its domain's evaluation (imlectl/evaluation/run.py) with the options
+every task shares (`Common`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from imlectl.errors import ConfigError
-from imlectl.evaluation.kinds import LOCOMOTION_TASKS, MAZE2D_TASKS, NAVIGATION_TASK
+from imlectl.evaluation.kinds import LOCOMOTION_TASKS, MAZE2D_TASKS, NAVIGATION_TASK, TASKS
 from imlectl.option_groups import given_options
 
 if TYPE_CHECKING:
@@ -140,8 +140,7 @@ def task_options(task: str, given: Mapping[str, Any]) -> TaskOptions:
     elif task == NAVIGATION_TASK:
         domain = "navigation (--task ucy)"
     else:
-        known = ", ".join((*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS))
-        raise ConfigError(f"unknown --task {task!r}; known tasks: {known}")
+        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
     return given_options(domain, DOMAINS, given, f"--task {task}")
 
 

@@ -20,6 +20,7 @@ from imlectl.evaluation.kinds import (
     MAZE2D_TASKS,
     NAVIGATION_EVALUATION_KIND,
     NAVIGATION_TASK,
+    TASKS,
 )
 from imlectl.evaluation.maze2d import evaluate_maze2d
 from imlectl.evaluation.results import write_maze2d_evaluation
@@ -28,8 +29,6 @@ from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for
-
-TASKS = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
