@@ -44,7 +44,7 @@ def _root(
 
 
 def _register() -> None:
-    from imlectl.cli import bench, data, diagnose, evaluate, export, report, sweep, train, weights
+    from imlectl.cli import bench, data, diagnose, evaluate, export, report, serve, sweep, train, weights
 
     app.add_typer(data.app, name="data")
     app.add_typer(export.app, name="export")
@@ -55,6 +55,7 @@ def _register() -> None:
     bench.register(app)
     diagnose.register(app)
     sweep.register(app)
+    serve.register(app)
 
 
 _register()
