@@ -310,11 +310,11 @@ def apply_override(record: dict[str, Any], item: str) -> None:
     key, sep, raw = item.partition("=")
     section, _, field_name = key.strip().partition(".")
     if not sep or section not in _SECTIONS or not field_name:
-        raise ConfigError(f"--set {item!r}: expected section.key=value with section in {', '.join(_SECTIONS)}")
+        raise ConfigError(f"`overrides` {item!r}: expected section.key=value with section in {', '.join(_SECTIONS)}")
     valid = [f.name for f in fields(_SECTIONS[section])]
     if field_name not in valid:
         raise ConfigError(
-            f"--set {item!r}: unknown key {key!r}; valid keys: {', '.join(f'{section}.{v}' for v in valid)}"
+            f"`overrides` {item!r}: unknown key {key!r}; valid keys: {', '.join(f'{section}.{v}' for v in valid)}"
         )
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
@@ -324,19 +324,22 @@ def apply_override(record: dict[str, Any], item: str) -> None:
 
 
 def numeric_overrides(
-    flag: str, items: Sequence[str], valid: Sequence[str], integers: Sequence[str] = ()
+    section: str, items: Sequence[str], valid: Sequence[str], integers: Sequence[str] = ()
 ) -> dict[str, float | int]:
-    """`name=value` items of a repeatable CLI flag (`--cost`, `--mppi`) as numbers; ConfigError naming `valid`."""
+    """`name=value` items of a repeatable option (config key `section`: cost, mppi) as numbers; ConfigError naming
+    `valid`."""
     values: dict[str, float | int] = {}
     for item in items:
         key, sep, raw = (part.strip() for part in item.partition("="))
         if not sep or key not in valid:
-            raise ConfigError(f"{flag} {item!r}: expected name=value with name in {', '.join(valid)}")
+            raise ConfigError(f"`{section}` {item!r}: expected name=value with name in {', '.join(valid)}")
         integer = key in integers
         try:
             values[key] = int(raw) if integer else float(raw)
         except ValueError:
-            raise ConfigError(f"{flag} {item!r}: {raw!r} is not {'an integer' if integer else 'a number'}") from None
+            raise ConfigError(
+                f"`{section}` {item!r}: {raw!r} is not {'an integer' if integer else 'a number'}"
+            ) from None
     return values
 
 

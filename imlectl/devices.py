@@ -20,11 +20,11 @@ DEVICES: Final = ("cpu", "cuda")
 def resolve_device(name: str) -> torch.device:
     """The torch.device for a --device value; ConfigError when unknown or when CUDA cannot be used."""
     if name not in DEVICES:
-        raise ConfigError(f"unknown --device {name!r}; known: {', '.join(DEVICES)}")
+        raise ConfigError(f"unknown `runtime.device` {name!r}; known: {', '.join(DEVICES)}")
     if name == "cuda" and not torch.cuda.is_available():
         raise ConfigError(
-            f"--device cuda: torch {torch.__version__} sees no CUDA device (a CPU-only build, or no GPU/driver); "
-            "install a CUDA build of torch on a machine with an NVIDIA GPU, or use --device cpu"
+            f"`runtime.device` cuda: torch {torch.__version__} sees no CUDA device (a CPU-only build, or no "
+            "GPU/driver); install a CUDA build of torch on a machine with an NVIDIA GPU, or use `runtime.device` cpu"
         )
     return torch.device(name)
 

@@ -10,7 +10,6 @@ from typing import Any, TypeVar
 from imlectl.errors import ConfigError
 
 Group = TypeVar("Group")
-FLAG_NAMES = {"overrides": "--set"}  # fields whose flag is not their name with dashes
 
 
 def given_options(
@@ -22,8 +21,9 @@ def given_options(
 ) -> Group:
     """Group `chosen` of `groups` built from the options given (name -> value; None, False or (): not given).
 
-    ConfigError for an option given that the chosen group does not take, naming the groups that do, `where`
-    (e.g. "--task maze2d-umaze") and the option's hint if `hints` has one (what to use instead).
+    ConfigError for an option given that the chosen group does not take, naming it by its config key (the field
+    name, in backticks: imlectl/errors.py), the groups that take it, `where` (e.g. "`task` maze2d-umaze") and the
+    option's hint if `hints` has one (what to use instead).
     """
     options = groups[chosen]
     takes = {f.name for f in fields(options)}  # type: ignore[arg-type]
@@ -34,11 +34,6 @@ def given_options(
         if name not in takes:
             owners = [group for group, cls in groups.items() if name in {f.name for f in fields(cls)}]  # type: ignore[arg-type]
             hint = f" ({hints[name]})" if hints and name in hints else ""
-            raise ConfigError(f"{flag(name)} is a {' and '.join(owners)} option; {where} does not take it{hint}")
+            raise ConfigError(f"`{name}` is a {' and '.join(owners)} option; {where} does not take it{hint}")
         values[name] = value
     return options(**values)
-
-
-def flag(name: str) -> str:
-    """The command-line flag of an option field."""
-    return FLAG_NAMES.get(name, "--" + name.replace("_", "-"))

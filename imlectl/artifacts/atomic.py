@@ -82,7 +82,7 @@ def _acquire(lock: Path, path: Path) -> int:
                 raise
             raise ArtifactError(
                 f"{path}: another imlectl process is writing it (it holds {lock.name}); wait for it or choose "
-                "another --out"
+                "another `out`"
             ) from None
         try:
             if os.stat(lock).st_ino == os.fstat(fd).st_ino:
@@ -146,7 +146,7 @@ def check_output(path: Path, kind: str, inputs: Iterable[Path] = ()) -> None:
     if not manifest.is_file():
         raise ArtifactError(
             f"{path}: a folder that is not an imlectl artifact (no {MANIFEST_NAME}); imlectl will not replace it, "
-            "choose another --out"
+            "choose another `out`"
         )
     try:
         record = json.loads(manifest.read_text())
@@ -154,7 +154,7 @@ def check_output(path: Path, kind: str, inputs: Iterable[Path] = ()) -> None:
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ArtifactError(f"{manifest}: not a valid manifest ({exc}); imlectl will not replace {path}") from None
     if found != kind:
-        raise ArtifactError(f"{path}: holds a {found!r} artifact, this command writes {kind!r}; choose another --out")
+        raise ArtifactError(f"{path}: holds a {found!r} artifact, this command writes {kind!r}; choose another `out`")
 
 
 def check_output_file(path: Path, suffix: str, inputs: Iterable[Path] = ()) -> None:
@@ -162,7 +162,7 @@ def check_output_file(path: Path, suffix: str, inputs: Iterable[Path] = ()) -> N
     path = Path(path)
     _check_placement(path, inputs)
     if path.suffix != suffix:
-        raise ArtifactError(f"{path}: --out must be a {suffix} file")
+        raise ArtifactError(f"{path}: `out` must be a {suffix} file")
     if path.is_dir() or ((path.exists() or path.is_symlink()) and not path.is_file()):
         raise ArtifactError(f"{path}: exists and is not a {suffix} file; imlectl will not replace it")
 
@@ -227,16 +227,16 @@ def atomic_file(path: Path, suffix: str, inputs: Iterable[Path] = ()) -> Iterato
 def _check_placement(path: Path, inputs: Iterable[Path]) -> None:
     """Refuse `.`/`..`, a path under a file or in a read-only folder, and any overlap with an input."""
     if path.name in ("", ".", ".."):
-        raise ArtifactError(f"--out {path}: name the artifact to write, not {str(path)!r}")
+        raise ArtifactError(f"`out` {path}: name the artifact to write, not {str(path)!r}")
     target = path.resolve()
     for source in inputs:
         source_path = Path(source).resolve()
         if target == source_path:
-            raise ArtifactError(f"{path}: is an input of this command; choose another --out")
+            raise ArtifactError(f"{path}: is an input of this command; choose another `out`")
         if source_path in target.parents:
-            raise ArtifactError(f"{path}: is inside the input {source}; choose another --out")
+            raise ArtifactError(f"{path}: is inside the input {source}; choose another `out`")
         if target in source_path.parents:
-            raise ArtifactError(f"{path}: contains the input {source}; choose another --out")
+            raise ArtifactError(f"{path}: contains the input {source}; choose another `out`")
     existing = next(parent for parent in target.parents if parent.exists())
     if not existing.is_dir():
         raise ArtifactError(f"{path}: {existing} is a file, not a folder")

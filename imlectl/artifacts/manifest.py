@@ -87,7 +87,7 @@ def read_manifest(folder: Path, kind: str | tuple[str, ...] | None = None) -> Ma
                 if stranded:
                     raise ArtifactError(
                         f"{folder}: missing, its previous version waits in {backup_path(folder).name} (a write was "
-                        "killed); rerun the command that writes it (train: with --resume) to restore it"
+                        "killed); rerun the command that writes it (train: with `resume`) to restore it"
                     ) from None
                 raise
         time.sleep(_RETRY_S)

@@ -8,6 +8,7 @@ import sys
 import typer
 
 from imlectl.cli.console import print_error
+from imlectl.cli.flags import message
 from imlectl.errors import ImlectlError
 
 HELP = """Real-time generative MPC with Implicit Maximum Likelihood Estimation.
@@ -61,13 +62,13 @@ _register()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app, and turn an ImlectlError into one red line and exit code 2, Ctrl-C into
-    one line and exit code 130."""
+    """Console entry point: run the app, and turn an ImlectlError into one red line naming flags, not config keys
+    (imlectl/cli/flags.py), and exit code 2; Ctrl-C into one line and exit code 130."""
     try:
         app(args=argv, prog_name="imlectl")
     except ImlectlError as exc:
         if os.environ.get("RANK", "0") == "0":  # under torchrun the ranks fail alike: rank 0 says why
-            print_error(str(exc))
+            print_error(message(exc))
         sys.exit(2)
     except SystemExit as exc:
         if _interrupted(exc):  # typer turns Ctrl-C into a silent exit 130

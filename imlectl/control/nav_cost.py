@@ -57,7 +57,7 @@ class NavCostConfig:
 
 def cost_config(overrides: list[str] | None = None) -> NavCostConfig:
     """NavCostConfig with `name=value` overrides (`imlectl eval --cost`); ConfigError naming the valid keys."""
-    return NavCostConfig(**numeric_overrides("--cost", overrides or [], [f.name for f in fields(NavCostConfig)]))
+    return NavCostConfig(**numeric_overrides("cost", overrides or [], [f.name for f in fields(NavCostConfig)]))
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ class NavScene:
 
     def __post_init__(self) -> None:
         if not self.radius_m > 0:
-            raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
+            raise ConfigError(f"`cost.radius` must be > 0, got {self.radius_m}")
         object.__setattr__(self, "dense", bool(self.obstacle_mask.all()))
 
 

@@ -37,11 +37,11 @@ class WeightConfig:
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
-            raise ConfigError(f"--scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+            raise ConfigError(f"`scheme` must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
         if not self.beta > 0:
-            raise ConfigError(f"--beta must be > 0, got {self.beta}")
+            raise ConfigError(f"`beta` must be > 0, got {self.beta}")
         if self.clip is not None and not 0 <= self.clip[0] <= self.clip[1]:
-            raise ConfigError(f"--clip needs 0 <= LO <= HI, got {self.clip[0]} {self.clip[1]}")
+            raise ConfigError(f"`clip` needs 0 <= LO <= HI, got {self.clip[0]} {self.clip[1]}")
 
 
 @dataclass(frozen=True)

@@ -81,9 +81,9 @@ class WindowOptions:
 
     def __post_init__(self) -> None:
         if self.normalizer not in NORMALIZERS:
-            raise ConfigError(f"--normalizer must be one of {', '.join(NORMALIZERS)}, got {self.normalizer!r}")
+            raise ConfigError(f"`normalizer` must be one of {', '.join(NORMALIZERS)}, got {self.normalizer!r}")
         if not np.isfinite(self.termination_penalty):
-            raise ConfigError(f"--termination-penalty must be finite, got {self.termination_penalty}")
+            raise ConfigError(f"`termination_penalty` must be finite, got {self.termination_penalty}")
 
     @classmethod
     def for_env(cls, env: str) -> WindowOptions:
@@ -165,7 +165,7 @@ def build_windows(
     episode followed by H - 1 zero rows (normalised), and `starts` index those padded rows.
     """
     if horizon <= 0 or stride <= 0:
-        raise ConfigError(f"--horizon and --stride must be > 0, got {horizon} and {stride}")
+        raise ConfigError(f"`horizon` and `stride` must be > 0, got {horizon} and {stride}")
     options = options or WindowOptions.for_env(env)
     observations, actions = arrays["observations"], arrays["actions"]
     rows = np.concatenate([observations, actions], axis=1).astype(np.float32)
@@ -173,7 +173,7 @@ def build_windows(
     breaks = terminals.copy() if env.startswith("maze2d") else terminals | arrays["timeouts"]
     if options.split_at_goal_exit:
         if not env.startswith("maze2d"):
-            raise ConfigError(f"--split-at-goal-exit is for Maze2D data, not {env}")
+            raise ConfigError(f"`split_at_goal_exit` is for Maze2D data, not {env}")
         breaks |= goal_exit_breaks(observations, env)
     bounds = segment_bounds(len(rows), breaks)
     rewards = arrays["rewards"].astype(np.float64).copy()
@@ -195,7 +195,7 @@ def build_windows(
         offset += b - a + (horizon - 1 if padded else 0)
     if not sum(len(s) for s in starts):
         longest = max(b - a for a, b in bounds)
-        raise DataError(f"--horizon {horizon} is longer than every segment of the data (longest {longest} steps)")
+        raise DataError(f"`horizon` {horizon} is longer than every segment of the data (longest {longest} steps)")
     first_step = np.concatenate(first_steps).astype(np.int64)
     return {
         "return_to_go": returns[first_step],

@@ -144,9 +144,9 @@ def prepare_diagnosis(
     normalised as the run's data, and the reference says so.
     """
     if windows <= 0:
-        raise ConfigError(f"--windows must be > 0, got {windows}")
+        raise ConfigError(f"`windows` must be > 0, got {windows}")
     if candidates is not None and candidates <= 0:
-        raise ConfigError(f"--candidates must be > 0, got {candidates}")
+        raise ConfigError(f"`num_candidates` must be > 0, got {candidates}")
     model, info = load_model(checkpoint)
     if not isinstance(model, IMLEGenerator):
         raise ConfigError(f"{checkpoint}: a {info.family} run; `imlectl diagnose` reads IMLE runs (imle family)")
@@ -155,7 +155,7 @@ def prepare_diagnosis(
     data_record = input_record(data)
     trained_on = data_record["sha256"] == info.data_sha256
     if weights is not None and domain == "navigation":
-        raise ConfigError("--weights: navigation windows have no episode steps to weigh by; leave it out")
+        raise ConfigError("`weights`: navigation windows have no episode steps to weigh by; leave it out")
     inputs = [input_record(checkpoint), data_record]
     if weights is not None:
         inputs.append(_check_weights(weights, data, data_record["sha256"]))

@@ -112,12 +112,12 @@ def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: in
     runtime = Runtime(case.dtype, case.graph if spec.frozen_graph else "frozen", case.layout, device)
     if task == "loco":
         if checkpoint is not None:
-            raise ConfigError("bench --task loco times random weights (latency needs no training); drop --checkpoint")
+            raise ConfigError("bench `task` loco times random weights (latency needs no training); drop `checkpoint`")
         return loco_planner(case.planner, case.batch, runtime, seed)
     if not spec.needs_checkpoint:
         return build_planner(case.planner, None, case.batch, runtime)
     if task == "nav" and checkpoint is None:
-        raise ConfigError(f"bench --task nav --planners {case.planner} needs --checkpoint (a nav run)")
+        raise ConfigError(f"bench `task` nav `planners` {case.planner} needs `checkpoint` (a nav run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
     return wrap_model(case.planner, model, info, case.batch, runtime)
 
@@ -172,11 +172,11 @@ def bench_planning(
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
     """
     if task not in BENCH_TASKS:
-        raise ConfigError(f"unknown bench --task {task!r}; known: {', '.join(BENCH_TASKS)}")
+        raise ConfigError(f"unknown bench `task` {task!r}; known: {', '.join(BENCH_TASKS)}")
     if repeats <= 0 or warmup < 0 or burst <= 0:
-        raise ConfigError(f"--repeats and --burst must be > 0 and --warmup >= 0, got {repeats}, {burst} and {warmup}")
+        raise ConfigError(f"`repeats` and `burst` must be > 0 and `warmup` >= 0, got {repeats}, {burst} and {warmup}")
     if task == "nav" and data is None:
-        raise ConfigError("bench --task nav needs --data (an eth-ucy-windows artifact)")
+        raise ConfigError("bench `task` nav needs `data` (an eth-ucy-windows artifact)")
     for case in cases:
         if task != "loco":
             planner_spec(case.planner)

@@ -35,7 +35,7 @@ def loco_planner(
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
     """Planner `name` (imle or diffuser) around random-weight hopper networks, run as `runtime` says."""
     if name not in LOCO_PRESETS:
-        raise ConfigError(f"no locomotion planner {name!r}; bench --task loco knows: {', '.join(LOCO_PRESETS)}")
+        raise ConfigError(f"no locomotion planner {name!r}; bench `task` loco knows: {', '.join(LOCO_PRESETS)}")
     check_locomotion_runtime(name, runtime)
     preset, family = LOCO_PRESETS[name]
     config = resolve_preset(preset)

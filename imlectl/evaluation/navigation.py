@@ -142,18 +142,18 @@ def load_eval_scenes(
     ConfigError when the rule leaves no pedestrian in any of the scenes; single empty scenes are kept (as the
     CFM-MPPI evaluation keeps them) and counted in the summary.
     """
-    for flag, value, known in (
-        ("--pedestrians", pedestrians, PEDESTRIAN_RULES),
-        ("--observe", observe, OBSERVATIONS),
-        ("--start", start, STARTS),
+    for key, value, known in (
+        ("pedestrians", pedestrians, PEDESTRIAN_RULES),
+        ("observe", observe, OBSERVATIONS),
+        ("start", start, STARTS),
     ):
         if value not in known:
-            raise ConfigError(f"{flag} must be one of {', '.join(known)}, got {value!r}")
+            raise ConfigError(f"`{key}` must be one of {', '.join(known)}, got {value!r}")
     arrays, index, config = read_nav_windows(windows, "test")
     ids = index.window_id.to_numpy()
     if isinstance(scenes, int | np.integer):
         if not 0 < scenes <= len(ids):
-            raise ConfigError(f"--scenes must be in 1..{len(ids)} (the evaluation set of {windows}), got {scenes}")
+            raise ConfigError(f"`scenes` must be in 1..{len(ids)} (the evaluation set of {windows}), got {scenes}")
         rows = np.arange(int(scenes))
     else:
         position = {int(i): row for row, i in enumerate(ids)}
@@ -170,9 +170,9 @@ def load_eval_scenes(
         mask &= future_mask.all(axis=-1)
     if not mask.any():
         raise ConfigError(
-            f"no pedestrian is left in the {len(rows)} scene(s) under --pedestrians {pedestrians} (window ids "
+            f"no pedestrian is left in the {len(rows)} scene(s) under `pedestrians` {pedestrians} (window ids "
             f"{', '.join(map(str, ids[rows][:5]))}{', ...' if len(rows) > 5 else ''}): nothing could collide; "
-            "take more --scenes" + (" or --pedestrians present" if pedestrians == "full-track" else "")
+            "take more `scenes`" + (" or `pedestrians` present" if pedestrians == "full-track" else "")
         )
     ego = arrays["ego/history"][rows]
     if start == "rest":
@@ -390,10 +390,10 @@ def warm_up(planner: NavigationPlanner, data: NavScenes, radius: float, seed: in
 def check_protocol(protocol: str, closed_loop: bool = False) -> None:
     """ConfigError for an unknown protocol, or replan asked together with the closed loop."""
     if protocol not in PROTOCOLS:
-        raise ConfigError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+        raise ConfigError(f"`protocol` must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
     if closed_loop and protocol != "open-loop":
         raise ConfigError(
-            f"--closed-loop replans at --rate on its own; it cannot be combined with --protocol {protocol}"
+            f"`closed_loop` replans at `rate` on its own; it cannot be combined with `protocol` {protocol}"
         )
 
 
@@ -495,9 +495,9 @@ def evaluate_navigation(
     """
     check_protocol(protocol, closed_loop)
     if not radius > 0:
-        raise ConfigError(f"--radius must be > 0, got {radius}")
+        raise ConfigError(f"`cost.radius` must be > 0, got {radius}")
     if closed_loop and (rate_hz is None or not rate_hz > 0):
-        raise ConfigError(f"--rate must be > 0 for --closed-loop, got {rate_hz}")
+        raise ConfigError(f"`rate` must be > 0 for `closed_loop`, got {rate_hz}")
     data = load_eval_scenes(Path(windows_path), scenes, pedestrians, observe, start)
     if parallel is None:
         results = run_scenes(

@@ -74,7 +74,7 @@ class LocomotionOptions:
 
         checkpoint = _needs_checkpoint(common)
         if self.value is None:
-            raise ConfigError(f"--task {common.task} needs --value (a run from `imlectl train --model value`)")
+            raise ConfigError(f"`task` {common.task} needs `value` (a run from `imlectl train --model value`)")
         return evaluate_locomotion_task(
             task=common.task, planner=common.planner, checkpoint=checkpoint, value=self.value,
             episodes=self.episodes, seed=common.seed, out=common.out, max_steps=self.max_steps,
@@ -108,7 +108,7 @@ class NavigationOptions:
 
         if self.data is None:
             raise ConfigError(
-                "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
+                "`task` ucy needs `data` (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
             )
         return evaluate_ucy(
             planner=common.planner, checkpoint=common.checkpoint, data=self.data, scenes=self.scenes,
@@ -124,7 +124,7 @@ TaskOptions = Maze2DOptions | LocomotionOptions | NavigationOptions
 DOMAINS: dict[str, type[Maze2DOptions] | type[LocomotionOptions] | type[NavigationOptions]] = {
     "Maze2D": Maze2DOptions,
     "locomotion": LocomotionOptions,
-    "navigation (--task ucy)": NavigationOptions,
+    "navigation (`task` ucy)": NavigationOptions,
 }
 
 
@@ -138,13 +138,13 @@ def task_options(task: str, given: Mapping[str, Any]) -> TaskOptions:
     elif task in LOCOMOTION_TASKS:
         domain = "locomotion"
     elif task == NAVIGATION_TASK:
-        domain = "navigation (--task ucy)"
+        domain = "navigation (`task` ucy)"
     else:
-        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
-    return given_options(domain, DOMAINS, given, f"--task {task}")
+        raise ConfigError(f"unknown `task` {task!r}; known tasks: {', '.join(TASKS)}")
+    return given_options(domain, DOMAINS, given, f"`task` {task}")
 
 
 def _needs_checkpoint(common: Common) -> Path:
     if common.checkpoint is None:
-        raise ConfigError(f"--task {common.task} needs --checkpoint")
+        raise ConfigError(f"`task` {common.task} needs `checkpoint`")
     return common.checkpoint

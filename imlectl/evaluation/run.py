@@ -36,18 +36,18 @@ def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     any work."""
     check_planner_for(task, planner)
     if episodes <= 0:
-        raise ConfigError(f"--episodes must be > 0, got {episodes}")
+        raise ConfigError(f"`episodes` must be > 0, got {episodes}")
 
 
 def check_planner_for(task: str, planner: str) -> None:
     """Reject an unknown task or planner, or a planner for another domain, listing the task's planners."""
     if task not in TASKS:
-        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
+        raise ConfigError(f"unknown `task` {task!r}; known tasks: {', '.join(TASKS)}")
     if task not in LOCOMOTION_TASKS:
         domain = NAVIGATION if task == NAVIGATION_TASK else MAZE2D
         if domain not in planner_spec(planner).domains:
             raise ConfigError(
-                f"--planner {planner} does not plan --task {task}; its planners: {', '.join(planners_for(domain))}"
+                f"`planner` {planner} does not plan `task` {task}; its planners: {', '.join(planners_for(domain))}"
             )
 
 
@@ -73,7 +73,7 @@ def evaluate(
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if task not in MAZE2D_TASKS:
-        raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
+        raise ConfigError(f"`task` {task} is evaluated on scenes, not episodes: pass `data` WINDOWS")
     check_output(out, MAZE2D_EVALUATION_KIND, [checkpoint])
     if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
         from imlectl.planners.onnx_runtime import read_onnx_info
@@ -84,7 +84,7 @@ def evaluate(
     if info.env != f"{task}-v1" or info.observation_dim != 4 or info.transition_dim != 6:
         raise ConfigError(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
-            f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
+            f"{info.transition_dim}); `task` {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     build = partial(build_planner, planner, checkpoint, num_candidates, runtime)
     torch.manual_seed(seed)
@@ -205,11 +205,11 @@ def evaluate_locomotion_task(
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if max_steps <= 0:
-        raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
+        raise ConfigError(f"`max_steps` must be > 0, got {max_steps}")
     check_output(out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
-        raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
+        raise ConfigError(f"{checkpoint}: trained on {info.env}; `task` {task} needs a {task} checkpoint")
     build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, runtime)
     torch.manual_seed(seed)
     built = build()

@@ -42,11 +42,11 @@ class WorkerError(ImlectlError):
 def check_workers(workers: int, closed_loop: bool = False) -> None:
     """ConfigError for fewer than one worker, or several with the closed loop (its deadlines are wall-clock)."""
     if workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+        raise ConfigError(f"`workers` must be >= 1, got {workers}")
     if closed_loop and workers > 1:
         raise ConfigError(
-            "--closed-loop judges every plan against a real-time deadline, which workers sharing the cores would "
-            "distort: run it with --workers 1"
+            "`closed_loop` judges every plan against a real-time deadline, which workers sharing the cores would "
+            "distort: run it with `workers` 1"
         )
 
 

@@ -53,7 +53,7 @@ def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, 
     """
     out = Path(out)
     if out.suffix != ".onnx":
-        raise ConfigError(f"--out must be a .onnx file, got {out}")
+        raise ConfigError(f"`out` must be a .onnx file, got {out}")
     info = read_checkpoint_info(run_dir)
     if info.family != "imle":
         raise ConfigError(f"{run_dir}: a {info.family} checkpoint; ONNX export supports imle generators only")
@@ -76,13 +76,13 @@ def onnx_model_bytes(
     onnx = _onnx()
     opset = DEFAULT_OPSET if opset is None else opset
     if not MIN_OPSET <= opset <= MAX_OPSET:
-        raise ConfigError(f"--opset must be in [{MIN_OPSET}, {MAX_OPSET}], got {opset}")
+        raise ConfigError(f"`opset` must be in [{MIN_OPSET}, {MAX_OPSET}], got {opset}")
     if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+        raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
     if not isinstance(model, IMLEGenerator):
         raise ConfigError(f"ONNX export supports imle generators only, got {type(model).__name__}")
     if any(p.dtype != torch.float32 for p in model.parameters()):
-        raise ConfigError("ONNX export needs float32 weights (--dtype fp32)")
+        raise ConfigError("ONNX export needs float32 weights (`runtime.dtype` fp32)")
     metadata = ExportedModelInfo(
         family=info.family,
         env=info.env,

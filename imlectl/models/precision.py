@@ -28,7 +28,10 @@ def check_precision(precision: str, layout: str) -> None:
     if precision not in PRECISIONS:
         raise ConfigError(f"unknown dtype {precision!r}; known: {', '.join(PRECISIONS)}")
     if precision == "mixed" and layout != "time-major":
-        raise ConfigError(f"--dtype mixed runs in the time-major layout's GEMMs; use --layout time-major, not {layout}")
+        raise ConfigError(
+            f"`runtime.dtype` mixed runs in the time-major layout's GEMMs; use `runtime.layout` time-major, "
+            f"not {layout}"
+        )
 
 
 def set_precision(model: nn.Module, precision: str, device: torch.device | str = "cpu") -> nn.Module:

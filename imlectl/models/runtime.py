@@ -33,7 +33,7 @@ class Runtime:
             raise ConfigError(f"unknown graph {self.graph!r}; known: {', '.join(GRAPHS)}")
         check_precision(self.dtype, self.layout)
         if self.device not in DEVICES:  # whether CUDA is usable is asked where the network moves (torch_device)
-            raise ConfigError(f"unknown --device {self.device!r}; known: {', '.join(DEVICES)}")
+            raise ConfigError(f"unknown `runtime.device` {self.device!r}; known: {', '.join(DEVICES)}")
 
     @property
     def torch_device(self) -> torch.device:

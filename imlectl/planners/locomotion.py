@@ -177,15 +177,15 @@ def load_locomotion_planner(
     from imlectl.models.registry import load_model
 
     if name not in LOCOMOTION_PLANNERS:
-        raise ConfigError(f"unknown locomotion --planner {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
+        raise ConfigError(f"unknown locomotion `planner` {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
     check_locomotion_runtime(name, runtime)
     model, info = load_model(checkpoint)
     value, value_info = load_model(value_checkpoint)
     family = _GENERATOR_FAMILIES[name]
     if info.family != family:
-        raise ConfigError(f"{checkpoint}: a {info.family} run; --planner {name} needs a {family} run")
+        raise ConfigError(f"{checkpoint}: a {info.family} run; `planner` {name} needs a {family} run")
     if value_info.family != "value":
-        raise ConfigError(f"{value_checkpoint}: a {value_info.family} run; --value needs `train --model value`")
+        raise ConfigError(f"{value_checkpoint}: a {value_info.family} run; `value` needs `train --model value`")
     if value_info.data_sha256 != info.data_sha256:
         raise ConfigError(f"{value_checkpoint}: trained on other windows than {checkpoint}; train both on one")
     value_steps, steps = value_info.run.diffusion.num_train_steps, info.run.diffusion.num_train_steps
@@ -200,7 +200,9 @@ def load_locomotion_planner(
 def check_locomotion_runtime(name: str, runtime: Runtime) -> None:
     """ConfigError for a runtime locomotion planner `name` cannot run with (Diffuser runs on the CPU only)."""
     if runtime.device != "cpu" and name != "imle":
-        raise ConfigError(f"locomotion planner {name!r} runs on the CPU only; --device {runtime.device} works for imle")
+        raise ConfigError(
+            f"locomotion planner {name!r} runs on the CPU only; `runtime.device` {runtime.device} works for imle"
+        )
 
 
 def locomotion_planner(

@@ -86,7 +86,7 @@ def mppi_config(base: MPPIConfig, overrides: list[str]) -> MPPIConfig:
     integers = [f.name for f in fields(MPPIConfig) if f.type == "int"]
     words = [item for item in overrides if item.partition("=")[0].strip() == "proposals"]
     numbers = [item for item in overrides if item not in words]
-    values: dict[str, object] = dict(numeric_overrides("--mppi", numbers, MPPI_SETTINGS, integers))
+    values: dict[str, object] = dict(numeric_overrides("mppi", numbers, MPPI_SETTINGS, integers))
     if words:  # a word, checked by MPPIConfig; the last one given wins, as for the numbers
         values["proposals"] = words[-1].partition("=")[2].strip()
     return replace(base, **values)

@@ -45,7 +45,7 @@ class NavPlanContext(PlanContext):
         if self.goal is None or self.neighbours is None or self.neighbour_mask is None:
             raise ValueError("a navigation context needs goal, neighbours and neighbour_mask")
         if not self.radius_m > 0:
-            raise ConfigError(f"--radius must be > 0, got {self.radius_m}")
+            raise ConfigError(f"`cost.radius` must be > 0, got {self.radius_m}")
         if self.steps_left is not None and not 0 < self.steps_left <= self.horizon:
             raise ConfigError(f"steps left must be in 1..{self.horizon} (the horizon), got {self.steps_left}")
 

@@ -203,7 +203,7 @@ class OnnxIMLEPlanner:
         if self.info.family != "imle":
             raise ConfigError(f"{where}: a {self.info.family} model; planner {self.name!r} needs an imle one")
         if num_candidates is not None and num_candidates <= 0:
-            raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+            raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
         self.num_candidates = num_candidates or self.info.num_candidates
         self.threads = threads
         self._rng = np.random.default_rng(seed)

@@ -120,7 +120,7 @@ def planners_for(domain: str) -> tuple[str, ...]:
 def planner_spec(name: str) -> PlannerSpec:
     """The spec of planner `name`; ConfigError for an unknown name, listing the known ones."""
     if name not in PLANNERS:
-        raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
+        raise ConfigError(f"unknown `planner` {name!r}; known planners: {', '.join(PLANNERS)}")
     return PLANNERS[name]
 
 
@@ -154,11 +154,11 @@ def build_planner(
         _check_options(spec, num_candidates, runtime)
         return spec.factory(None, None, num_candidates, **_options(spec, runtime, cost, mppi))
     if checkpoint is None:
-        raise ConfigError(f"--planner {name} needs --checkpoint (only {_checkpoint_free_names()} run without one)")
+        raise ConfigError(f"`planner` {name} needs `checkpoint` (only {_checkpoint_free_names()} run without one)")
     if Path(checkpoint).suffix == ".onnx":
         if not spec.onnx:
             onnx = " or ".join(n for n, s in PLANNERS.items() if s.onnx)
-            raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {onnx}")
+            raise ConfigError(f"{checkpoint}: an ONNX file; it runs with `planner` {onnx}")
         _check_options(spec, num_candidates, runtime)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
@@ -195,7 +195,7 @@ def _options(spec: PlannerSpec, runtime: Runtime, cost: NavCostConfig | None, mp
     options: dict[str, Any] = {"graph": runtime.graph} if spec.frozen_graph else {}
     if cost is not None:
         if NAVIGATION not in spec.domains:
-            raise ConfigError(f"--cost weighs navigation plans; --planner {spec.name} plans Maze2D")
+            raise ConfigError(f"`cost` weighs navigation plans; `planner` {spec.name} plans Maze2D")
         options["cost"] = cost
     if mppi:
         options["mppi"] = _mppi_settings(spec, mppi)
@@ -205,13 +205,13 @@ def _options(spec: PlannerSpec, runtime: Runtime, cost: NavCostConfig | None, mp
 def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
     """The planner's default MPPI settings with `name=value` overrides; ConfigError where they do not apply."""
     if spec.mppi is None:
-        raise ConfigError(f"--mppi sets MPPI's refinement; --planner {spec.name} has none")
+        raise ConfigError(f"`mppi` sets MPPI's refinement; `planner` {spec.name} has none")
     keys = {item.partition("=")[0].strip() for item in overrides}
     if not spec.needs_checkpoint and "num_samples" in keys:
-        raise ConfigError(f"--mppi num_samples: the {spec.name} planner's samples per plan are --candidates")
+        raise ConfigError(f"`mppi.num_samples`: the {spec.name} planner's samples per plan are `num_candidates`")
     if "proposals" in keys and not spec.refines_proposals:
         proposing = ", ".join(n for n, s in PLANNERS.items() if s.refines_proposals)
-        raise ConfigError(f"--mppi proposals: --planner {spec.name} refines no proposals ({proposing} do)")
+        raise ConfigError(f"`mppi.proposals`: `planner` {spec.name} refines no proposals ({proposing} do)")
     return mppi_config(spec.mppi(), list(overrides))
 
 
@@ -221,10 +221,12 @@ def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runti
     resolve_device(device)  # CUDA asked for and not usable: said before what the planner supports
     if device != "cpu" and not spec.device:
         on_device = ", ".join(n for n, s in PLANNERS.items() if s.device)
-        raise ConfigError(f"planner {name!r} runs on the CPU only; --device {device} works for {on_device}")
+        raise ConfigError(f"planner {name!r} runs on the CPU only; `runtime.device` {device} works for {on_device}")
     if spec.onnx and layout != "channels-first":
-        raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
+        raise ConfigError(f"planner {name!r} runs the exported ONNX graph; `runtime.layout` {layout} is not supported")
     if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"--candidates must be > 0, got {num_candidates}")
+        raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
     if spec.onnx and runtime.dtype != "fp32":
-        raise ConfigError(f"planner {name!r} runs the float32 ONNX graph; --dtype {runtime.dtype} is not supported")
+        raise ConfigError(
+            f"planner {name!r} runs the float32 ONNX graph; `runtime.dtype` {runtime.dtype} is not supported"
+        )

@@ -55,9 +55,9 @@ def sweep(
     spec = load_spec(spec_path, seeds)
     plan = plan_sweep(spec, out)
     if executable is not None and not executable.is_file():
-        raise ConfigError(f"--imlectl {executable}: no such file")
+        raise ConfigError(f"`imlectl` {executable}: no such file")
     if cpus is not None and (cpus < 1 or address is not None):
-        raise ConfigError(f"--cpus {cpus}: a count >= 1, for the local Ray only (not with --address)")
+        raise ConfigError(f"`cpus` {cpus}: a count >= 1, for the local Ray only (not with `address`)")
     check_output(out, SWEEP_KIND)
     ray = import_ray()
     with writer_lock(out):
@@ -103,5 +103,5 @@ def _check_resources(ray: ModuleType, spec: Spec, plan: Plan, local: bool) -> No
         if unit.cpus > have.get("CPU", 0) or unit.gpus > have.get("GPU", 0):
             raise ConfigError(
                 f"{spec.path}: {unit.id} asks for {unit.cpus:g} CPU(s) and {unit.gpus:g} GPU(s); the local Ray has "
-                f"{have.get('CPU', 0):g} and {have.get('GPU', 0):g} (lower [resources], or pass --address)"
+                f"{have.get('CPU', 0):g} and {have.get('GPU', 0):g} (lower [resources], or pass `address`)"
             )

@@ -87,7 +87,7 @@ class _Parser:
             raise self.fail("[grid] names no axis; give at least one, e.g. seed = [0, 1]")
         if seeds is not None:
             if seeds < 1 or "seed" not in grid:
-                raise self.fail(f"--seeds {seeds}: needs a seed axis in [grid] and a count >= 1")
+                raise self.fail(f"`seeds` {seeds}: needs a seed axis in [grid] and a count >= 1")
             grid["seed"] = [Value(seed, {}) for seed in range(seeds)]
         variables = self.table(record, "vars")
         for name, value in variables.items():

@@ -45,7 +45,7 @@ def bench_training(
     preset, as `imlectl train --set`.
     """
     if steps <= 0 or warmup < 0:
-        raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
+        raise ConfigError(f"`steps` must be > 0 and `warmup` >= 0, got {steps} and {warmup}")
     base = resolve_preset(preset, overrides)
     tensors, facts = training_data(Path(data), base, family) if data is not None else _generated_maze2d(base, seed)
     results = []

@@ -35,5 +35,5 @@ def build_objective(
 ) -> Objective:
     """The training objective of `family` over `data`; under data parallelism, computing `shard`'s share."""
     if family not in OBJECTIVES:
-        raise ConfigError(f"unknown --model {family!r}; known: {', '.join(OBJECTIVES)}")
+        raise ConfigError(f"unknown `model` {family!r}; known: {', '.join(OBJECTIVES)}")
     return OBJECTIVES[family](model, data, config, shard)

@@ -64,7 +64,7 @@ def load_nav_tensors(
     if int(config["horizon"]) != horizon:
         raise ConfigError(
             f"{data}: windows have horizon {config['horizon']}, the preset needs {horizon}; "
-            f"re-run `imlectl data prepare eth-ucy` with --horizon {horizon}"
+            f"re-run `imlectl data prepare eth-ucy` with `horizon` {horizon}"
         )
     history = min(history, int(config["history"]))
     layout = NavLayout(horizon=horizon, dt_s=float(config["dt_s"]), max_neighbours=max_neighbours, history=history)

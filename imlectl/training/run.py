@@ -172,13 +172,13 @@ def _d4rl_data(
     """Tensors and checkpoint facts of a D4RL-format `windows` artifact."""
     windows = load_windows(data, weights)
     if family == "value" and windows.conditioning != "start":
-        raise ConfigError(f"{data}: --model value trains on locomotion windows (hopper, ...), not {windows.env}")
+        raise ConfigError(f"{data}: `model` value trains on locomotion windows (hopper, ...), not {windows.env}")
     if family == "value" and config.value.discount != RETURN_DISCOUNT:
         raise ConfigError(f"value.discount: the windows' returns are discounted by {RETURN_DISCOUNT}")
     if windows.horizon != config.task.horizon:
         raise ConfigError(
             f"{data}: windows have horizon {windows.horizon}, preset {config.task.name} needs {config.task.horizon}; "
-            f"re-run `imlectl data prepare` with --horizon {config.task.horizon}"
+            f"re-run `imlectl data prepare` with `horizon` {config.task.horizon}"
         )
     task_env = f"{config.task.name}-v1"
     if windows.env.startswith("maze2d") and windows.env != task_env:
@@ -221,7 +221,7 @@ def _navigation_data(
 
 def _refuse_existing(out: Path) -> None:
     if (Path(out) / MANIFEST_NAME).exists():
-        raise ArtifactError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+        raise ArtifactError(f"{out}: already holds a run; pass `resume` to continue it or choose another `out`")
     return None
 
 
@@ -238,8 +238,8 @@ def _resume_state(out: Path, info: CheckpointInfo) -> TrainingState | None:
         if getattr(saved.run, part) != getattr(info.run, part):
             raise ConfigError(f"{out}: saved {part} config differs from the one asked for; cannot resume")
     if saved.seed != info.seed:
-        raise ConfigError(f"{out}: was started with --seed {saved.seed}, not {info.seed}")
+        raise ConfigError(f"{out}: was started with `seed` {saved.seed}, not {info.seed}")
     state = load_training_state(out)
     if state.step >= info.run.train.steps:
-        raise ConfigError(f"{out}: already at step {state.step}; pass a larger --steps to train further")
+        raise ConfigError(f"{out}: already at step {state.step}; pass a larger `steps` to train further")
     return state

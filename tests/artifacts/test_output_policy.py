@@ -160,9 +160,9 @@ def test_files_dots_and_folders_under_files_are_refused(tmp_path: Path, monkeypa
         _write(tmp_path / "file" / "out")
     monkeypatch.chdir(tmp_path)
     for name in (".", ".."):
-        with pytest.raises(ArtifactError, match=f"--out {name}: name the artifact to write"):
+        with pytest.raises(ArtifactError, match=f"`out` {name}: name the artifact to write"):
             _write(Path(name))
-    with pytest.raises(ArtifactError, match="--out must be a .mcap file"), atomic_file(tmp_path / "x.txt", ".mcap"):
+    with pytest.raises(ArtifactError, match="`out` must be a .mcap file"), atomic_file(tmp_path / "x.txt", ".mcap"):
         pass
     assert (tmp_path / "file").read_text() == "mine\n"
 

@@ -191,7 +191,7 @@ def test_presets_and_config_errors() -> None:
         PrepareConfig(train_scenes=("eth", "atlantis"))
     with pytest.raises(ConfigError, match="both"):
         PrepareConfig(train_scenes=("eth",), test_scenes=("eth",))
-    with pytest.raises(ConfigError, match="--dt"):
+    with pytest.raises(ConfigError, match="`dt_s` must divide or be a multiple of"):
         PrepareConfig(dt_s=0.3)
-    with pytest.raises(ConfigError, match="--preset"):
+    with pytest.raises(ConfigError, match="`preset`: unknown preset 'nav-h30'"):
         build_config("nav-h30")

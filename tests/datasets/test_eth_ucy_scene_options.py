@@ -112,9 +112,9 @@ def test_neighbour_query_filter_and_slot_padding() -> None:
     near = window | {"neighbour_history": np.full((1, 2, 4), 0.5)}  # a neighbour 0.71 m away at the start
     assert not eval_candidate(near, _config()) and eval_candidate(near, _config(eval_filter="none"))
     assert eval_candidate(near, _config(eval_start_clearance_m=0.5))
-    with pytest.raises(ConfigError, match="--neighbours must be one of capped, all, got 'some'"):
+    with pytest.raises(ConfigError, match="`neighbours` must be one of capped, all, got 'some'"):
         _config(neighbours="some")
-    with pytest.raises(ConfigError, match="--eval-filter must be one of clear-start, none, got 'clear'"):
+    with pytest.raises(ConfigError, match="`eval_filter` must be one of clear-start, none, got 'clear'"):
         _config(eval_filter="clear")
 
 

@@ -135,7 +135,7 @@ def test_progress_counts() -> None:
 
 @pytest.mark.parametrize("steps", [0, -5])
 def test_bad_steps(steps: int) -> None:
-    with pytest.raises(ConfigError, match=f"--steps must be > 0, got {steps}"):
+    with pytest.raises(ConfigError, match=f"`steps` must be > 0, got {steps}"):
         generate_maze2d("umaze", steps, seed=0)
 
 

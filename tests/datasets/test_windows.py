@@ -78,15 +78,15 @@ def test_maze2d_segments_end_where_the_ball_leaves_the_goal() -> None:
 
 
 def test_window_options_are_checked() -> None:
-    with pytest.raises(ConfigError, match="--normalizer must be one of limits, gaussian"):
+    with pytest.raises(ConfigError, match="`normalizer` must be one of limits, gaussian"):
         WindowOptions(normalizer="minmax", padding=False, split_at_goal_exit=False, termination_penalty=0.0)
     options = replace(WindowOptions.for_env("hopper-medium-v2"), split_at_goal_exit=True)
-    with pytest.raises(ConfigError, match="--split-at-goal-exit is for Maze2D data"):
+    with pytest.raises(ConfigError, match="`split_at_goal_exit` is for Maze2D data"):
         build_windows(_arrays(20), "hopper-medium-v2", horizon=5, stride=1, options=options)
 
 
 def test_horizon_longer_than_every_segment_is_a_clear_error() -> None:
-    with pytest.raises(DataError, match="--horizon 50 is longer than every segment of the data \\(longest 20"):
+    with pytest.raises(DataError, match="`horizon` 50 is longer than every segment of the data \\(longest 20"):
         build_windows(_arrays(20), "hopper-medium-v2", horizon=50, stride=1)  # no terminal: nothing padded
 
 

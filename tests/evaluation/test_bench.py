@@ -39,7 +39,7 @@ def test_burst_plans_each_case_in_a_row_and_times_the_last(tiny_run: Path, monke
     rows = bench_planning("maze2d", cases, checkpoint=tiny_run, repeats=2, warmup=0, seed=0, burst=3)
     assert calls == [1, 1, 1, 2, 2, 2] * 2  # per round: three plans of each case in a row
     assert rows["batch"] == [1, 2, 1, 2]  # one timed plan per case and round
-    with pytest.raises(ConfigError, match="--burst must be > 0"):
+    with pytest.raises(ConfigError, match="`burst` must be > 0"):
         bench_planning("maze2d", cases, checkpoint=tiny_run, repeats=1, warmup=0, seed=0, burst=0)
 
 
@@ -101,7 +101,7 @@ def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path:
 def test_bench_rejects_unknown_planner_and_task() -> None:
     with pytest.raises(ConfigError, match="known planners"):
         bench_planning("maze2d", [BenchCase("nope", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
-    with pytest.raises(ConfigError, match="unknown bench --task"):
+    with pytest.raises(ConfigError, match="unknown bench `task`"):
         bench_planning("cartpole", [BenchCase("imle", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
     with pytest.raises(ConfigError, match="no locomotion planner 'mppi'"):
         bench_planning("loco", [BenchCase("mppi", 1, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
@@ -130,7 +130,7 @@ def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, 
     rows = bench_planning("nav", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
     assert rows["planner"] == ["straight", "mppi", "imle", "imle-mppi"] * 2
     assert all(r > 0 for p, r in zip(rows["planner"], rows["refine_ms"], strict=True) if p == "imle-mppi")
-    with pytest.raises(ConfigError, match="needs --checkpoint"):
+    with pytest.raises(ConfigError, match="needs `checkpoint`"):
         bench_planning(
             "nav", [BenchCase("imle", 4, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0, data=windows
         )

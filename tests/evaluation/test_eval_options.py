@@ -10,6 +10,7 @@ import pytest
 import typer
 
 from imlectl.cli.evaluate import evaluate
+from imlectl.cli.flags import flag
 from imlectl.errors import ConfigError
 from imlectl.evaluation.options import (
     LocomotionOptions,
@@ -17,7 +18,6 @@ from imlectl.evaluation.options import (
     NavigationOptions,
     task_options,
 )
-from imlectl.option_groups import flag
 
 
 def test_each_task_takes_its_domain_options_and_refuses_the_others() -> None:
@@ -27,14 +27,14 @@ def test_each_task_takes_its_domain_options_and_refuses_the_others() -> None:
     ucy = task_options("ucy", {"data": Path("w"), "mppi": ("temperature=5",), "candidates": 8})
     assert ucy == NavigationOptions(data=Path("w"), mppi=("temperature=5",), candidates=8)
     with pytest.raises(
-        ConfigError, match=re.escape("--scenes is a navigation (--task ucy) option; --task maze2d-umaze")
+        ConfigError, match=re.escape("`scenes` is a navigation (`task` ucy) option; `task` maze2d-umaze")
     ):
         task_options("maze2d-umaze", {"scenes": 3})
-    with pytest.raises(ConfigError, match="--episodes is a Maze2D and locomotion option; --task ucy"):
+    with pytest.raises(ConfigError, match="`episodes` is a Maze2D and locomotion option; `task` ucy"):
         task_options("ucy", {"episodes": 3})
-    with pytest.raises(ConfigError, match="--multi-task is a Maze2D option; --task hopper"):
+    with pytest.raises(ConfigError, match="`multi_task` is a Maze2D option; `task` hopper"):
         task_options("hopper", {"multi_task": True})
-    with pytest.raises(ConfigError, match="unknown --task 'x'; known tasks: maze2d-umaze"):
+    with pytest.raises(ConfigError, match="unknown `task` 'x'; known tasks: maze2d-umaze"):
         task_options("x", {})
 
 

@@ -153,5 +153,5 @@ def test_bad_locomotion_eval_input_gives_one_line(
 
 
 def test_value_training_refuses_maze2d_windows(umaze_windows: Path, tmp_path: Path) -> None:
-    with pytest.raises(Exception, match="--model value trains on locomotion windows"):
+    with pytest.raises(Exception, match="`model` value trains on locomotion windows"):
         train_model(umaze_windows, tmp_path / "v", resolve_preset("loco-hopper", TINY), seed=0, family="value")

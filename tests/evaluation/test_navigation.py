@@ -136,11 +136,11 @@ def test_bad_input(setup: tuple[Path, Path], tiny_run: Path) -> None:
     straight = build_planner("straight", None)
     with pytest.raises(ConfigError, match="radius"):
         evaluate_navigation(straight, windows, scenes=2, radius=-1, seed=0)
-    with pytest.raises(ConfigError, match="--rate"):
+    with pytest.raises(ConfigError, match="`rate` must be > 0 for `closed_loop`"):
         evaluate_navigation(straight, windows, scenes=2, radius=0.5, seed=0, closed_loop=True, rate_hz=0)
     with pytest.raises(ConfigError, match="not in the evaluation set"):
         evaluate_navigation(straight, windows, scenes=[123456], radius=0.5, seed=0)
-    with pytest.raises(ConfigError, match="--scenes"):
+    with pytest.raises(ConfigError, match="`scenes` must be in 1[.][.]"):
         evaluate_navigation(straight, windows, scenes=11, radius=0.5, seed=0)
     maze = build_planner("imle", tiny_run)  # the Maze2D IMLE planner
     with pytest.raises(ConfigError, match="not a navigation planner"):
@@ -171,7 +171,7 @@ def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[P
     assert (kept.metrics.min_clearance_m >= every.metrics.min_clearance_m).all()
     assert planner_label(kept.summary) == "straight (full-track pedestrians)"
     assert planner_label(every.summary) == "straight"
-    with pytest.raises(ConfigError, match="--pedestrians"):
+    with pytest.raises(ConfigError, match="`pedestrians` must be one of"):
         load_eval_scenes(windows, 2, "everyone")
 
 
@@ -223,7 +223,7 @@ def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path:
     assert navigation_table(outs).splitlines()[0] == f"| Metric | {columns} |"
     open_loop = evaluate_navigation(_planner("straight", run), windows, scenes=2, radius=0.5, seed=0)
     assert open_loop.summary["protocol"] == "open-loop" and planner_label(open_loop.summary) == "straight"
-    with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan"):
+    with pytest.raises(ConfigError, match="`protocol` must be one of open-loop, replan"):
         evaluate_navigation(_planner("straight", run), windows, scenes=1, radius=0.5, seed=0, protocol="mpc")
 
 
@@ -252,7 +252,7 @@ def test_scene_options_start_at_rest_and_observe_next(setup: tuple[Path, Path]) 
     speed = np.linalg.norm(recorded.goal - recorded.ego_history[:, -1, :2], axis=-1) / (20 * 0.4)
     np.testing.assert_allclose(results.metrics.smoothness_mps, speed, rtol=1e-4)
     assert planner_label(results.summary) == "straight (pedestrians seen at t + dt, start at rest)"
-    with pytest.raises(ConfigError, match="--observe must be one of current, next"):
+    with pytest.raises(ConfigError, match="`observe` must be one of current, next"):
         load_eval_scenes(windows, 1, observe="later")
-    with pytest.raises(ConfigError, match="--start must be one of recorded, rest"):
+    with pytest.raises(ConfigError, match="`start` must be one of recorded, rest"):
         load_eval_scenes(windows, 1, start="moving")

@@ -144,9 +144,9 @@ def test_steps_left_moves_the_goal_and_the_cost_ignores_the_padding() -> None:
 
 
 def test_bad_input() -> None:
-    with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan, got 'mpc'"):
+    with pytest.raises(ConfigError, match="`protocol` must be one of open-loop, replan, got 'mpc'"):
         check_protocol("mpc")
-    with pytest.raises(ConfigError, match="--closed-loop"):
+    with pytest.raises(ConfigError, match="`closed_loop` replans at `rate` on its own"):
         check_protocol("replan", closed_loop=True)
     with pytest.raises(ConfigError, match="steps left must be in 1..20"):
         _context(0)

@@ -78,5 +78,5 @@ def test_bench_runs_mixed_only_in_the_time_major_layout() -> None:
         ("fp32", "time-major"),
         ("mixed", "time-major"),
     ]
-    with pytest.raises(ConfigError, match="--layout time-major"):
+    with pytest.raises(ConfigError, match="`runtime.layout` time-major"):
         bench_cases(["imle"], [64], ["mixed"], ["frozen"], ["channels-first"])

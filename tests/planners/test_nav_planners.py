@@ -165,11 +165,11 @@ def test_time_grid_and_registry_checks() -> None:
     assert PLANNERS["imle-mppi"].refines_proposals and not PLANNERS["mppi"].refines_proposals
     with pytest.raises(ConfigError, match="refines no proposals"):
         build_planner("mppi", None, mppi=["proposals=joint"])
-    with pytest.raises(ConfigError, match="samples per plan are --candidates"):
+    with pytest.raises(ConfigError, match="samples per plan are `num_candidates`"):
         build_planner("mppi", None, mppi=["num_samples=8"])
-    with pytest.raises(ConfigError, match="--planner straight has none"):
+    with pytest.raises(ConfigError, match="`planner` straight has none"):
         build_planner("straight", None, mppi=["temperature=5"])
-    with pytest.raises(ConfigError, match="needs --checkpoint"):
+    with pytest.raises(ConfigError, match="needs `checkpoint`"):
         build_planner("imle-mppi", None)
     with pytest.raises(ConfigError, match="radius"):
         _context(radius_m=-1.0)

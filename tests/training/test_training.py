@@ -59,7 +59,7 @@ def test_resume_recovers_a_run_killed_between_its_two_renames(
 def test_resume_refuses_a_changed_architecture_or_seed(tiny_run: Path, umaze_windows: Path) -> None:
     with pytest.raises(ConfigError, match="saved model config differs"):
         train_model(umaze_windows, tiny_run, tiny_config("train.steps=30", "model.base_dim=16"), seed=0, resume=True)
-    with pytest.raises(ConfigError, match="--seed 0, not 1"):
+    with pytest.raises(ConfigError, match="`seed` 0, not 1"):
         train_model(umaze_windows, tiny_run, tiny_config("train.steps=30"), seed=1, resume=True)
     with pytest.raises(ConfigError, match="already at step 20"):
         train_model(umaze_windows, tiny_run, tiny_config(), seed=0, resume=True)
@@ -67,7 +67,7 @@ def test_resume_refuses_a_changed_architecture_or_seed(tiny_run: Path, umaze_win
 
 def test_existing_run_is_not_overwritten_without_resume(tiny_run: Path, umaze_windows: Path) -> None:
     before = file_sha256(tiny_run)
-    with pytest.raises(ArtifactError, match="already holds a run; pass --resume"):
+    with pytest.raises(ArtifactError, match="already holds a run; pass `resume`"):
         train_model(umaze_windows, tiny_run, tiny_config(), seed=0)
     assert file_sha256(tiny_run) == before
 

@@ -67,27 +67,27 @@ class PrepareConfig:
     def __post_init__(self) -> None:
         for name in ("horizon", "history", "max_neighbours", "eval_scenes", "smooth_window"):
             if getattr(self, name) <= 0:
-                raise ConfigError(f"{_flag(name)} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"`{name}` must be > 0, got {getattr(self, name)}")
         for name in ("dt_s", "neighbour_radius_m", "safety_radius_m"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"{_flag(name)} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"`{name}` must be > 0, got {getattr(self, name)}")
         for name, known in (("neighbours", NEIGHBOUR_RULES), ("eval_filter", EVAL_FILTERS)):
             if getattr(self, name) not in known:
-                raise ConfigError(f"{_flag(name)} must be one of {', '.join(known)}, got {getattr(self, name)!r}")
+                raise ConfigError(f"`{name}` must be one of {', '.join(known)}, got {getattr(self, name)!r}")
         if self.eval_start_clearance_m < 0:
-            raise ConfigError(f"--eval-start-clearance must be >= 0, got {self.eval_start_clearance_m}")
+            raise ConfigError(f"`eval_start_clearance_m` must be >= 0, got {self.eval_start_clearance_m}")
         if self.augment < 0 or self.translate_m < 0:
-            raise ConfigError(f"--augment and translate_m must be >= 0, got {self.augment}, {self.translate_m}")
+            raise ConfigError(f"`augment` and translate_m must be >= 0, got {self.augment}, {self.translate_m}")
         if not 0 <= self.smooth_prob <= 1:
-            raise ConfigError(f"--smooth-prob must be in [0, 1], got {self.smooth_prob}")
+            raise ConfigError(f"`smooth_prob` must be in [0, 1], got {self.smooth_prob}")
         if self.smooth_window % 2 == 0 or self.smooth_polyorder >= self.smooth_window:
             raise ConfigError(f"smooth_window must be odd and > smooth_polyorder, got {self.smooth_window}")
         ratio = RAW_DT_S / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9 and abs(1 / ratio - round(1 / ratio)) > 1e-9:
             raise ConfigError(
-                f"--dt must divide or be a multiple of {RAW_DT_S} s (trajdata resamples), got {self.dt_s}"
+                f"`dt_s` must divide or be a multiple of {RAW_DT_S} s (trajdata resamples), got {self.dt_s}"
             )
-        for split, scenes in (("--train", self.train_scenes), ("--test", self.test_scenes)):
+        for split, scenes in (("`train_scenes`", self.train_scenes), ("`test_scenes`", self.test_scenes)):
             unknown = [name for name in scenes if name not in SCENES]
             if unknown:
                 raise ConfigError(f"{split}: unknown scene(s) {', '.join(unknown)}; known: {', '.join(SCENES)}")
@@ -95,7 +95,7 @@ class PrepareConfig:
                 raise ConfigError(f"{split} names no scene; known: {', '.join(SCENES)}")
         both = sorted(set(self.train_scenes) & set(self.test_scenes))
         if both:
-            raise ConfigError(f"scene(s) {', '.join(both)} are in both --train and --test")
+            raise ConfigError(f"scene(s) {', '.join(both)} are in both `train_scenes` and `test_scenes`")
 
     @property
     def history_s(self) -> float:
@@ -126,11 +126,11 @@ def build_config(
     When dt differs from the preset's, history and the smoothing window keep their durations in seconds.
     """
     if preset not in NAV_PRESETS:
-        raise ConfigError(f"--preset: unknown preset {preset!r}; known: {', '.join(NAV_PRESETS)}")
+        raise ConfigError(f"`preset`: unknown preset {preset!r}; known: {', '.join(NAV_PRESETS)}")
     base = NAV_PRESETS[preset]
     dt = base.dt_s if dt_s is None else dt_s
     if not dt > 0:
-        raise ConfigError(f"--dt must be > 0, got {dt}")
+        raise ConfigError(f"`dt_s` must be > 0, got {dt}")
     same_dt = abs(dt - base.dt_s) < 1e-12
     if history is None:
         history = base.history if same_dt else max(1, round(HISTORY_S / dt))
@@ -147,10 +147,6 @@ def build_config(
 def parse_scenes(text: str) -> tuple[str, ...]:
     """'eth, hotel' -> ('eth', 'hotel')."""
     return tuple(name.strip().lower() for name in text.split(",") if name.strip())
-
-
-def _flag(name: str) -> str:
-    return {"dt_s": "--dt", "neighbour_radius_m": "--radius-neighbours"}.get(name, f"--{name.replace('_', '-')}")
 
 
 def _plain(value: Any) -> Any:

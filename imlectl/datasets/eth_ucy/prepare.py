@@ -69,7 +69,7 @@ def check_inputs(raw: Path, config: PrepareConfig) -> dict[str, str]:
         found = max(longest[file] for file in files)
         if need > found:
             raise DataError(
-                f"--horizon {config.horizon} at --dt {config.dt_s:g} s with {config.history} history steps needs "
+                f"`horizon` {config.horizon} at `dt_s` {config.dt_s:g} s with {config.history} history steps needs "
                 f"tracks of {need:g} s; the longest {split} track ({', '.join(scenes)}) lasts {found:g} s"
             )
     return {name: file_sha256(folder / name) for name in RAW_NAMES}
@@ -107,7 +107,7 @@ def prepare_eth_ucy(
                 else f"window(s) with a neighbour, none closer than {config.eval_start_clearance_m:g} m at the start"
             )
             raise DataError(
-                f"--eval-scenes {config.eval_scenes}: the test scenes ({', '.join(config.test_scenes)}) have only "
+                f"`eval_scenes` {config.eval_scenes}: the test scenes ({', '.join(config.test_scenes)}) have only "
                 f"{found} {kept} (of {candidates})"
             )
         augmented, transforms = augment_windows(train, config, np.random.default_rng([seed, 1]))

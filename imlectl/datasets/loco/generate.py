@@ -68,7 +68,7 @@ def _log_mujoco_warning(message: str) -> None:
 def check_steps(steps: int) -> None:
     """ConfigError unless `steps` is positive."""
     if steps <= 0:
-        raise ConfigError(f"--steps must be > 0, got {steps}")
+        raise ConfigError(f"`steps` must be > 0, got {steps}")
 
 
 def _episode_seed(rng: np.random.Generator) -> int:

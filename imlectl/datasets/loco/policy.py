@@ -48,7 +48,7 @@ def resolve_policy(env: str, policy: str, policies_dir: Path) -> tuple[Path, str
     if policy in LEVELS:
         return Path(policies_dir) / f"{LEVELS[policy]}_{env}.npz", policy
     if not policy.endswith(".npz"):
-        raise ConfigError(f"--policy must be {', '.join(LEVELS)}, medium-expert or a .npz file, got {policy!r}")
+        raise ConfigError(f"`policy` must be {', '.join(LEVELS)}, medium-expert or a .npz file, got {policy!r}")
     path = Path(policy)
     prefix = path.name.split("_", 1)[0]
     return path, next((level for level, p in LEVELS.items() if p == prefix), "custom")

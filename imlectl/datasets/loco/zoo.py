@@ -101,7 +101,7 @@ def catalogue_policies(names: Sequence[str] = ()) -> list[SourceFile]:
     unknown = [name for name in wanted if name not in files]
     if unknown:
         known = ", ".join(name.removesuffix(".npz") for name in files)
-        raise ConfigError(f"unknown policy {', '.join(unknown)}; the catalogue has {known} (or give --url)")
+        raise ConfigError(f"unknown policy {', '.join(unknown)}; the catalogue has {known} (or give `url`)")
     return [files[name] for name in wanted] if wanted else list(files.values())
 
 

@@ -47,7 +47,7 @@ def generate_maze2d(
     check_maze(maze)
     count = DATASET_STEPS[maze] if steps is None else int(steps)
     if count <= 0:
-        raise ConfigError(f"--steps must be > 0, got {count}")
+        raise ConfigError(f"`steps` must be > 0, got {count}")
     rng = np.random.default_rng(seed)
     env = Maze2DEnv(maze)
     controller = WaypointController(maze, rng)
