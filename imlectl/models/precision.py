@@ -3,7 +3,7 @@
 - "fp32": float32 weights and activations.
 - "bf16": the weights cast to bfloat16; inputs follow them (AMX makes the products fast on recent Xeons).
 - "mixed": float32 weights and activations, but the matrix products of the wide convolutions (at least
-  WIDE_CHANNELS input channels) in bfloat16 with float32 accumulation. On this machine's AMX a bfloat16 GEMM
+  time_major.WIDE_CHANNELS input channels) in bfloat16 with float32 accumulation. On this machine's AMX a bfloat16 GEMM
   of K >= 128 is 2.5-5x faster than float32, while narrow ones (K <= 32) are slower, bound by a fixed cost per
   call; and the narrow layers, GroupNorm and the conditioning carry most of the bf16 rounding error of a
   small network (docs/benchmarks.md: the navigation generator's controls move 0.3 % in "mixed", 2.5 % in
@@ -18,9 +18,9 @@ import torch
 from torch import nn
 
 from imlectl.errors import ConfigError
+from imlectl.models.unet import LayoutNetwork
 
 PRECISIONS: Final[dict[str, torch.dtype]] = {"fp32": torch.float32, "bf16": torch.bfloat16, "mixed": torch.float32}
-WIDE_CHANNELS: Final = 128  # "mixed": convolutions with at least this many input channels multiply in bfloat16
 
 
 def check_precision(precision: str, layout: str) -> None:
@@ -35,10 +35,11 @@ def check_precision(precision: str, layout: str) -> None:
 
 
 def set_precision(model: nn.Module, precision: str, device: torch.device | str = "cpu") -> nn.Module:
-    """Move `model` to `device` in `precision`'s weight dtype and mark its wide convolutions for "mixed"."""
+    """Move `model` to `device` in `precision`'s weight dtype; under "mixed", every LayoutNetwork inside it
+    multiplies its wide convolutions (time_major.WIDE_CHANNELS input channels or more) in bfloat16
+    (`wide_gemm_dtype`)."""
     model = model.to(device=device, dtype=PRECISIONS[precision])
     for module in model.modules():
-        if isinstance(module, nn.Conv1d | nn.ConvTranspose1d):
-            wide = precision == "mixed" and module.in_channels >= WIDE_CHANNELS
-            module.gemm_dtype = torch.bfloat16 if wide else None  # read by time_major.conv
+        if isinstance(module, LayoutNetwork):
+            module.wide_gemm_dtype = torch.bfloat16 if precision == "mixed" else None
     return model

@@ -16,11 +16,14 @@ Where it pays (docs/benchmarks.md): under the compiled graph, with its weights f
 measured, most for wide layers in bfloat16 (the locomotion generator's 512-channel levels); eager or frozen
 the shifted sums are separate ops and it is slower, and in training (the backward of the shifted sums)
 oneDNN's convolutions are as fast or faster, so this is a run-time layout choice, like channels-last. The
-weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently. The products of
-convolutions marked with a `gemm_dtype` (precision "mixed", imlectl/models/precision.py) run in that dtype.
+weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently. A forward given
+a `wide_dtype` (the network's `wide_gemm_dtype`, set by precision "mixed", imlectl/models/precision.py) runs the
+products of the convolutions with at least WIDE_CHANNELS input channels in that dtype.
 """
 
 from __future__ import annotations
+
+from typing import Final
 
 import torch
 import torch.nn.functional as F
@@ -29,22 +32,30 @@ from torch import nn
 from imlectl.models.activations import mish
 from imlectl.models.conditioning import per_sample
 
+WIDE_CHANNELS: Final = 128  # convolutions with at least this many input channels multiply in `wide_dtype`
 
-def conv(module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
-    """The (transposed) convolution `module` on x (B, H, C) -> (B, H_out, C_out), as a GEMM and a shifted sum."""
+
+def conv(
+    module: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor, wide_dtype: torch.dtype | None = None
+) -> torch.Tensor:
+    """The (transposed) convolution `module` on x (B, H, C) -> (B, H_out, C_out), as a GEMM and a shifted sum;
+    the product in `wide_dtype` when given and the convolution is wide (WIDE_CHANNELS)."""
     batch, length, channels = _check(module, x)
     rows = x.reshape(batch * length, channels)
     if isinstance(module, nn.ConvTranspose1d):
-        return _transposed(module, rows, batch, length)
-    taps = _product(module, rows, _taps_weight(module)).view(batch, length, module.kernel_size[0], -1)
+        return _transposed(module, rows, batch, length, wide_dtype)
+    taps = _product(module, rows, _taps_weight(module), wide_dtype).view(batch, length, module.kernel_size[0], -1)
     return _shifted_sum(module, taps)
 
 
-def conv_and_residual(module: nn.Conv1d, residual: nn.Conv1d, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def conv_and_residual(
+    module: nn.Conv1d, residual: nn.Conv1d, x: torch.Tensor, wide_dtype: torch.dtype | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """`module` (stride 1) and the 1x1 convolution `residual` on the same x (B, H, C), from one GEMM."""
     batch, length, channels = _check(module, x)
     weight = torch.cat([_taps_weight(module), _taps_weight(residual)], dim=1)  # (C_in, (k + 1) C_out)
-    taps = _product(module, x.reshape(batch * length, channels), weight).view(batch, length, -1, module.out_channels)
+    rows = x.reshape(batch * length, channels)
+    taps = _product(module, rows, weight, wide_dtype).view(batch, length, -1, module.out_channels)
     skip = taps[:, :, -1]
     return _shifted_sum(module, taps[:, :, :-1]), skip if residual.bias is None else skip + residual.bias
 
@@ -74,22 +85,26 @@ def _shifted_sum(module: nn.Conv1d, taps: torch.Tensor) -> torch.Tensor:
     return y if module.bias is None else y + module.bias
 
 
-def _product(module: nn.Module, rows: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """rows @ weight, in the module's `gemm_dtype` when imlectl/models/precision.py set one ("mixed")."""
-    low = getattr(module, "gemm_dtype", None)
+def _product(
+    module: nn.Conv1d | nn.ConvTranspose1d, rows: torch.Tensor, weight: torch.Tensor, wide_dtype: torch.dtype | None
+) -> torch.Tensor:
+    """rows @ weight, in `wide_dtype` when given and `module` has at least WIDE_CHANNELS input channels."""
+    low = wide_dtype if module.in_channels >= WIDE_CHANNELS else None
     if low is None or rows.dtype == low:
         return torch.mm(rows, weight)
     return torch.mm(rows.to(low), weight.to(low)).to(rows.dtype)
 
 
-def _transposed(module: nn.ConvTranspose1d, rows: torch.Tensor, batch: int, length: int) -> torch.Tensor:
+def _transposed(
+    module: nn.ConvTranspose1d, rows: torch.Tensor, batch: int, length: int, wide_dtype: torch.dtype | None
+) -> torch.Tensor:
     """ConvTranspose1d with kernel - 2 padding = stride: (B*H, C) rows -> (B, stride*H, C_out)."""
     (kernel,), (stride,), (padding,) = module.kernel_size, module.stride, module.padding
     if kernel - 2 * padding != stride or module.output_padding != (0,):
         raise ValueError("time-major transposed convolutions need kernel - 2 * padding == stride")
     out = module.out_channels
     weight = module.weight.permute(0, 2, 1).reshape(rows.shape[1], kernel * out)  # (C_in, k * C_out)
-    taps = _product(module, rows, weight).view(batch, length, kernel, out)
+    taps = _product(module, rows, weight, wide_dtype).view(batch, length, kernel, out)
     reach = (kernel + stride - 1) // stride  # furthest input offset a tap reaches, either side
     taps = F.pad(taps, (0, 0, 0, 0, reach, reach))
     phases = []
@@ -126,43 +141,54 @@ def films(blocks: list[nn.Module], cond: torch.Tensor) -> list[torch.Tensor]:
     return torch.addmm(bias, cond, weight.t()).split([block.film.out_features for block in blocks], dim=1)
 
 
-def residual_block(block: nn.Module, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+def residual_block(
+    block: nn.Module, x: torch.Tensor, film: torch.Tensor, wide_dtype: torch.dtype | None = None
+) -> torch.Tensor:
     """A FiLMResidualBlock (imlectl/models/unet.py) on x (B, H, C_in) with its FiLM rows (B_c, 4 C_out)."""
     gamma1, beta1, gamma2, beta2 = per_sample(film, x.shape[0])[:, None, :].chunk(4, dim=2)
     if isinstance(block.residual, nn.Identity):
-        h, skip = conv(block.conv1, x), x
+        h, skip = conv(block.conv1, x, wide_dtype), x
     else:
-        h, skip = conv_and_residual(block.conv1, block.residual, x)
+        h, skip = conv_and_residual(block.conv1, block.residual, x, wide_dtype)
     h = mish(torch.addcmul(beta1, gamma1, group_norm(block.norm1, h)))
-    h = mish(torch.addcmul(beta2, gamma2, group_norm(block.norm2, conv(block.conv2, h))))
+    h = mish(torch.addcmul(beta2, gamma2, group_norm(block.norm2, conv(block.conv2, h, wide_dtype))))
     return h + skip
 
 
-def unet_forward(unet: nn.Module, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-    """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B_c, cond_in) -> (B, H, D_out)."""
+def unet_forward(
+    unet: nn.Module, x: torch.Tensor, cond: torch.Tensor, wide_dtype: torch.dtype | None = None
+) -> torch.Tensor:
+    """TemporalUNet.forward in the time-major layout: x (B, C_in, H), cond (B_c, cond_in) -> (B, H, D_out); the
+    wide convolutions' products in `wide_dtype` when given (the network's `wide_gemm_dtype`)."""
+    w = wide_dtype
     down = [block for level in unet.down for block in level[:2]]
     up = [block for level in unet.up for block in level[:2]]
     film = iter(films([*down, unet.mid1, unet.mid2, *up], unet.cond_encoder(cond)))
     x = x.transpose(1, 2)
     skips = []
     for block1, block2, downsample in unet.down:
-        x = residual_block(block2, residual_block(block1, x, next(film)), next(film))
+        x = residual_block(block2, residual_block(block1, x, next(film), w), next(film), w)
         skips.append(x)
-        x = x if isinstance(downsample, nn.Identity) else conv(downsample, x)
-    x = residual_block(unet.mid2, residual_block(unet.mid1, x, next(film)), next(film))
+        x = x if isinstance(downsample, nn.Identity) else conv(downsample, x, w)
+    x = residual_block(unet.mid2, residual_block(unet.mid1, x, next(film), w), next(film), w)
     for block1, block2, upsample in unet.up:
         x = torch.cat([x, skips.pop()], dim=2)
-        x = conv(upsample, residual_block(block2, residual_block(block1, x, next(film)), next(film)))
+        x = conv(upsample, residual_block(block2, residual_block(block1, x, next(film), w), next(film), w), w)
     head_conv, head_norm, head_act, head_out = unet.head
-    return conv(head_out, head_act(group_norm(head_norm, conv(head_conv, x))))
+    return conv(head_out, head_act(group_norm(head_norm, conv(head_conv, x, w))), w)
 
 
-def value_features(value: nn.Module, x: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
-    """ValueFunction's convolutional trunk in the time-major layout: x (B, H, D) -> (B, C * L), channel-major."""
+def value_features(
+    value: nn.Module, x: torch.Tensor, emb: torch.Tensor, wide_dtype: torch.dtype | None = None
+) -> torch.Tensor:
+    """ValueFunction's convolutional trunk in the time-major layout: x (B, H, D) -> (B, C * L), channel-major; the
+    wide convolutions' products in `wide_dtype` when given (the network's `wide_gemm_dtype`)."""
+    w = wide_dtype
     block1, down1, block2, down2 = value.mid
     film = iter(films([*(block for level in value.levels for block in level[:2]), block1, block2], emb))
     h = x
     for level1, level2, downsample in value.levels:
-        h = conv(downsample, residual_block(level2, residual_block(level1, h, next(film)), next(film)))
-    h = conv(down2, residual_block(block2, conv(down1, residual_block(block1, h, next(film))), next(film)))
+        h = conv(downsample, residual_block(level2, residual_block(level1, h, next(film), w), next(film), w), w)
+    h = conv(down1, residual_block(block1, h, next(film), w), w)
+    h = conv(down2, residual_block(block2, h, next(film), w), w)
     return h.transpose(1, 2).flatten(1)  # the head's weights expect ValueFunction's (C, L) order

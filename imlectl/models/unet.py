@@ -33,11 +33,14 @@ from imlectl.models.conditioning import per_sample
 
 class LayoutNetwork(nn.Module):
     """A network that runs in any of config.LAYOUTS, chosen by `memory_layout` (module docstring; not saved with
-    the weights): TemporalUNet and the value function."""
+    the weights): TemporalUNet and the value function. `wide_gemm_dtype` (precision "mixed",
+    imlectl/models/precision.py): the dtype the time-major layout multiplies its wide convolutions in; None: the
+    activations'."""
 
     def __init__(self) -> None:
         super().__init__()
-        self.memory_layout = "channels-first"
+        self.memory_layout: str = "channels-first"
+        self.wide_gemm_dtype: torch.dtype | None = None
 
 
 def set_layout(model: nn.Module, layout: str) -> None:
@@ -129,7 +132,7 @@ class TemporalUNet(LayoutNetwork):
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         if self.memory_layout == "time-major":
-            return time_major.unet_forward(self, x, cond)
+            return time_major.unet_forward(self, x, cond, self.wide_gemm_dtype)
         channels_last = self.memory_layout == "channels-last"
         emb = self.cond_encoder(cond)
         if channels_last:

@@ -65,7 +65,9 @@ class ValueFunction(LayoutNetwork):
         # one step for the whole batch (scoring candidates at t = 0): its embedding is computed once and shared
         emb = self.time_mlp(self.time_embedding(t.reshape(-1)).to(x.dtype))  # (1 or B, dim)
         features = (
-            time_major.value_features(self, x, emb) if self.memory_layout == "time-major" else self._trunk(x, emb)
+            time_major.value_features(self, x, emb, self.wide_gemm_dtype)
+            if self.memory_layout == "time-major"
+            else self._trunk(x, emb)
         )
         return self.head(torch.cat([features, per_sample(emb, x.shape[0])], dim=1)).squeeze(-1) * self.scale
 

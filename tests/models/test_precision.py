@@ -9,8 +9,9 @@ from imlectl.errors import ConfigError
 from imlectl.evaluation.bench import bench_cases
 from imlectl.models import time_major
 from imlectl.models.imle import IMLEGenerator
-from imlectl.models.precision import WIDE_CHANNELS, check_precision, set_precision
-from imlectl.models.unet import set_layout
+from imlectl.models.precision import check_precision, set_precision
+from imlectl.models.time_major import WIDE_CHANNELS
+from imlectl.models.unet import LayoutNetwork, set_layout
 
 # nav-h20's shape, small: a narrow level (32 channels) and a wide one (WIDE_CHANNELS)
 CONFIG = UNetConfig(base_dim=32, dim_mults=(1, 4), latent_dim=4, cond_dim=16, groups=8)
@@ -25,16 +26,15 @@ def _generator() -> IMLEGenerator:
     return model
 
 
-def test_mixed_marks_only_the_wide_convolutions_and_keeps_float32_weights() -> None:
+def test_mixed_sets_the_networks_wide_gemm_dtype_and_keeps_float32_weights() -> None:
     model = set_precision(_generator(), "mixed")
+    networks = [m for m in model.modules() if isinstance(m, LayoutNetwork)]
+    assert networks and all(m.wide_gemm_dtype == torch.bfloat16 for m in networks)
     convs = [m for m in model.modules() if isinstance(m, nn.Conv1d | nn.ConvTranspose1d)]
-    wide = [m for m in convs if m.gemm_dtype == torch.bfloat16]
-    assert wide and len(wide) < len(convs)
-    assert all(m.in_channels >= WIDE_CHANNELS for m in wide)
-    assert all(m.gemm_dtype is None for m in convs if m.in_channels < WIDE_CHANNELS)
+    assert 0 < sum(m.in_channels >= WIDE_CHANNELS for m in convs) < len(convs)  # some wide, some narrow
     assert all(p.dtype == torch.float32 for p in model.parameters())
     set_precision(model, "fp32")
-    assert all(m.gemm_dtype is None for m in convs)
+    assert all(m.wide_gemm_dtype is None for m in networks)
 
 
 def test_mixed_output_is_float32_and_within_1e_2_of_fp32() -> None:
@@ -56,16 +56,19 @@ def test_mixed_output_is_float32_and_within_1e_2_of_fp32() -> None:
 
 def test_a_wide_product_rounds_its_inputs_to_bfloat16() -> None:
     conv = nn.Conv1d(WIDE_CHANNELS, 4, 3, padding=1)
-    set_precision(conv, "mixed")
     x = torch.randn(2, 5, WIDE_CHANNELS)
     rounded_conv = nn.Conv1d(WIDE_CHANNELS, 4, 3, padding=1)
     rounded_conv.load_state_dict({"weight": conv.weight.bfloat16().float(), "bias": conv.bias})
     expected = rounded_conv(x.bfloat16().float().transpose(1, 2)).transpose(1, 2)
-    torch.testing.assert_close(time_major.conv(conv, x), expected, atol=3e-2, rtol=1e-2)
+    torch.testing.assert_close(time_major.conv(conv, x, torch.bfloat16), expected, atol=3e-2, rtol=1e-2)
+    assert not torch.equal(time_major.conv(conv, x, torch.bfloat16), time_major.conv(conv, x))
+    narrow = nn.Conv1d(WIDE_CHANNELS - 1, 4, 3, padding=1)  # a narrow one stays in float32
+    y = torch.randn(2, 5, WIDE_CHANNELS - 1)
+    assert torch.equal(time_major.conv(narrow, y, torch.bfloat16), time_major.conv(narrow, y))
 
 
 def test_mixed_outside_the_time_major_layout_is_a_clear_error() -> None:
-    with pytest.raises(ConfigError, match="--dtype mixed .* --layout time-major"):
+    with pytest.raises(ConfigError, match="`runtime.dtype` mixed .* `runtime.layout` time-major"):
         check_precision("mixed", "channels-last")
     with pytest.raises(ConfigError, match="unknown dtype 'fp16'; known: fp32, bf16, mixed"):
         check_precision("fp16", "time-major")
