@@ -114,7 +114,7 @@ class NavigationOptions:
             planner=common.planner, checkpoint=common.checkpoint, data=self.data, scenes=self.scenes,
             radius=self.radius, seed=common.seed, out=common.out,
             protocol=self.protocol or ("open-loop" if self.closed_loop else "replan"), closed_loop=self.closed_loop,
-            rate_hz=self.rate, batch=self.candidates, runtime=common.runtime, cost=list(self.cost),
+            rate_hz=self.rate, num_candidates=self.candidates, runtime=common.runtime, cost=list(self.cost),
             mppi=list(self.mppi), pedestrians=self.pedestrians, observe=self.observe, start=self.start,
             progress=progress, workers=common.workers,
         )  # fmt: skip

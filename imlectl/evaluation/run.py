@@ -123,7 +123,7 @@ def evaluate_ucy(
     protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
-    batch: int | None = None,
+    num_candidates: int | None = None,
     runtime: Runtime = DEFAULT_RUNTIME,
     cost: list[str] | None = None,
     mppi: list[str] | None = None,
@@ -135,7 +135,9 @@ def evaluate_ucy(
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
-    `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
+    `num_candidates`: K, the planner's candidates per plan (None: the checkpoint's `plan.num_candidates`, or the
+    planner's default). `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every
+    planner alike.
     `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
     `protocol`: open-loop or replan; `pedestrians`, `observe`, `start`: the scene options
     (imlectl/evaluation/navigation.py). `workers` > 1 splits the scenes over that many processes, each with
@@ -155,7 +157,7 @@ def evaluate_ucy(
     from imlectl.control.nav_cost import cost_config
 
     settings = {"cost": cost_config(cost), "mppi": tuple(mppi or ())}  # every navigation planner scores with it
-    build = partial(build_planner, planner, checkpoint, batch, runtime, **settings)
+    build = partial(build_planner, planner, checkpoint, num_candidates, runtime, **settings)
     parallel = None
     if workers > 1:
         share = partial(

@@ -63,7 +63,7 @@ class NavigationPlanner(ABC):
     """
 
     name: str
-    num_candidates: int  # K trajectory samples per plan (`--batch`)
+    num_candidates: int  # K trajectory samples per plan (`--candidates`)
     cost: NavCostConfig  # the shared planning cost (imlectl/control/nav_cost.py)
     horizon: int | None = None  # the time grid a checkpoint was trained for (None: any grid)
     dt_s: float | None = None
