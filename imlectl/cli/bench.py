@@ -23,6 +23,12 @@ def _split(value: str, cast: type = str) -> list:
 
 PLANNING = "Planning benchmarks"  # the help panels, one per mode
 TRAINING = "Training benchmarks (--train)"
+TASK_ALIASES = {"nav": "navigation"}  # `bench --task` names the command line also takes (docs/architecture.md)
+
+
+def task_name(value: str | None) -> str | None:
+    """The `bench --task` value with an alias replaced by the task's name (nav -> navigation)."""
+    return TASK_ALIASES.get(value, value) if value is not None else None
 
 
 @dataclass(frozen=True)
@@ -65,14 +71,15 @@ def bench(
         str | None,
         typer.Option(
             "--task",
-            help="Planning problem timed: maze2d, nav or loco (hopper, random weights).",
+            help="Planning problem timed: maze2d, navigation (alias nav) or loco (hopper, random weights).",
             show_default="maze2d",
+            callback=task_name,
             rich_help_panel=PLANNING,
         ),
     ] = None,
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="nav: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
+        typer.Option("--data", help="navigation: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
     ] = None,
     planners: Annotated[
         str | None,

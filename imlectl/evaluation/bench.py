@@ -28,7 +28,7 @@ from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.models.runtime import Runtime
 from imlectl.planners.base import PlanContext, Planner
-from imlectl.planners.registry import build_planner, planner_spec, wrap_model
+from imlectl.planners.registry import NAVIGATION, build_planner, planner_spec, wrap_model
 
 # (task, planner) -> preset whose architecture a random-weight benchmark uses.
 RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
@@ -39,7 +39,7 @@ RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
 }
 _MAZE2D_DIMS = (4, 2)  # observation, action
 _CASE_COLUMNS = ("planner", "batch", "dtype", "graph", "layout")  # what tells benchmark cases apart
-BENCH_TASKS = ("maze2d", "nav", "loco")
+BENCH_TASKS = ("maze2d", NAVIGATION, "loco")  # `imlectl bench --task` (the CLI also takes `nav` for navigation)
 
 
 @dataclass(frozen=True)
@@ -116,8 +116,8 @@ def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: in
         return loco_planner(case.planner, case.batch, runtime, seed)
     if not spec.needs_checkpoint:
         return build_planner(case.planner, None, case.batch, runtime)
-    if task == "nav" and checkpoint is None:
-        raise ConfigError(f"bench `task` nav `planners` {case.planner} needs `checkpoint` (a nav run)")
+    if task == NAVIGATION and checkpoint is None:
+        raise ConfigError(f"bench `task` navigation `planners` {case.planner} needs `checkpoint` (a navigation run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
     return wrap_model(case.planner, model, info, case.batch, runtime)
 
@@ -167,16 +167,17 @@ def bench_planning(
     small IMLE one cold); with more, the timed plan follows its own, as on a robot running one planner.
 
     The networks run on `device` (imlectl/devices.py; cuda for the IMLE planners only).
-    maze2d: real umaze resets, random weights unless `checkpoint`. nav: the first `repeats` UCY scenes of
-    the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a nav checkpoint.
+    maze2d: real umaze resets, random weights unless `checkpoint`. navigation: the first `repeats` UCY scenes of
+    the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a navigation
+    checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
     """
     if task not in BENCH_TASKS:
         raise ConfigError(f"unknown bench `task` {task!r}; known: {', '.join(BENCH_TASKS)}")
     if repeats <= 0 or warmup < 0 or burst <= 0:
         raise ConfigError(f"`repeats` and `burst` must be > 0 and `warmup` >= 0, got {repeats}, {burst} and {warmup}")
-    if task == "nav" and data is None:
-        raise ConfigError("bench `task` nav needs `data` (an eth-ucy-windows artifact)")
+    if task == NAVIGATION and data is None:
+        raise ConfigError("bench `task` navigation needs `data` (an eth-ucy-windows artifact)")
     for case in cases:
         if task != "loco":
             planner_spec(case.planner)
@@ -276,7 +277,7 @@ def precision_error(task: str, case: BenchCase, checkpoint: Path | None, seed: i
     """
     low = _bench_planner(task, case, checkpoint, seed, "cpu")
     reference = _bench_planner(task, replace(case, dtype="fp32"), checkpoint, seed, "cpu")
-    generated = slice(2, 4) if task == "nav" else slice(None)  # nav candidates: [position, control] rows
+    generated = slice(2, 4) if task == NAVIGATION else slice(None)  # navigation candidates: [position, control]
     errors = []
     for index, ctx in enumerate(bench_contexts(task, PRECISION_PROBLEMS, seed, data)):
         x = low.plan(ctx, generator=torch.Generator().manual_seed(seed + index)).candidates[..., generated]

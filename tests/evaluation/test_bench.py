@@ -127,12 +127,12 @@ def test_nav_bench_times_checkpoint_free_and_learned_planners(tmp_path_factory, 
 
     windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
     cases = [BenchCase(p, 4, "fp32") for p in ("straight", "mppi", "imle", "imle-mppi")]
-    rows = bench_planning("nav", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
+    rows = bench_planning("navigation", cases, checkpoint=run, repeats=2, warmup=1, seed=0, data=windows)
     assert rows["planner"] == ["straight", "mppi", "imle", "imle-mppi"] * 2
     assert all(r > 0 for p, r in zip(rows["planner"], rows["refine_ms"], strict=True) if p == "imle-mppi")
     with pytest.raises(ConfigError, match="needs `checkpoint`"):
         bench_planning(
-            "nav", [BenchCase("imle", 4, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0, data=windows
+            "navigation", [BenchCase("imle", 4, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0, data=windows
         )
 
 
@@ -140,7 +140,29 @@ def test_nav_precision_error_is_measured_on_the_generated_controls(tmp_path_fact
     from nav_helpers import small_windows, tiny_nav_run
 
     windows, run = small_windows(tmp_path_factory, project_data), tiny_nav_run(tmp_path_factory, project_data)
-    bf16 = precision_error("nav", BenchCase("imle", 8, "bf16"), run, 0, windows)
+    bf16 = precision_error("navigation", BenchCase("imle", 8, "bf16"), run, 0, windows)
     assert 1e-4 < bf16 < 0.2
     # the tiny network has no layer of WIDE_CHANNELS inputs: "mixed" multiplies it all in float32, exactly
-    assert precision_error("nav", BenchCase("imle-mppi", 8, "mixed", "eager", "time-major"), run, 0, windows) == 0.0
+    assert (
+        precision_error("navigation", BenchCase("imle-mppi", 8, "mixed", "eager", "time-major"), run, 0, windows) == 0.0
+    )
+
+
+def test_bench_task_navigation_and_its_alias_nav(tmp_path_factory, project_data: Path, tmp_path: Path) -> None:
+    """`bench --task navigation` is the name; the CLI takes `nav` for it (the library knows only the name)."""
+    from nav_helpers import small_windows
+
+    from imlectl.cli.bench import task_name
+
+    assert [task_name(t) for t in ("nav", "navigation", "maze2d", "loco", None)] == [
+        "navigation", "navigation", "maze2d", "loco", None,
+    ]  # fmt: skip
+    windows = small_windows(tmp_path_factory, project_data)
+    for task in ("navigation", "nav"):
+        args = ["bench", "--task", task, "--data", str(windows), "--planners", "straight", "--batch", "2"]
+        with pytest.raises(SystemExit) as exit_info:
+            main([*args, "--repeats", "2", "--warmup", "0", "--threads", "1", "--out", str(tmp_path / task)])
+        assert exit_info.value.code in (0, None)
+        assert read_manifest(tmp_path / task, "benchmark").config["task"] == "navigation"
+    with pytest.raises(ConfigError, match="unknown bench `task` 'nav'; known: maze2d, navigation, loco"):
+        bench_planning("nav", [BenchCase("straight", 2, "fp32")], checkpoint=None, repeats=1, warmup=0, seed=0)
