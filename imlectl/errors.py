@@ -36,10 +36,3 @@ class ArtifactError(ImlectlError):
 
 class DataError(ImlectlError):
     """Input data (an HDF5 file, a download) is malformed."""
-
-
-def key(name: str) -> str:
-    """A config key as an error message names it (in backticks)."""
-    if not KEY.fullmatch(f"`{name}`"):
-        raise ValueError(f"not a config key: {name!r}")
-    return f"`{name}`"
