@@ -36,18 +36,18 @@ def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
     any work."""
     check_planner_for(task, planner)
     if episodes <= 0:
-        raise ConfigError(f"--episodes must be > 0, got {episodes}")
+        raise ConfigError(f"`episodes` must be > 0, got {episodes}")
 
 
 def check_planner_for(task: str, planner: str) -> None:
     """Reject an unknown task or planner, or a planner for another domain, listing the task's planners."""
     if task not in TASKS:
-        raise ConfigError(f"unknown --task {task!r}; known tasks: {', '.join(TASKS)}")
+        raise ConfigError(f"unknown `task` {task!r}; known tasks: {', '.join(TASKS)}")
     if task not in LOCOMOTION_TASKS:
         domain = NAVIGATION if task == NAVIGATION_TASK else MAZE2D
         if domain not in planner_spec(planner).domains:
             raise ConfigError(
-                f"--planner {planner} does not plan --task {task}; its planners: {', '.join(planners_for(domain))}"
+                f"`planner` {planner} does not plan `task` {task}; its planners: {', '.join(planners_for(domain))}"
             )
 
 
@@ -73,7 +73,7 @@ def evaluate(
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if task not in MAZE2D_TASKS:
-        raise ConfigError(f"--task {task} is evaluated on scenes, not episodes: pass --data WINDOWS")
+        raise ConfigError(f"`task` {task} is evaluated on scenes, not episodes: pass `data` WINDOWS")
     check_output(out, MAZE2D_EVALUATION_KIND, [checkpoint])
     if Path(checkpoint).suffix == ".onnx":  # an `imlectl export onnx` file: its embedded metadata
         from imlectl.planners.onnx_runtime import read_onnx_info
@@ -84,7 +84,7 @@ def evaluate(
     if info.env != f"{task}-v1" or info.observation_dim != 4 or info.transition_dim != 6:
         raise ConfigError(
             f"{checkpoint}: trained on {info.env} (observation dim {info.observation_dim}, transition dim "
-            f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
+            f"{info.transition_dim}); `task` {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     build = partial(build_planner, planner, checkpoint, num_candidates, runtime)
     torch.manual_seed(seed)
@@ -123,7 +123,7 @@ def evaluate_ucy(
     protocol: str = "open-loop",
     closed_loop: bool = False,
     rate_hz: float | None = None,
-    batch: int | None = None,
+    num_candidates: int | None = None,
     runtime: Runtime = DEFAULT_RUNTIME,
     cost: list[str] | None = None,
     mppi: list[str] | None = None,
@@ -135,7 +135,9 @@ def evaluate_ucy(
 ) -> dict[str, Any]:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
-    `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
+    `num_candidates`: K, the planner's candidates per plan (None: the checkpoint's `plan.num_candidates`, or the
+    planner's default). `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every
+    planner alike.
     `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
     `protocol`: open-loop or replan; `pedestrians`, `observe`, `start`: the scene options
     (imlectl/evaluation/navigation.py). `workers` > 1 splits the scenes over that many processes, each with
@@ -155,7 +157,7 @@ def evaluate_ucy(
     from imlectl.control.nav_cost import cost_config
 
     settings = {"cost": cost_config(cost), "mppi": tuple(mppi or ())}  # every navigation planner scores with it
-    build = partial(build_planner, planner, checkpoint, batch, runtime, **settings)
+    build = partial(build_planner, planner, checkpoint, num_candidates, runtime, **settings)
     parallel = None
     if workers > 1:
         share = partial(
@@ -205,11 +207,11 @@ def evaluate_locomotion_task(
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if max_steps <= 0:
-        raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
+        raise ConfigError(f"`max_steps` must be > 0, got {max_steps}")
     check_output(out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
-        raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
+        raise ConfigError(f"{checkpoint}: trained on {info.env}; `task` {task} needs a {task} checkpoint")
     build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, runtime)
     torch.manual_seed(seed)
     built = build()
