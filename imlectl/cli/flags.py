@@ -22,6 +22,7 @@ FLAGS: Final[dict[str, str]] = {
     "resume": "--resume",
     "steps": "--steps",
     "horizon": "--horizon",
+    "dt": "--dt",
     "model": "--model",
     "num_candidates": "--candidates",
     # a planner's network (imlectl/models/runtime.py)

@@ -144,11 +144,11 @@ def open_session(
     grid_h, grid_dt = planner.horizon, planner.dt_s
     if grid_h is not None and grid_dt is not None:
         if (horizon is not None and horizon != grid_h) or (dt_s is not None and abs(dt_s - grid_dt) > 1e-9):
-            raise ConfigError(f"the checkpoint plans H {grid_h} at dt {grid_dt:g} s; leave horizon and dt unset")
+            raise ConfigError(f"the checkpoint plans H {grid_h} at dt {grid_dt:g} s; leave `horizon` and `dt` unset")
         horizon, dt_s = grid_h, grid_dt
     horizon, dt_s = horizon or DEFAULT_HORIZON, dt_s or DEFAULT_DT_S
     if horizon < 1 or not dt_s > 0:
-        raise ConfigError(f"horizon must be >= 1 and dt > 0, got {horizon} and {dt_s}")
+        raise ConfigError(f"`horizon` must be >= 1 and `dt` > 0, got {horizon} and {dt_s}")
     session = PlanningSession(planner, horizon, dt_s, radius_m, seed)
     reach = horizon * dt_s
     for count in (0, 1, 3):
