@@ -222,7 +222,11 @@ class ValueConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything a training run needs; the architecture part is fixed once training starts."""
+    """Everything a training run needs; the architecture part is fixed once training starts.
+
+    The rules here hold for every model family; a family's own rules (the cIMLE selection's) are its spec's
+    (`Family.validate`, imlectl/families.py).
+    """
 
     task: TaskConfig
     model: UNetConfig
@@ -241,10 +245,6 @@ class RunConfig:
                 f"task.horizon {self.task.horizon} must divide by 2^{levels} for model.dim_mults "
                 f"{list(self.model.dim_mults)}"
             )
-        if (self.train.checkpoint_every * self.train.accumulate) % self.imle.inner_steps:
-            raise ConfigError("train.checkpoint_every * train.accumulate must be a multiple of imle.inner_steps")
-        if self.imle.select_size < self.train.batch_size:
-            raise ConfigError("imle.select_size must be >= train.batch_size")
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready dict of every resolved value."""

@@ -149,7 +149,12 @@ def bench(
     ] = False,
     preset: Annotated[
         str | None,
-        typer.Option("--preset", help="Preset to train.", show_default="maze2d-umaze", rich_help_panel=TRAINING),
+        typer.Option(
+            "--preset",
+            help="Preset to train, as `train --preset` names it for --model.",
+            show_default="maze2d-umaze",
+            rich_help_panel=TRAINING,
+        ),
     ] = None,
     model: Annotated[
         str | None,

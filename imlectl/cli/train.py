@@ -15,14 +15,21 @@ import typer
 from imlectl.cli.console import console, print_warning, progress_bar
 from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
 from imlectl.errors import ConfigError
+from imlectl.families import FAMILIES
+
+_SHORT_PRESETS = "; ".join(  # the families' own presets by their short names (imlectl/families.py)
+    f"--model {spec.name} --preset {short} trains {own}"
+    for spec in FAMILIES.values()
+    for short, own in spec.presets.items()
+)
 
 
 def train(
-    preset: Annotated[str, typer.Option("--preset", help="Preset name, e.g. maze2d-umaze.")],
+    preset: Annotated[str, typer.Option("--preset", help=f"Preset name, e.g. maze2d-umaze ({_SHORT_PRESETS}).")],
     data: Annotated[Path, typer.Option("--data", help="Windows artifact from `imlectl data prepare`.")],
     out: Annotated[Path, typer.Option("--out", help="Run folder (the checkpoint artifact).")],
     model: Annotated[
-        str, typer.Option("--model", help="Model family: imle, diffusion, cfm, or value (locomotion).")
+        str, typer.Option("--model", help=f"Model family: {', '.join(FAMILIES)} (imlectl/families.py).")
     ] = "imle",
     steps: Annotated[int | None, typer.Option("--steps", help="Total gradient steps (default: the preset's).")] = None,
     resume: Annotated[
@@ -46,13 +53,13 @@ def train(
     SIGTERM or Ctrl-C saves a checkpoint at the next step a resumed run continues from exactly, then exits
     with 128 + the signal's number; a second one stops at once (the last checkpoint stays).
     """
-    from imlectl.config import resolve_preset
+    from imlectl.families import family_config
     from imlectl.training.distributed import join_process_group, leave_process_group
     from imlectl.training.run import train_model
 
     configure_compute(threads)
     extra = [f"train.steps={steps}"] if steps is not None else []
-    config = resolve_preset(preset, [*(overrides or []), *extra])
+    config = family_config(model, preset, [*(overrides or []), *extra])
     if nproc != 1:  # the preset checked above, once, before the launch
         args = ["--preset", preset, "--data", str(data), "--out", str(out), "--model", model, "--seed", str(seed)]
         args += ["--threads", str(threads), *(["--steps", str(steps)] if steps is not None else [])]

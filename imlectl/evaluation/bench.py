@@ -23,20 +23,14 @@ from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
 from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
+from imlectl.families import FAMILIES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.models.runtime import Runtime
 from imlectl.planners.base import PlanContext, Planner
-from imlectl.planners.registry import build_planner, planner_spec, wrap_model
+from imlectl.planners.registry import MAZE2D, build_planner, planner_spec, planners_for, wrap_model
 
-# (task, planner) -> preset whose architecture a random-weight benchmark uses.
-RANDOM_WEIGHT_PRESETS: dict[tuple[str, str], str] = {
-    ("maze2d", "imle"): "maze2d-umaze",
-    ("maze2d", "imle-onnx"): "maze2d-umaze",
-    ("maze2d", "diffuser"): "diffuser-maze2d-umaze",
-    ("maze2d", "cfm"): "cfm-maze2d-umaze",
-}
 _MAZE2D_DIMS = (4, 2)  # observation, action
 _CASE_COLUMNS = ("planner", "batch", "dtype", "graph", "layout")  # what tells benchmark cases apart
 BENCH_TASKS = ("maze2d", "nav", "loco")
@@ -62,7 +56,8 @@ def bench_cases(
 
     Planners without a frozen graph get one graph case, labelled "eager"; planners without a torch network
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
-    layout: its cases in other layouts are left out (a ConfigError if that leaves none).
+    layout: its cases in other layouts are left out (a ConfigError if that leaves none). A planner alias
+    (`cfm-nav`) gets the cases of the planner it names (`cfm`).
     """
     for layout in layouts:
         check_layout(layout)
@@ -74,7 +69,7 @@ def bench_cases(
         own_graphs = graphs if spec.frozen_graph else ["eager"]
         own_layouts = layouts if spec.torch_network else ["channels-first"]
         cases += [
-            BenchCase(planner, b, d, g, lay)
+            BenchCase(spec.name, b, d, g, lay)
             for b in batches
             for d in dtypes
             for g in own_graphs
@@ -84,16 +79,27 @@ def bench_cases(
     return cases
 
 
+def random_weight_preset(task: str, planner: str) -> tuple[str, str] | None:
+    """(family, preset) of the random-weight network a Maze2D bench of `planner` times: its family's
+    `bench_preset` (imlectl/families.py); None where there is none (other tasks, checkpoint-free planners)."""
+    spec = planner_spec(planner)
+    if task != "maze2d" or MAZE2D not in spec.domains or not spec.families:
+        return None
+    preset = FAMILIES[spec.families[0]].bench_preset
+    return (spec.families[0], preset) if preset else None
+
+
 def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.Module, CheckpointInfo]:
-    preset = RANDOM_WEIGHT_PRESETS.get((task, planner))
-    if preset is None:
-        known = ", ".join(p for t, p in RANDOM_WEIGHT_PRESETS if t == task)
+    found = random_weight_preset(task, planner)
+    if found is None:
+        known = ", ".join(p for p in planners_for(MAZE2D) if random_weight_preset(task, p))
         raise ConfigError(f"no benchmark network for planner {planner!r} on task {task!r}; known: {known}")
+    family, preset = found
     config = resolve_preset(preset)
     obs, act = _MAZE2D_DIMS
     info = CheckpointInfo(
         run=config,
-        family=planner_spec(planner).families[0],
+        family=family,
         env="random-weights",
         observation_dim=obs,
         transition_dim=obs + act,
@@ -216,6 +222,7 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     reference with the first graph timed (`frozen`, the default: what a user runs). Likewise for the layout:
     the reference's row with the same layout, or else the first layout it was timed in.
     """
+    reference = canonical_planner(reference)  # the rows name a planner alias's planner
     keys = sorted(set(zip(*(rows[c] for c in _CASE_COLUMNS), strict=True)))
     columns = {c: np.array(rows[c]) for c in _CASE_COLUMNS}
     summary = []

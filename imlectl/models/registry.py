@@ -1,4 +1,4 @@
-"""Model families by name: how to build a family's network from a checkpoint, and load its EMA weights."""
+"""Model families' networks: build a family's network from a checkpoint (`Family.network`), load its EMA weights."""
 
 from __future__ import annotations
 
@@ -7,26 +7,18 @@ from pathlib import Path
 
 from torch import nn
 
-from imlectl.errors import ConfigError
+from imlectl.families import family_spec, resolve
 from imlectl.models.checkpoint import CheckpointInfo, check_weights, load_ema_weights, read_checkpoint_info
-from imlectl.models.diffusion import TemporalDenoiser
-from imlectl.models.flow import TemporalVelocityField
-from imlectl.models.imle import IMLEGenerator
-from imlectl.models.value import ValueFunction
 
-MODEL_BUILDERS: dict[str, Callable[[CheckpointInfo], nn.Module]] = {
-    "imle": IMLEGenerator.from_info,
-    "diffusion": TemporalDenoiser.from_info,
-    "cfm": TemporalVelocityField.from_info,
-    "value": ValueFunction.from_info,
-}
+
+def network_builder(family: str) -> Callable[[CheckpointInfo], nn.Module]:
+    """The builder of family `family`'s network (its spec's `network`, a path under imlectl.models)."""
+    return resolve(family_spec(family).network, "imlectl.models")
 
 
 def build_model(info: CheckpointInfo) -> nn.Module:
     """An untrained network of the checkpoint's family and architecture."""
-    if info.family not in MODEL_BUILDERS:
-        raise ConfigError(f"unknown model family {info.family!r}; known: {', '.join(MODEL_BUILDERS)}")
-    return MODEL_BUILDERS[info.family](info)
+    return network_builder(info.family)(info)
 
 
 def load_model(run_dir: Path) -> tuple[nn.Module, CheckpointInfo]:

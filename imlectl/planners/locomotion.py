@@ -27,6 +27,7 @@ from torch import nn
 from imlectl.config import ValueConfig
 from imlectl.devices import synchronize
 from imlectl.errors import ConfigError
+from imlectl.families import FAMILIES
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import Inpainting, TemporalDenoiser, start_inpainting
 from imlectl.models.frozen import network_forward
@@ -155,8 +156,9 @@ class LocomotionDiffuserPlanner:
         return Plan(trajectory, candidates, costs, PlanTimings(generate_ms, guide_s * 1e3, (done - generated) * 1e3))
 
 
-LOCOMOTION_PLANNERS = ("imle", "diffuser")  # --planner names of `imlectl eval --task hopper|walker2d|halfcheetah`
-_GENERATOR_FAMILIES = {"imle": "imle", "diffuser": "diffusion"}
+# --planner names of `imlectl eval --task hopper|walker2d|halfcheetah`: each family's `locomotion_planner`
+_GENERATOR_FAMILIES: dict[str, str] = {f.locomotion_planner: f.name for f in FAMILIES.values() if f.locomotion_planner}
+LOCOMOTION_PLANNERS: tuple[str, ...] = tuple(_GENERATOR_FAMILIES)
 
 
 def load_locomotion_planner(

@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.config import RunConfig, resolve_preset
+from imlectl.config import RunConfig
 from imlectl.datasets.maze2d.generate import generate_maze2d
 from imlectl.datasets.windows import WindowSet, build_windows
 from imlectl.errors import ConfigError
+from imlectl.families import family_config
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.registry import build_model
 from imlectl.training.data import WindowTensors
@@ -42,16 +43,18 @@ def bench_training(
 
     The data: a windows artifact `data` (D4RL-format or eth-ucy-windows, as `imlectl train --data`), or else
     freshly generated Maze2D data of the preset's maze. `overrides` are `section.key=value` changes to the
-    preset, as `imlectl train --set`.
+    preset, as `imlectl train --set`; the preset name is resolved for `family` as `imlectl train` does
+    (`family_config`: `--model cfm --preset nav-h20` is cfm-nav-h20).
     """
     if steps <= 0 or warmup < 0:
         raise ConfigError(f"--steps must be > 0 and --warmup >= 0, got {steps} and {warmup}")
-    base = resolve_preset(preset, overrides)
+    base = family_config(family, preset, overrides)
     tensors, facts = training_data(Path(data), base, family) if data is not None else _generated_maze2d(base, seed)
     results = []
     for precision in precisions:
         total = warmup + steps
-        config = resolve_preset(
+        config = family_config(
+            family,
             preset,
             [*(overrides or []), f"train.precision={precision}", f"train.steps={total}", f"train.log_every={total}"],
         )

@@ -1,39 +1,24 @@
-"""Training objectives by model family; the networks themselves come from `imlectl.models.registry`."""
+"""Training objectives by model family (`Family.objective`); the networks come from `imlectl.models.registry`."""
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 from torch import nn
 
 from imlectl.config import RunConfig
-from imlectl.errors import ConfigError
+from imlectl.families import family_spec, resolve
 from imlectl.training.data import WindowTensors
-from imlectl.training.diffusion_objective import DiffusionObjective
 from imlectl.training.distributed import SINGLE_PROCESS, Shard
-from imlectl.training.flow_objective import FlowMatchingObjective
-from imlectl.training.imle_objective import CIMLEObjective
 from imlectl.training.loop import Objective
-from imlectl.training.value_objective import ValueObjective
-
-OBJECTIVES: dict[str, Callable[[nn.Module, WindowTensors, RunConfig, Shard], Objective]] = {
-    "imle": lambda model, data, config, shard: CIMLEObjective(model, data, config.imle, config.train.batch_size, shard),
-    "diffusion": lambda model, data, config, shard: DiffusionObjective(
-        model, data, config.diffusion, config.train.batch_size, shard
-    ),
-    "cfm": lambda model, data, config, shard: FlowMatchingObjective(
-        model, data, config.flow, config.train.batch_size, shard
-    ),
-    "value": lambda model, data, config, shard: ValueObjective(
-        model, data, config.diffusion, config.train.batch_size, shard
-    ),
-}
 
 
 def build_objective(
     family: str, model: nn.Module, data: WindowTensors, config: RunConfig, shard: Shard = SINGLE_PROCESS
 ) -> Objective:
-    """The training objective of `family` over `data`; under data parallelism, computing `shard`'s share."""
-    if family not in OBJECTIVES:
-        raise ConfigError(f"unknown --model {family!r}; known: {', '.join(OBJECTIVES)}")
-    return OBJECTIVES[family](model, data, config, shard)
+    """The training objective of `family` over `data`; under data parallelism, computing `shard`'s share.
+
+    The objective class is the family spec's (a path under imlectl.training), built from the config section
+    it reads (`Family.config_section`) and the mini-batch size.
+    """
+    spec = family_spec(family)
+    objective = resolve(spec.objective, "imlectl.training")
+    return objective(model, data, getattr(config, spec.config_section), config.train.batch_size, shard)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -18,6 +17,7 @@ from imlectl.config import RunConfig, TrainConfig
 from imlectl.datasets.eth_ucy.prepare import NAV_WINDOWS_KIND
 from imlectl.datasets.windows import RETURN_DISCOUNT, load_windows
 from imlectl.errors import ArtifactError, ConfigError, ImlectlError
+from imlectl.families import Family, family_spec, selection_boundary
 from imlectl.models.checkpoint import (
     CHECKPOINT_KIND,
     CheckpointInfo,
@@ -35,8 +35,6 @@ from imlectl.training.distributed import SINGLE_PROCESS, Shard
 from imlectl.training.families import build_objective
 from imlectl.training.loop import LoopCallbacks, run_loop
 from imlectl.training.nav_data import NAV_ENV, NavWindowTensors, load_nav_tensors
-
-NAV_FAMILIES = ("imle", "diffusion", "cfm")  # families that train on eth-ucy-windows (diffusion, cfm: FiLM only)
 
 
 def train_model(
@@ -56,7 +54,8 @@ def train_model(
     """Train (or continue training) a model of `family` on a windows artifact; returns the final checkpoint info.
 
     The data artifact's kind picks the path: `windows` (D4RL format) or `eth-ucy-windows` (navigation,
-    imlectl/training/nav_data.py; the imle, diffusion and cfm families, the latter two FiLM-conditioned).
+    imlectl/training/nav_data.py; the families whose spec says `navigation`, imlectl/families.py). The family's
+    rules (`Family.validate`) are checked first, before `out` is touched.
 
     `on_start(first_step)` is called once the data is loaded, before the first step. When `stop_requested()`
     turns true, training saves a checkpoint at the next step where a resumed run continues exactly (a cIMLE
@@ -67,6 +66,7 @@ def train_model(
     Under data parallelism (`shard`, imlectl/training/distributed.py) every rank calls this with the same
     arguments; rank 0 holds the lock and writes, the others read the run it restored and compute their share.
     """
+    family_spec(family).validate(config)
     with _claim_on_main_rank(out, CHECKPOINT_KIND, [data] + ([weights] if weights else []), shard):
         return _train(data, Path(out), config, seed, family, resume, weights, progress, on_start, stop_requested, shard)
 
@@ -100,6 +100,7 @@ def _train(
     shard: Shard,
 ) -> CheckpointInfo:
     """`train_model`'s work, while it (or its main rank) owns `out`."""
+    spec = family_spec(family)
     tensors, facts = training_data(data, config, family, weights)
     data_record = input_record(data)
     info = CheckpointInfo(run=config, family=family, **facts, step=0, seed=seed, data_sha256=data_record["sha256"])
@@ -111,7 +112,7 @@ def _train(
         check_weights(model, state.model, out / "model.safetensors")
         check_weights(model, state.ema, out / "ema.safetensors")
     configure_network(model, config.train)
-    _check_split(config, family, shard)
+    _check_split(config, spec, shard)
     objective = build_objective(family, model, tensors, config, shard)
     inputs = [data_record] + ([input_record(weights)] if weights else [])
 
@@ -121,26 +122,25 @@ def _train(
 
     if on_start:
         on_start(state.step if state else 0)
-    boundary = resumable_step_multiple(config) if family == "imle" else 1
+    boundary = spec.resumable_step_multiple(config)
     callbacks = LoopCallbacks(save, progress, stop_requested, boundary)
     final = run_loop(model, objective, config.train, generator, callbacks, state, shard)
     return replace(info, step=final.step)
 
 
-def _check_split(config: RunConfig, family: str, shard: Shard) -> None:
-    """Refuse mini-batches (and cIMLE selection sets) that do not split evenly over the ranks."""
-    sizes = {"train.batch_size": config.train.batch_size}
-    if family == "imle":
-        sizes["imle.select_size"] = config.imle.select_size
-    for key, size in sizes.items():
+def _check_split(config: RunConfig, spec: Family, shard: Shard) -> None:
+    """Refuse the sizes the family splits over the ranks (mini-batches, cIMLE selection sets) where uneven."""
+    for key in spec.split_keys:
+        section, _, name = key.partition(".")
+        size = getattr(getattr(config, section), name)
         if size % shard.world_size:
             raise ConfigError(f"{key} = {size} does not split evenly over {shard.world_size} processes")
 
 
 def resumable_step_multiple(config: RunConfig) -> int:
     """The smallest number of optimizer steps that ends on a cIMLE selection boundary (mini-batches a multiple
-    of `imle.inner_steps`), where a checkpoint resumes exactly."""
-    return config.imle.inner_steps // math.gcd(config.imle.inner_steps, config.train.accumulate)
+    of `imle.inner_steps`), where a checkpoint resumes exactly (the imle family's `resume_every`)."""
+    return selection_boundary(config)
 
 
 def configure_network(model: nn.Module, config: TrainConfig) -> None:
@@ -171,9 +171,10 @@ def _d4rl_data(
 ) -> tuple[WindowTensors, dict[str, Any]]:
     """Tensors and checkpoint facts of a D4RL-format `windows` artifact."""
     windows = load_windows(data, weights)
-    if family == "value" and windows.conditioning != "start":
-        raise ConfigError(f"{data}: --model value trains on locomotion windows (hopper, ...), not {windows.env}")
-    if family == "value" and config.value.discount != RETURN_DISCOUNT:
+    returns = family_spec(family).returns
+    if returns and windows.conditioning != "start":
+        raise ConfigError(f"{data}: --model {family} trains on locomotion windows (hopper, ...), not {windows.env}")
+    if returns and config.value.discount != RETURN_DISCOUNT:
         raise ConfigError(f"value.discount: the windows' returns are discounted by {RETURN_DISCOUNT}")
     if windows.horizon != config.task.horizon:
         raise ConfigError(
@@ -197,16 +198,7 @@ def _navigation_data(
     data: Path, config: RunConfig, family: str, weights: Path | None
 ) -> tuple[NavWindowTensors, dict[str, Any]]:
     """Tensors and checkpoint facts of an `eth-ucy-windows` artifact (imlectl/training/nav_data.py)."""
-    if family not in NAV_FAMILIES:
-        raise ConfigError(f"{data}: navigation windows train the {', '.join(NAV_FAMILIES)} families, not {family!r}")
-    section = {"diffusion": "diffusion", "cfm": "flow"}.get(family)
-    if section and (getattr(config, section).inpaint or not getattr(config, section).film_condition):
-        # the trajectory is controls: nothing to inpaint, and the navigation context reaches the network by FiLM
-        raise ConfigError(
-            f"{data}: {family} on navigation windows needs {section}.inpaint false and {section}.film_condition "
-            f"true (preset {'cobl' if family == 'diffusion' else 'cfm'}-nav-h20); other presets are for the imle "
-            "family only"
-        )
+    family_spec(family).check_navigation(config, str(data))
     tensors = load_nav_tensors(data, config.task.horizon, weights)
     facts = {
         "env": NAV_ENV,

@@ -9,6 +9,7 @@ from conftest import tiny_config
 
 from imlectl.config import TrainConfig, resolve_preset
 from imlectl.errors import ConfigError
+from imlectl.families import family_spec
 from imlectl.models.imle import IMLEGenerator
 from imlectl.training.data import WindowTensors
 from imlectl.training.diffusion_objective import weighted_regression_loss
@@ -132,5 +133,6 @@ def test_recipe_keys_are_validated() -> None:
         tiny_config("train.accumulate=0")
     with pytest.raises(ConfigError, match="imle.action_weight must be > 0"):
         tiny_config("imle.action_weight=0")
+    uneven = tiny_config("imle.inner_steps=3", "train.accumulate=1", "train.checkpoint_every=10")  # RunConfig takes it
     with pytest.raises(ConfigError, match="train.checkpoint_every \\* train.accumulate must be a multiple"):
-        tiny_config("imle.inner_steps=3", "train.accumulate=1", "train.checkpoint_every=10")
+        family_spec("imle").validate(uneven)  # the imle family's rule
