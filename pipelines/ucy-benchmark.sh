@@ -38,7 +38,7 @@ checkpoint() {  # the run a planner plans with (none for straight and mppi)
   case $1 in
     imle | imle-mppi) echo "--checkpoint $work/nav-h20-run" ;;
     cobl | cobl-mppi) echo "--checkpoint $work/cobl-nav-h20-run" ;;
-    cfm-nav | cfm-mppi) echo "--checkpoint $work/cfm-nav-h20-run" ;;
+    cfm | cfm-nav | cfm-mppi) echo "--checkpoint $work/cfm-nav-h20-run" ;;
   esac
 }
 # mixed (bf16 wide layers) only where the CPU has bfloat16 kernels; on an AVX2-only CPU it is slower than fp32
@@ -51,7 +51,7 @@ speed() {  # the IMLE planners' fastest settings (docs/navigation.md "Speed sett
 }
 evals=()
 for radius in ${RADII:-0.5 0.7}; do
-  for planner in straight mppi imle imle-mppi cobl cobl-mppi cfm-nav cfm-mppi; do
+  for planner in straight mppi imle imle-mppi cobl cobl-mppi cfm cfm-mppi; do
     out="$work/eval-$planner-r$radius"
     # shellcheck disable=SC2046
     imlectl eval --task ucy --planner "$planner" $(checkpoint "$planner") $(speed "$planner") \

@@ -54,7 +54,7 @@ def test_ucy_benchmark_pipeline(project_data: Path, tmp_path: Path) -> None:
     knobs |= {"STEPS": "10", "THREADS": "1", "IMLECTL_DATA": str(project_data)}
     knobs |= {"SET": f"{TINY_SET} train.compile=false train.layout=channels-first train.precision=fp32"}
     _run("ucy-benchmark.sh", tmp_path, **knobs)
-    open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi")
+    open_loop = ("straight", "mppi", "imle", "imle-mppi", "cobl", "cobl-mppi", "cfm", "cfm-mppi")
     for planner in open_loop:
         summary = read_manifest(tmp_path / f"eval-{planner}-r0.5", "navigation-evaluation").config["summary"]
         assert summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1

@@ -56,6 +56,7 @@ from imlectl.errors import ConfigError
 from imlectl.evaluation.kinds import NAVIGATION_EVALUATION_KIND, NAVIGATION_EVALUATION_SCHEMA_VERSION, NAVIGATION_TASK
 from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scene_metrics
 from imlectl.evaluation.stats import mean_and_stderr
+from imlectl.families import canonical_planner
 from imlectl.planners.base import Plan, Planner
 from imlectl.planners.nav_base import NavigationPlanner, NavPlanContext
 
@@ -655,15 +656,29 @@ class NavigationEvaluation:
     rollouts: dict[str, np.ndarray]
 
 
+def _canonical_planner_record(record: dict[str, Any]) -> dict[str, Any]:
+    """A copy of `record` whose "planner", where it has one, is the planner's one name."""
+    if "planner" not in record:
+        return dict(record)
+    return {**record, "planner": canonical_planner(str(record["planner"]))}
+
+
 def read_navigation_evaluation(path: Path) -> NavigationEvaluation:
-    """Read a `navigation-evaluation` artifact; ArtifactError for any other kind."""
+    """Read a `navigation-evaluation` artifact; ArtifactError for any other kind.
+
+    A planner recorded under an alias (`cfm-nav`, before `cfm` named the flow planner on both domains) reads as
+    the planner it names (imlectl/families.py, `canonical_planner`).
+    """
     path = Path(path)
     manifest = read_manifest(path, NAVIGATION_EVALUATION_KIND)
     check_schema(path, manifest, NAVIGATION_EVALUATION_SCHEMA_VERSION)
+    config = _canonical_planner_record(manifest.config)
+    if isinstance(config.get("summary"), dict):
+        config["summary"] = _canonical_planner_record(config["summary"])
     return NavigationEvaluation(
         path=path,
-        config=manifest.config,
-        summary=read_table(path / "summary.parquet").to_pylist()[0],
+        config=config,
+        summary=_canonical_planner_record(read_table(path / "summary.parquet").to_pylist()[0]),
         scenes=read_table(path / "scenes.parquet", required=("window_id", "goal_error_m")),
         latency=read_table(path / "latency.parquet", required=("wall_ms",)),
         rollouts=read_arrays(path / "rollouts.hdf5"),

@@ -28,7 +28,7 @@ from imlectl.evaluation.workers import check_workers, run_in_workers
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.planners.nav_base import NavigationPlanner
-from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for
+from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_listing, planner_spec, planners_for
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
@@ -46,9 +46,8 @@ def check_planner_for(task: str, planner: str) -> None:
     if task not in LOCOMOTION_TASKS:
         domain = NAVIGATION if task == NAVIGATION_TASK else MAZE2D
         if domain not in planner_spec(planner).domains:
-            raise ConfigError(
-                f"--planner {planner} does not plan --task {task}; its planners: {', '.join(planners_for(domain))}"
-            )
+            listing = planner_listing(planners_for(domain))
+            raise ConfigError(f"--planner {planner} does not plan --task {task}; its planners: {listing}")
 
 
 def evaluate(
@@ -97,7 +96,7 @@ def evaluate(
         results = run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
     config = {
         "task": task,
-        "planner": planner,
+        "planner": planner_spec(planner).name,  # an alias (cfm-nav) records the planner it names
         "checkpoint": str(checkpoint),
         "checkpoint_step": info.step,
         "episodes": episodes,

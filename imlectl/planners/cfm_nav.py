@@ -1,4 +1,4 @@
-"""Flow-matching navigation planners: `cfm-nav` (guided Euler ODE, the cheapest of 64) and `cfm-mppi`.
+"""Flow-matching navigation planners: `cfm` (guided Euler ODE, the cheapest of 64) and `cfm-mppi`.
 
 The paper's CFM baseline on UCY (imle_gmpc.tex V-B and the appendix planning table: Euler over the tau schedule
 [0.0, 0.5, 0.8, 0.85, 0.9, 0.92, 0.94, 0.96, 0.98, 1.0], 9 steps, "the same guidance function with 10 guidance
@@ -8,10 +8,12 @@ controls. After every Euler step x <- x + (tau_{i+1} - tau_i) v(x, tau_i, c) the
 guidance steps (imlectl/planners/cobl.py, `GuidedNavSampling.guide`). `cfm-mppi` hands the guided samples to
 MPPI as `imle-mppi` does with IMLE's (imlectl/planners/imle_nav.py); selection uses imlectl.control.nav_cost.
 
-Name: `cfm` is already the Maze2D flow planner (start/goal inpainting, imlectl/planners/cfm.py); the navigation
-one is `cfm-nav`. Deviations: CFM-MPPI injects the reward gradient into the velocity (x moves by dt * scale *
-grad within the Euler step) and runs a transformer; here the guidance moves x between Euler steps by CoBL's
-normalised-gradient rule, and the network is the U-Net shared with IMLE and CoBL.
+Name: `cfm` is the flow family's planner on either domain: for a navigation checkpoint this one, for a Maze2D
+one the inpainting planner (imlectl/planners/cfm.py); `cfm-nav`, its older name here, is an alias
+(imlectl/families.py), and artifacts it wrote under that name read as `cfm`. Deviations: CFM-MPPI injects the
+reward gradient into the velocity (x moves by dt * scale * grad within the Euler step) and runs a transformer;
+here the guidance moves x between Euler steps by CoBL's normalised-gradient rule, and the network is the U-Net
+shared with IMLE and CoBL.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class _EulerSampling(GuidedNavSampling):
 class CFMNavPlanner(_EulerSampling, NavIMLEPlanner):
     """CFM: guided Euler integration over K = 64 samples; the lowest navigation cost one is chosen."""
 
-    name = "cfm-nav"
+    name = "cfm"
 
 
 class CFMMPPIPlanner(_EulerSampling, IMLEMPPIPlanner):

@@ -3,6 +3,11 @@
 `imle-onnx` is the IMLE planner on ONNX Runtime (imlectl/planners/onnx_runtime.py, docs/deploy.md): from an
 exported `.onnx` file it runs without torch; from a run folder or a torch network the generator is exported
 in memory first (needs the deploy extra either way).
+
+One name per planner across domains: `imle` and `cfm` plan Maze2D and navigation alike, the class chosen by the
+checkpoint (one trained on eth-ucy-windows records its navigation facts). `cfm-nav`, the navigation CFM
+planner's older name, is an alias of `cfm` (`PLANNER_ALIASES`, from the families' specs in imlectl/families.py):
+it builds the same planner, and listings show it as an alias.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from torch import nn
 from imlectl.control.nav_cost import NavCostConfig
 from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
+from imlectl.families import PLANNER_ALIASES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.precision import set_precision
 from imlectl.models.registry import load_model
@@ -50,6 +56,17 @@ def _imle_planner(
     if cost is not None:
         navigation_facts(info)  # ConfigError: not a navigation model
     return IMLEPlanner(model, info, num_candidates, graph=graph)
+
+
+def _cfm_planner(
+    model: nn.Module, info: CheckpointInfo, num_candidates: int, cost: NavCostConfig | None = None
+) -> Planner:
+    """The Maze2D CFM planner (inpainting), or the navigation one (guided Euler) for a navigation checkpoint."""
+    if info.navigation is not None:
+        return CFMNavPlanner(model, info, num_candidates, cost)
+    if cost is not None:
+        navigation_facts(info)  # ConfigError: not a navigation model
+    return CFMPlanner(model, info, num_candidates)
 
 
 def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
@@ -98,13 +115,12 @@ PLANNERS: dict[str, PlannerSpec] = {
         PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), frozen_graph=True, device=True),
         PlannerSpec("imle-onnx", ("imle",), _onnx_planner_from_model, (MAZE2D,), onnx=True),
         PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner, (MAZE2D,)),
-        PlannerSpec("cfm", ("cfm",), CFMPlanner, (MAZE2D,)),
+        PlannerSpec("cfm", ("cfm",), _cfm_planner, (MAZE2D, NAVIGATION)),
         PlannerSpec(
             "imle-mppi", ("imle",), IMLEMPPIPlanner, (NAVIGATION,), frozen_graph=True, device=True, mppi=proposal_mppi
         ),
         PlannerSpec("cobl", ("diffusion",), CoBLPlanner, (NAVIGATION,)),
         PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
-        PlannerSpec("cfm-nav", ("cfm",), CFMNavPlanner, (NAVIGATION,)),
         PlannerSpec("cfm-mppi", ("cfm",), CFMMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
         PlannerSpec("straight", (), _checkpoint_free(StraightPlanner), (NAVIGATION,)),
         PlannerSpec("mppi", (), _checkpoint_free(MPPIPlanner), (NAVIGATION,), mppi=gaussian_mppi),
@@ -113,15 +129,27 @@ PLANNERS: dict[str, PlannerSpec] = {
 
 
 def planners_for(domain: str) -> tuple[str, ...]:
-    """The planner names that plan `domain` (MAZE2D or NAVIGATION), in the registry's order."""
+    """The planner names that plan `domain` (MAZE2D or NAVIGATION), in the registry's order (no aliases)."""
     return tuple(name for name, spec in PLANNERS.items() if domain in spec.domains)
 
 
+def planner_listing(names: Sequence[str]) -> str:
+    """`names` comma-separated, each followed by its aliases: "imle, cfm (alias cfm-nav)"."""
+
+    def listed(name: str) -> str:
+        aliases = [alias for alias, target in PLANNER_ALIASES.items() if target == name]
+        return f"{name} (alias {', '.join(aliases)})" if aliases else name
+
+    return ", ".join(map(listed, names))
+
+
 def planner_spec(name: str) -> PlannerSpec:
-    """The spec of planner `name`; ConfigError for an unknown name, listing the known ones."""
-    if name not in PLANNERS:
-        raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
-    return PLANNERS[name]
+    """The spec of planner `name` or of the planner an alias names; ConfigError for an unknown name, listing the
+    known ones."""
+    spec = PLANNERS.get(canonical_planner(name))
+    if spec is None:
+        raise ConfigError(f"unknown --planner {name!r}; known planners: {planner_listing(list(PLANNERS))}")
+    return spec
 
 
 def _checkpoint_free_names() -> str:

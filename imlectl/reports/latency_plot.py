@@ -26,6 +26,7 @@ from imlectl.artifacts.manifest import check_schema  # noqa: E402
 from imlectl.errors import ArtifactError  # noqa: E402
 from imlectl.evaluation.bench_results import BENCH_KIND, BENCH_SCHEMA_VERSION  # noqa: E402
 from imlectl.evaluation.kinds import EVALUATION_KINDS  # noqa: E402
+from imlectl.families import canonical_planner  # noqa: E402
 
 STAGES: Final[tuple[tuple[str, str, str], ...]] = (
     # (LatencyRow attribute, legend label, colour)
@@ -87,7 +88,8 @@ def evaluation_latency_row(path: Path) -> LatencyRow | None:
     measured = next((_median(latency.column(c).to_pylist()) for c in ("wall_ms", "total_ms") if c in names), None)
     if measured is None and summary.get("latency_median_ms") is not None:
         measured = float(summary["latency_median_ms"])
-    planner, task = str(config.get("planner", summary.get("planner"))), str(config.get("task", summary.get("task")))
+    planner = canonical_planner(str(config.get("planner", summary.get("planner"))))  # an alias: its planner
+    task = str(config.get("task", summary.get("task")))
     batch = config.get("batch", config.get("num_candidates"))
     batch = None if batch is None else int(batch)
     dtype = config.get("dtype")
@@ -115,6 +117,7 @@ def bench_latency_rows(path: Path) -> list[LatencyRow]:
     task = str(config.get("task"))
     rows = []
     table = read_table(path / "summary.parquet", required=("planner", "batch", "dtype", *COLUMNS)).to_pylist()
+    table = [{**s, "planner": canonical_planner(s["planner"])} for s in table]  # an alias: its planner
     for s in table:
         batch = int(s["batch"])
         frozen_too = any(r.get("graph") == "frozen" for r in table if r["planner"] == s["planner"])

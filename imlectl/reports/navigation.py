@@ -26,7 +26,7 @@ from imlectl.evaluation.navigation import NavigationEvaluation, read_navigation_
 
 # the paper's Table IV order: baselines, then IMLE
 PLANNER_ORDER: Final[tuple[str, ...]] = (
-    "straight", "mppi", "cobl", "cobl-mppi", "cfm-nav", "cfm-mppi", "imle", "imle-mppi",
+    "straight", "mppi", "cobl", "cobl-mppi", "cfm", "cfm-mppi", "imle", "imle-mppi",
 )  # fmt: skip
 PROPOSAL_NOTES: Final[dict[str, str]] = {"joint": "one softmax over all samples", "best": "MPPI from the best proposal"}
 TABLE_RADII_M: Final[tuple[float, ...]] = (0.5, 0.7)

@@ -12,6 +12,7 @@ from conftest import TINY
 from torch import nn
 
 from imlectl.config import resolve_preset
+from imlectl.control.nav_cost import NavCostConfig
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
@@ -140,3 +141,10 @@ def test_the_registry_pairs_planners_with_their_families() -> None:
         wrap_model("diffuser", build_model(info), info)
     planner = wrap_model("cfm", build_model(info), info, num_candidates=4)
     assert isinstance(planner, CFMPlanner) and planner.num_candidates == 4
+
+
+def test_cfm_and_its_alias_plan_maze2d_with_the_inpainting_planner() -> None:
+    info = _info("cfm")  # a Maze2D checkpoint (no navigation facts): the inpainting planner, whichever name
+    assert type(wrap_model("cfm-nav", build_model(info), info, num_candidates=2)) is CFMPlanner
+    with pytest.raises(ConfigError, match="not a navigation"):
+        wrap_model("cfm", build_model(info), info, cost=NavCostConfig())  # navigation cost weights: refused

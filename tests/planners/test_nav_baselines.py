@@ -1,7 +1,8 @@
-"""Navigation baselines (cobl, cobl-mppi, cfm-nav, cfm-mppi): guidance on a hand-made scene and UCY evaluation.
+"""Navigation baselines (cobl, cobl-mppi, cfm, cfm-mppi): guidance on a hand-made scene and UCY evaluation.
 
-Tiny diffusion and CFM runs (10 steps) on the small nav windows; the planners use fewer sampling steps than the
-presets (5 DDIM steps) and 8 samples so that the whole file stays within seconds.
+Tiny diffusion and CFM runs (10 steps) on the small nav windows, trained by `imlectl train --model diffusion|cfm
+--preset nav-h20` (the families' own nav-h20 presets, cobl-nav-h20 and cfm-nav-h20); the planners use fewer
+sampling steps than the presets (5 DDIM steps) and 8 samples so that the whole file stays within seconds.
 """
 
 from __future__ import annotations
@@ -18,16 +19,18 @@ from imlectl.artifacts import read_manifest
 from imlectl.cli import main
 from imlectl.errors import ConfigError
 from imlectl.evaluation.navigation import read_navigation_evaluation
+from imlectl.families import canonical_planner, family_config, family_spec
+from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.registry import load_model
 from imlectl.planners.cfm_nav import CFMNavPlanner
 from imlectl.planners.cobl import CoBLPlanner, GuidanceConfig, guidance_costs
 from imlectl.planners.nav_base import NavPlanContext, cost_scene
-from imlectl.planners.registry import PLANNERS, build_planner
+from imlectl.planners.registry import PLANNERS, build_planner, planner_spec
 
 TINY_BASELINE = [s for s in TINY_NAV if not s.startswith("imle.")] + ["train.steps=10"]
-RUN_SETTINGS = {
-    "diffusion": ("cobl-nav-h20", ["diffusion.num_train_steps=20", "diffusion.sample_steps=5"]),
-    "cfm": ("cfm-nav-h20", []),
+RUN_SETTINGS = {  # the short preset name: the family's own (cobl-nav-h20, cfm-nav-h20), imlectl/families.py
+    "diffusion": ("nav-h20", ["diffusion.num_train_steps=20", "diffusion.sample_steps=5"]),
+    "cfm": ("nav-h20", []),
 }
 
 
@@ -48,6 +51,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -> dict[s
         settings = [f"--set={s}" for s in [*TINY_BASELINE, *extra]]
         _ok("train", "--model", family, "--preset", preset, "--data", str(windows), "--out", str(run), *settings)
         assert read_manifest(run, "checkpoint").config["step"] == 10
+        trained = read_checkpoint_info(run).run
+        assert trained == family_config(family, family_spec(family).presets["nav-h20"], [*TINY_BASELINE, *extra])
         out[family] = run
     return out
 
@@ -68,7 +73,16 @@ def _blocked_scene() -> NavPlanContext:
 
 def test_registered() -> None:
     assert PLANNERS["cobl"].families == PLANNERS["cobl-mppi"].families == ("diffusion",)
-    assert PLANNERS["cfm-nav"].families == PLANNERS["cfm-mppi"].families == ("cfm",)
+    assert PLANNERS["cfm"].families == PLANNERS["cfm-mppi"].families == ("cfm",)
+    assert "cfm-nav" not in PLANNERS and planner_spec("cfm-nav") is PLANNERS["cfm"]  # an alias, not a planner
+
+
+@pytest.mark.parametrize("name", ["cfm", "cfm-nav"])
+def test_cfm_is_one_planner_on_both_domains(runs: dict[str, Path], name: str) -> None:
+    planner = build_planner(name, runs["cfm"], 8)  # a navigation checkpoint: the guided Euler planner
+    assert type(planner) is CFMNavPlanner and planner.name == "cfm" and planner.num_candidates == 8
+    with pytest.raises(ConfigError, match="needs one of: cfm"):
+        build_planner(name, runs["diffusion"])
 
 
 @pytest.mark.parametrize(("family", "planner_cls"), [("diffusion", CoBLPlanner), ("cfm", CFMNavPlanner)])
@@ -96,7 +110,8 @@ def test_guided_plan_timings_split(runs: dict[str, Path]) -> None:
 
 
 @pytest.mark.parametrize(
-    ("planner", "family"), [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")]
+    ("planner", "family"),
+    [("cobl", "diffusion"), ("cobl-mppi", "diffusion"), ("cfm", "cfm"), ("cfm-nav", "cfm"), ("cfm-mppi", "cfm")],
 )
 def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, project_data: Path, tmp_path: Path, planner, family) -> None:
     windows = small_windows(tmp_path_factory, project_data)
@@ -104,7 +119,8 @@ def test_eval_ucy(runs: dict[str, Path], tmp_path_factory, project_data: Path, t
     _ok("eval", "--task", "ucy", "--planner", planner, "--checkpoint", str(runs[family]), "--data", str(windows),
         "--scenes", "1", "--batch", "8", "--threads", "1", "--out", str(out))  # fmt: skip
     summary = read_manifest(out, "navigation-evaluation").config["summary"]
-    assert summary["planner"] == planner and summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
+    assert summary["planner"] == canonical_planner(planner)  # the alias cfm-nav records cfm
+    assert summary["scenes"] == 1 and 0 <= summary["collision_rate_0p5m"] <= 1
     assert summary["protocol"] == "replan" and summary["plans"] == 20  # the default: a plan per data step
     assert np.isfinite(read_navigation_evaluation(out).rollouts["paths"]).all()
 
