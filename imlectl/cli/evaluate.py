@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
+
+if TYPE_CHECKING:
+    from imlectl.evaluation.summaries import EpisodeSummary, NavigationSummary
 
 MAZE2D = "Maze2D"  # the help panels of `imlectl eval --help`, one per domain (imlectl/evaluation/options.py)
 LOCOMOTION = "Locomotion (hopper, walker2d, halfcheetah)"
@@ -186,7 +189,8 @@ def evaluate(
 ) -> None:
     """Run the task's protocol: Maze2D (also by start cell) or locomotion normalised scores (mean ± s.e.) or UCY
     navigation metrics. Each domain takes its own options (grouped below); one of another domain is refused."""
-    from imlectl.evaluation.options import Common, Maze2DOptions, NavigationOptions, task_options
+    from imlectl.evaluation.options import Common, task_options
+    from imlectl.evaluation.summaries import Maze2DSummary, NavigationSummary
     from imlectl.models.runtime import Runtime
 
     given = {
@@ -203,11 +207,11 @@ def evaluate(
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     with progress_bar(f"evaluating {planner} on {task}", options.progress_total, warnings) as advance:
         summary = options.evaluate(common, advance)
-    if isinstance(options, NavigationOptions):
+    if isinstance(summary, NavigationSummary):
         console.print(f"[green]{task}[/green] {planner}: " + _navigation_line(summary) + f" -> {out}")
         return
     _print_scores(task, planner, summary, out)
-    if isinstance(options, Maze2DOptions):
+    if isinstance(summary, Maze2DSummary):
         console.print(_start_cell_table(out))
 
 
@@ -219,11 +223,11 @@ def _share_cores(threads: int, workers: int) -> None:
         torch.set_num_threads(max(1, torch.get_num_threads() // workers))
 
 
-def _print_scores(task: str, planner: str, summary: dict, out: Path) -> None:
+def _print_scores(task: str, planner: str, summary: EpisodeSummary, out: Path) -> None:
     console.print(
-        f"[green]{task}[/green] {planner}: score {summary['score_mean']:.1f} ± {summary['score_se']:.1f} "
-        f"over {summary['episodes']} episodes; plan latency median {summary['latency_median_ms']:.2f} ms, "
-        f"p95 {summary['latency_p95_ms']:.2f} ms -> {out}"
+        f"[green]{task}[/green] {planner}: score {summary.score_mean:.1f} ± {summary.score_se:.1f} "
+        f"over {summary.episodes} episodes; plan latency median {summary.latency_median_ms:.2f} ms, "
+        f"p95 {summary.latency_p95_ms:.2f} ms -> {out}"
     )
 
 
@@ -245,17 +249,17 @@ def _start_cell_table(out: Path) -> Table:
     return table
 
 
-def _navigation_line(summary: dict) -> str:
+def _navigation_line(summary: NavigationSummary) -> str:
     line = (
-        f"collision {summary['collision_rate_0p5m']:.1%} (0.5 m) / {summary['collision_rate_0p7m']:.1%} (0.7 m), "
-        f"goal error {summary['goal_error_m']:.3f} m, jerk {summary['jerk_mps3']:.3f} m/s^3, "
-        f"{summary['plans_per_s']:.1f} plans/s, latency p50 {summary['latency_median_ms']:.2f} ms "
-        f"p99 {summary['latency_p99_ms']:.2f} ms"
+        f"collision {summary.collision_rate_0p5m:.1%} (0.5 m) / {summary.collision_rate_0p7m:.1%} (0.7 m), "
+        f"goal error {summary.goal_error_m:.3f} m, jerk {summary.jerk_mps3:.3f} m/s^3, "
+        f"{summary.plans_per_s:.1f} plans/s, latency p50 {summary.latency_median_ms:.2f} ms "
+        f"p99 {summary.latency_p99_ms:.2f} ms"
     )
-    if summary.get("protocol") == "replan":
+    if summary.protocol == "replan":
         line += ", replanned at every data step"
-    if summary["closed_loop"]:
-        line += f", achieved {summary['achieved_rate_hz']:.1f} Hz, {summary['deadline_misses']} deadline misses"
+    if summary.closed_loop:
+        line += f", achieved {summary.achieved_rate_hz:.1f} Hz, {summary.deadline_misses} deadline misses"
     return line
 
 

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from imlectl.artifacts import Manifest, atomic_directory, write_arrays, write_manifest, write_table
 from imlectl.datasets.loco import make_env, normalized_score
+from imlectl.evaluation.artifact import LATENCY_FILE, plan_stages, stage_columns, write_evaluation
 from imlectl.evaluation.kinds import LOCOMOTION_EVALUATION_KIND, LOCOMOTION_EVALUATION_SCHEMA_VERSION
-from imlectl.evaluation.results import summarize
+from imlectl.evaluation.summaries import LocomotionSummary, episode_statistics
 from imlectl.planners.base import Plan, PlanContext, Planner
 
 EPISODE_STEPS = 1000  # D4RL's locomotion episode length (the envs' time limit)
@@ -57,8 +57,7 @@ def run_episode(
         plan = planner.plan(PlanContext(np.asarray(obs, np.float32)[None]), generator=generator)
         if first is None:
             first = plan
-        t = plan.timings
-        timings.append((t.generate_ms, t.refine_ms, t.select_ms, t.total_ms))
+        timings.append(plan_stages(plan.timings))
         action = np.clip(plan.trajectory[0, 0, obs_dim:], low, high)
         obs, reward, terminated, truncated, _ = env.step(action)
         path.append(obs)
@@ -105,52 +104,44 @@ def evaluate_locomotion(
 
 def write_locomotion_evaluation(
     out: Path, results: list[LocomotionEpisode], config: dict[str, Any], inputs: list[dict[str, str]]
-) -> dict[str, Any]:
-    """Write the `locomotion-evaluation` artifact atomically (docs/artifacts.md); returns the summary."""
+) -> LocomotionSummary:
+    """Write the `locomotion-evaluation` artifact atomically (docs/artifacts.md); returns its summary."""
     plan_ms = np.concatenate([r.plan_ms for r in results])
-    summary = summarize(
-        config["task"],
-        config["planner"],
-        np.array([r.score for r in results]),
-        np.array([r.total_return for r in results]),
-        plan_ms[:, 3],
-    ) | {"steps_mean": float(np.mean([r.steps for r in results])), "plans": len(plan_ms), "threads": config["threads"]}
+    summary = LocomotionSummary(
+        task=config["task"],
+        planner=config["planner"],
+        **episode_statistics(
+            np.array([r.score for r in results]), np.array([r.total_return for r in results]), plan_ms[:, 3]
+        ),
+        steps_mean=float(np.mean([r.steps for r in results])),
+        plans=len(plan_ms),
+        threads=config["threads"],
+    )
     offsets = np.cumsum([0] + [len(r.path) for r in results])
-    with atomic_directory(Path(out), LOCOMOTION_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
-        write_table(
-            tmp / "episodes.parquet",
-            {
-                "episode": [r.episode for r in results],
-                "return": [r.total_return for r in results],
-                "score": [r.score for r in results],
-                "steps": [r.steps for r in results],
-                "terminated": [r.terminated for r in results],
-            },
-        )
-        write_table(
-            tmp / "latency.parquet",
-            {
-                "episode": np.concatenate([np.full(r.steps, r.episode) for r in results]),
-                "step": np.concatenate([np.arange(r.steps) for r in results]),
-                **{name: plan_ms[:, j] for j, name in enumerate(("generate_ms", "refine_ms", "select_ms", "total_ms"))},
-            },
-        )
-        write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
-        write_arrays(
-            tmp / "rollouts.hdf5",
-            {
-                "plans": np.stack([r.first_plan.trajectory[0] for r in results]).astype(np.float32),
-                "candidates": np.stack([r.first_plan.candidates[0] for r in results]).astype(np.float32),
-                "observations": np.concatenate([r.path for r in results]),
-                "episode_offsets": offsets.astype(np.int64),
-            },
-        )
-        manifest = Manifest(
-            LOCOMOTION_EVALUATION_KIND,
-            LOCOMOTION_EVALUATION_SCHEMA_VERSION,
-            "eval",
-            config | {"summary": summary},
-            inputs,
-        )
-        write_manifest(tmp, manifest)
+    episodes = {
+        "episode": [r.episode for r in results],
+        "return": [r.total_return for r in results],
+        "score": [r.score for r in results],
+        "steps": [r.steps for r in results],
+        "terminated": [r.terminated for r in results],
+    }
+    latency = {
+        "episode": np.concatenate([np.full(r.steps, r.episode) for r in results]),
+        "step": np.concatenate([np.arange(r.steps) for r in results]),
+        **stage_columns(plan_ms),
+    }
+    write_evaluation(
+        out,
+        (LOCOMOTION_EVALUATION_KIND, LOCOMOTION_EVALUATION_SCHEMA_VERSION),
+        config,
+        summary,
+        inputs,
+        tables={"episodes.parquet": episodes, LATENCY_FILE: latency},
+        rollouts={
+            "plans": np.stack([r.first_plan.trajectory[0] for r in results]).astype(np.float32),
+            "candidates": np.stack([r.first_plan.candidates[0] for r in results]).astype(np.float32),
+            "observations": np.concatenate([r.path for r in results]),
+            "episode_offsets": offsets.astype(np.int64),
+        },
+    )
     return summary

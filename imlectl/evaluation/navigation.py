@@ -39,23 +39,15 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from imlectl.artifacts import (
-    Manifest,
-    atomic_directory,
-    input_record,
-    read_arrays,
-    read_manifest,
-    read_table,
-    write_arrays,
-    write_manifest,
-    write_table,
-)
+from imlectl.artifacts import input_record, read_arrays, read_manifest, read_table
 from imlectl.artifacts.manifest import check_schema
 from imlectl.datasets.eth_ucy.windows import read_nav_windows
 from imlectl.errors import ConfigError
+from imlectl.evaluation.artifact import LATENCY_FILE, ROLLOUTS_FILE, read_summary, write_evaluation
 from imlectl.evaluation.kinds import NAVIGATION_EVALUATION_KIND, NAVIGATION_EVALUATION_SCHEMA_VERSION, NAVIGATION_TASK
 from imlectl.evaluation.nav_metrics import COLLISION_RADII_M, SceneMetrics, scene_metrics
 from imlectl.evaluation.stats import mean_and_stderr
+from imlectl.evaluation.summaries import NavigationSummary
 from imlectl.planners.base import Plan, Planner
 from imlectl.planners.nav_base import NavigationPlanner, NavPlanContext
 
@@ -219,7 +211,7 @@ class NavigationResults:
     scenes: NavScenes
     results: list[SceneResult]
     metrics: SceneMetrics
-    summary: dict[str, Any] = field(default_factory=dict)
+    summary: NavigationSummary | None = None  # set by evaluate_navigation
 
 
 def scene_context(
@@ -531,68 +523,67 @@ def evaluate_navigation(
         "threads": torch.get_num_threads(),
     }
     out = NavigationResults(config, data, results, metrics)
-    return NavigationResults(config, data, results, metrics, summarize_navigation(out))
+    return replace(out, summary=summarize_navigation(out))
 
 
-def _tag(radius: float) -> str:
-    return f"{radius:.1f}".replace(".", "p")
-
-
-def summarize_navigation(results: NavigationResults) -> dict[str, Any]:
+def summarize_navigation(results: NavigationResults) -> NavigationSummary:
     """The summary row: the metrics' means (and standard errors), throughput and latency percentiles."""
     c, m = results.config, results.metrics
     records = [r for res in results.results for r in res.records]
     wall = np.array([r.wall_ms for r in records])
-    summary: dict[str, Any] = {
-        "task": NAVIGATION_TASK,
-        "planner": c["planner"],
-        "radius_m": c["radius_m"],
-        "scenes": c["scenes"],
-        "batch": c["batch"],
-        "protocol": c["protocol"],
-        "closed_loop": c["closed_loop"],
-        "pedestrians": c["pedestrians"],
-        "observe": c["observe"],
-        "start": c["start"],
-        "mppi_proposals": c["mppi_proposals"],
-        "neighbours": c["neighbours"],
-        "eval_filter": c["eval_filter"],
-        "scenes_without_pedestrians": c["scenes_without_pedestrians"],
-        "collision_rate": float(m.collision[c["radius_m"]].mean()),
-        **{f"collision_rate_{_tag(r)}m": float(m.collision[r].mean()) for r in COLLISION_RADII_M},
-    }
-    for name, values in (
-        ("goal_error_m", m.goal_error_m),
-        ("smoothness_mps", m.smoothness_mps),
-        ("jerk_mps3", m.jerk_mps3),
-    ):
-        mean, se = mean_and_stderr(values)
-        summary[name], summary[f"{name}_se"] = mean, se
-    summary |= {
-        "plans": len(records),
-        "plans_per_s": float(len(records) / (wall.sum() / 1e3)),
-        "latency_median_ms": float(np.median(wall)),
-        "latency_p95_ms": float(np.percentile(wall, 95)),
-        "latency_p99_ms": float(np.percentile(wall, 99)),
-        "generate_ms": float(np.median([r.generate_ms for r in records])),
-        "refine_ms": float(np.median([r.refine_ms for r in records])),
-        "select_ms": float(np.median([r.select_ms for r in records])),
-        "rate_hz": c["rate_hz"],
-        "deadline_misses": int(sum(not r.on_time for r in records)),
-        "achieved_rate_hz": None,
-        "threads": c["threads"],
-    }
+    (goal, goal_se), (smooth, smooth_se), (jerk, jerk_se) = (
+        mean_and_stderr(values) for values in (m.goal_error_m, m.smoothness_mps, m.jerk_mps3)
+    )
+    achieved = None
     if c["closed_loop"]:
-        on_time = sum(r.on_time for r in records)
-        summary["achieved_rate_hz"] = float(on_time / (c["scenes"] * c["horizon"] * c["dt_s"]))
-    return summary
+        achieved = float(sum(r.on_time for r in records) / (c["scenes"] * c["horizon"] * c["dt_s"]))
+    return NavigationSummary(
+        task=NAVIGATION_TASK,
+        planner=c["planner"],
+        radius_m=c["radius_m"],
+        scenes=c["scenes"],
+        batch=c["batch"],
+        protocol=c["protocol"],
+        closed_loop=c["closed_loop"],
+        pedestrians=c["pedestrians"],
+        observe=c["observe"],
+        start=c["start"],
+        mppi_proposals=c["mppi_proposals"],
+        neighbours=c["neighbours"],
+        eval_filter=c["eval_filter"],
+        scenes_without_pedestrians=c["scenes_without_pedestrians"],
+        collision_rate=float(m.collision[c["radius_m"]].mean()),
+        collision_rate_0p5m=float(m.collision[0.5].mean()),
+        collision_rate_0p7m=float(m.collision[0.7].mean()),
+        goal_error_m=goal,
+        goal_error_m_se=goal_se,
+        smoothness_mps=smooth,
+        smoothness_mps_se=smooth_se,
+        jerk_mps3=jerk,
+        jerk_mps3_se=jerk_se,
+        plans=len(records),
+        plans_per_s=float(len(records) / (wall.sum() / 1e3)),
+        latency_median_ms=float(np.median(wall)),
+        latency_p95_ms=float(np.percentile(wall, 95)),
+        latency_p99_ms=float(np.percentile(wall, 99)),
+        generate_ms=float(np.median([r.generate_ms for r in records])),
+        refine_ms=float(np.median([r.refine_ms for r in records])),
+        select_ms=float(np.median([r.select_ms for r in records])),
+        rate_hz=c["rate_hz"],
+        deadline_misses=int(sum(not r.on_time for r in records)),
+        achieved_rate_hz=achieved,
+        threads=c["threads"],
+    )
 
 
 def write_navigation_evaluation(
     out: Path, results: NavigationResults, inputs: list[dict[str, str]] | None = None
-) -> dict[str, Any]:
-    """Write the `evaluation` artifact atomically; returns the summary row. `inputs` default to the windows."""
+) -> NavigationSummary:
+    """Write the `navigation-evaluation` artifact atomically; returns its summary. `inputs` default to the
+    windows."""
     scenes, summary = results.scenes, results.summary
+    if summary is None:
+        raise ValueError("navigation results without a summary: evaluate_navigation makes them")
     inputs = [input_record(Path(results.config["windows"]))] if inputs is None else inputs
     peds, mask = scenes.pedestrians()
     first = [r.first_plan for r in results.results]
@@ -627,19 +618,16 @@ def write_navigation_evaluation(
     }
     if results.results[0].tick_path is not None:
         rollouts["tick_paths"] = np.stack([r.tick_path for r in results.results]).astype(np.float32)
-    with atomic_directory(Path(out), NAVIGATION_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
-        write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
-        write_table(tmp / "scenes.parquet", per_scene)
-        write_table(tmp / "latency.parquet", latency)
-        write_arrays(tmp / "rollouts.hdf5", rollouts, attrs={"dt_s": scenes.dt_s, "horizon": scenes.horizon})
-        manifest = Manifest(
-            NAVIGATION_EVALUATION_KIND,
-            NAVIGATION_EVALUATION_SCHEMA_VERSION,
-            "eval",
-            results.config | {"summary": summary},
-            inputs,
-        )
-        write_manifest(tmp, manifest)
+    write_evaluation(
+        out,
+        (NAVIGATION_EVALUATION_KIND, NAVIGATION_EVALUATION_SCHEMA_VERSION),
+        results.config,
+        summary,
+        inputs,
+        tables={"scenes.parquet": per_scene, LATENCY_FILE: latency},
+        rollouts=rollouts,
+        rollout_attrs={"dt_s": scenes.dt_s, "horizon": scenes.horizon},
+    )
     return summary
 
 
@@ -649,7 +637,7 @@ class NavigationEvaluation:
 
     path: Path
     config: dict[str, Any]
-    summary: dict[str, Any]
+    summary: NavigationSummary
     scenes: pa.Table
     latency: pa.Table
     rollouts: dict[str, np.ndarray]
@@ -663,8 +651,8 @@ def read_navigation_evaluation(path: Path) -> NavigationEvaluation:
     return NavigationEvaluation(
         path=path,
         config=manifest.config,
-        summary=read_table(path / "summary.parquet").to_pylist()[0],
+        summary=read_summary(path, NavigationSummary),
         scenes=read_table(path / "scenes.parquet", required=("window_id", "goal_error_m")),
-        latency=read_table(path / "latency.parquet", required=("wall_ms",)),
-        rollouts=read_arrays(path / "rollouts.hdf5"),
+        latency=read_table(path / LATENCY_FILE, required=("wall_ms",)),
+        rollouts=read_arrays(path / ROLLOUTS_FILE),
     )

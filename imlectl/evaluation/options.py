@@ -18,6 +18,7 @@ from imlectl.evaluation.kinds import LOCOMOTION_TASKS, MAZE2D_TASKS, NAVIGATION_
 from imlectl.option_groups import given_options
 
 if TYPE_CHECKING:
+    from imlectl.evaluation.summaries import LocomotionSummary, Maze2DSummary, NavigationSummary
     from imlectl.models.runtime import Runtime
 
 
@@ -46,7 +47,7 @@ class Maze2DOptions:
     def progress_total(self) -> int:
         return self.episodes
 
-    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> Maze2DSummary:
         from imlectl.evaluation.run import evaluate
 
         return evaluate(
@@ -69,7 +70,7 @@ class LocomotionOptions:
     def progress_total(self) -> int:
         return self.episodes * self.max_steps
 
-    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> LocomotionSummary:
         from imlectl.evaluation.run import evaluate_locomotion_task
 
         checkpoint = _needs_checkpoint(common)
@@ -103,7 +104,7 @@ class NavigationOptions:
     def progress_total(self) -> int:
         return self.scenes
 
-    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> NavigationSummary:
         from imlectl.evaluation.run import evaluate_ucy
 
         if self.data is None:

@@ -17,25 +17,25 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from imlectl.artifacts import (
-    Manifest,
-    atomic_directory,
-    read_arrays,
-    read_manifest,
-    read_table,
-    write_arrays,
-    write_manifest,
-    write_table,
-)
+from imlectl.artifacts import read_arrays, read_manifest, read_table
 from imlectl.artifacts.manifest import check_schema
 from imlectl.envs.maze2d.layouts import position_cells
+from imlectl.evaluation.artifact import (
+    LATENCY_FILE,
+    ROLLOUTS_FILE,
+    plan_stages,
+    read_summary,
+    stage_columns,
+    write_evaluation,
+)
 from imlectl.evaluation.kinds import (
     LOCOMOTION_EVALUATION_KIND,
     MAZE2D_EVALUATION_KIND,
     MAZE2D_EVALUATION_SCHEMA_VERSION,
 )
 from imlectl.evaluation.maze2d import EpisodeResult
-from imlectl.evaluation.stats import latency_summary, mean_and_stderr
+from imlectl.evaluation.stats import mean_and_stderr
+from imlectl.evaluation.summaries import LocomotionSummary, Maze2DSummary, episode_statistics
 
 START_CELLS_FILE = "start_cells.parquet"
 START_CELL_COLUMNS = ("start_row", "start_col", "episodes", "score_mean", "score_se", "return_mean", "zero_return")
@@ -47,26 +47,10 @@ class Evaluation:
 
     path: Path
     config: dict[str, Any]
-    summary: dict[str, Any]
+    summary: Maze2DSummary | LocomotionSummary
     episodes: pa.Table
     latency: pa.Table
     rollouts: dict[str, np.ndarray]
-
-
-def summarize(task: str, planner: str, scores: np.ndarray, returns: np.ndarray, plan_ms: np.ndarray) -> dict[str, Any]:
-    """Mean and standard error of per-episode scores and returns, and the median / p95 of per-plan ms."""
-    score, score_se = mean_and_stderr(np.asarray(scores))
-    ret, ret_se = mean_and_stderr(np.asarray(returns))
-    return {
-        "task": task,
-        "planner": planner,
-        "episodes": len(scores),
-        "score_mean": score,
-        "score_se": score_se,
-        "return_mean": ret,
-        "return_se": ret_se,
-        **latency_summary(np.asarray(plan_ms)),
-    }
 
 
 def start_cell_scores(episodes: pa.Table) -> pa.Table:
@@ -89,15 +73,17 @@ def start_cell_scores(episodes: pa.Table) -> pa.Table:
 
 def write_maze2d_evaluation(
     out: Path, results: list[EpisodeResult], config: dict[str, Any], inputs: list[dict[str, str]]
-) -> dict[str, Any]:
-    """Write the artifact atomically; returns the summary row."""
-    summary = summarize(
-        config["task"],
-        config["planner"],
-        np.array([r.score for r in results]),
-        np.array([r.total_return for r in results]),
-        np.array([r.plan.timings.total_ms for r in results]),
-    ) | {"threads": config["threads"]}
+) -> Maze2DSummary:
+    """Write the artifact atomically; returns its summary."""
+    plan_ms = np.array([plan_stages(r.plan.timings) for r in results]).reshape(-1, 4)
+    summary = Maze2DSummary(
+        task=config["task"],
+        planner=config["planner"],
+        **episode_statistics(
+            np.array([r.score for r in results]), np.array([r.total_return for r in results]), plan_ms[:, 3]
+        ),
+        threads=config["threads"],
+    )
     episodes = pa.table(
         {
             "episode": [r.episode for r in results],
@@ -109,33 +95,24 @@ def write_maze2d_evaluation(
             "target_y": [float(r.target[1]) for r in results],
         }
     )
-    with atomic_directory(Path(out), MAZE2D_EVALUATION_KIND, [Path(r["path"]) for r in inputs]) as tmp:
-        write_table(tmp / "episodes.parquet", episodes)
-        write_table(tmp / START_CELLS_FILE, start_cell_scores(episodes))
-        write_table(
-            tmp / "latency.parquet",
-            {
-                "episode": [r.episode for r in results],
-                "generate_ms": [r.plan.timings.generate_ms for r in results],
-                "refine_ms": [r.plan.timings.refine_ms for r in results],
-                "select_ms": [r.plan.timings.select_ms for r in results],
-                "total_ms": [r.plan.timings.total_ms for r in results],
-            },
-        )
-        write_table(tmp / "summary.parquet", {k: [v] for k, v in summary.items()})
-        write_arrays(
-            tmp / "rollouts.hdf5",
-            {
-                "plans": np.stack([r.plan.trajectory[0] for r in results]),
-                "candidates": np.stack([r.plan.candidates[0] for r in results]),
-                "paths": np.stack([r.path for r in results]).astype(np.float32),
-                "targets": np.stack([r.target for r in results]).astype(np.float32),
-            },
-        )
-        manifest = Manifest(
-            MAZE2D_EVALUATION_KIND, MAZE2D_EVALUATION_SCHEMA_VERSION, "eval", config | {"summary": summary}, inputs
-        )
-        write_manifest(tmp, manifest)
+    write_evaluation(
+        out,
+        (MAZE2D_EVALUATION_KIND, MAZE2D_EVALUATION_SCHEMA_VERSION),
+        config,
+        summary,
+        inputs,
+        tables={
+            "episodes.parquet": episodes,
+            START_CELLS_FILE: start_cell_scores(episodes),
+            LATENCY_FILE: {"episode": [r.episode for r in results], **stage_columns(plan_ms)},
+        },
+        rollouts={
+            "plans": np.stack([r.plan.trajectory[0] for r in results]),
+            "candidates": np.stack([r.plan.candidates[0] for r in results]),
+            "paths": np.stack([r.path for r in results]).astype(np.float32),
+            "targets": np.stack([r.target for r in results]).astype(np.float32),
+        },
+    )
     return summary
 
 
@@ -147,8 +124,8 @@ def read_evaluation(path: Path) -> Evaluation:
     return Evaluation(
         path=path,
         config=manifest.config,
-        summary=read_table(path / "summary.parquet").to_pylist()[0],
+        summary=read_summary(path, Maze2DSummary if manifest.kind == MAZE2D_EVALUATION_KIND else LocomotionSummary),
         episodes=read_table(path / "episodes.parquet", required=("episode", "score", "return")),
-        latency=read_table(path / "latency.parquet", required=("total_ms",)),
-        rollouts=read_arrays(path / "rollouts.hdf5"),
+        latency=read_table(path / LATENCY_FILE, required=("total_ms",)),
+        rollouts=read_arrays(path / ROLLOUTS_FILE),
     )

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from dataclasses import asdict
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -29,6 +29,10 @@ from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for
+
+if TYPE_CHECKING:
+    from imlectl.evaluation.summaries import LocomotionSummary, Maze2DSummary, NavigationSummary
+    from imlectl.planners.base import Planner
 
 
 def check_task_and_planner(task: str, planner: str, episodes: int) -> None:
@@ -64,12 +68,9 @@ def evaluate(
     runtime: Runtime = DEFAULT_RUNTIME,
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
-) -> dict[str, Any]:
-    """Evaluate a planner on a Maze2D task; writes an evaluation artifact to `out` and returns its summary.
-
-    `workers` > 1 splits the episodes over that many processes, each with this process's torch threads
-    (imlectl/evaluation/workers.py); the results are the same.
-    """
+) -> Maze2DSummary:
+    """Evaluate a planner on a Maze2D task; writes the `maze2d-evaluation` artifact to `out` and returns its
+    summary. `workers`: as in `_run_episodes`."""
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if task not in MAZE2D_TASKS:
@@ -87,27 +88,13 @@ def evaluate(
             f"{info.transition_dim}); --task {task} needs a {task}-v1 checkpoint (4 and 6)"
         )
     build = partial(build_planner, planner, checkpoint, num_candidates, runtime)
-    torch.manual_seed(seed)
-    built = build()
     maze = task.removeprefix("maze2d-")
-    if workers == 1:
-        results = evaluate_maze2d(built, maze, episodes, seed, multi_task, progress)
-    else:
-        share = partial(evaluate_maze2d, maze=maze, episodes=episodes, seed=seed, multi_task=multi_task)
-        results = run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
-    config = {
-        "task": task,
-        "planner": planner,
-        "checkpoint": str(checkpoint),
-        "checkpoint_step": info.step,
-        "episodes": episodes,
-        "seed": seed,
-        "multi_task": multi_task,
-        "num_candidates": built.num_candidates,
-        **runtime.record(),
-        "threads": built.threads if planner_spec(planner).onnx else torch.get_num_threads(),  # ONNX owns its own
-        "workers": workers,
-    }
+    run = partial(evaluate_maze2d, maze=maze, multi_task=multi_task)
+    built, results = _run_episodes(build, run, episodes, seed, workers, progress)
+    config = _episodes_config(
+        task, planner, checkpoint, info.step, built, runtime, workers,
+        {"episodes": episodes, "seed": seed, "multi_task": multi_task},
+    )  # fmt: skip
     return write_maze2d_evaluation(out, results, config, [input_record(checkpoint)])
 
 
@@ -132,7 +119,7 @@ def evaluate_ucy(
     start: str = "recorded",
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
-) -> dict[str, Any]:
+) -> NavigationSummary:
     """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
 
     `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
@@ -193,12 +180,9 @@ def evaluate_locomotion_task(
     runtime: Runtime = DEFAULT_RUNTIME,
     progress: Callable[[int], None] | None = None,
     workers: int = 1,
-) -> dict[str, Any]:
-    """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the artifact.
-
-    `workers` > 1 splits the episodes over that many processes, each with this process's torch threads
-    (imlectl/evaluation/workers.py); the results are the same.
-    """
+) -> LocomotionSummary:
+    """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the
+    `locomotion-evaluation` artifact to `out` and returns its summary. `workers`: as in `_run_episodes`."""
     from imlectl.evaluation.locomotion import evaluate_locomotion, write_locomotion_evaluation
     from imlectl.planners.locomotion import load_locomotion_planner
 
@@ -211,26 +195,55 @@ def evaluate_locomotion_task(
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
     build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, runtime)
+    run = partial(evaluate_locomotion, env_family=task, max_steps=max_steps)
+    built, results = _run_episodes(build, run, episodes, seed, workers, progress)
+    config = _episodes_config(
+        task, planner, checkpoint, info.step, built, runtime, workers,
+        {"dataset": info.env, "value": str(value), "episodes": episodes, "max_steps": max_steps, "seed": seed},
+    )  # fmt: skip
+    return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])
+
+
+def _run_episodes(
+    build: Callable[[], Planner],
+    run: Callable[..., list],
+    episodes: int,
+    seed: int,
+    workers: int,
+    progress: Callable[[int], None] | None,
+) -> tuple[Planner, list]:
+    """The planner `build` makes (torch seeded with `seed` first) and the results of `run(planner, episodes=,
+    seed=, progress=)`. `workers` > 1 splits the episodes over that many processes, each with this process's
+    torch threads (imlectl/evaluation/workers.py); the results are the same."""
     torch.manual_seed(seed)
     built = build()
     if workers == 1:
-        results = evaluate_locomotion(built, task, episodes, seed, max_steps, progress)
-    else:
-        share = partial(evaluate_locomotion, env_family=task, episodes=episodes, seed=seed, max_steps=max_steps)
-        results = run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
-    config = {
+        return built, run(built, episodes=episodes, seed=seed, progress=progress)
+    share = partial(run, episodes=episodes, seed=seed)
+    return built, run_in_workers(build, share, episodes, workers=workers, seed=seed, progress=progress)
+
+
+def _episodes_config(
+    task: str,
+    planner: str,
+    checkpoint: Path,
+    step: int,
+    built: Planner,
+    runtime: Runtime,
+    workers: int,
+    protocol: dict[str, Any],
+) -> dict[str, Any]:
+    """The config an episodes evaluation records: the planner and its checkpoint, the task's `protocol`
+    settings, K, the runtime and the threads (an ONNX planner's own)."""
+    threads = built.threads if planner_spec(planner).onnx else torch.get_num_threads()
+    return {
         "task": task,
         "planner": planner,
         "checkpoint": str(checkpoint),
-        "checkpoint_step": info.step,
-        "dataset": info.env,
-        "value": str(value),
-        "episodes": episodes,
-        "max_steps": max_steps,
-        "seed": seed,
+        "checkpoint_step": step,
+        **protocol,
         "num_candidates": built.num_candidates,
         **runtime.record(),
-        "threads": torch.get_num_threads(),
+        "threads": threads,
         "workers": workers,
     }
-    return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])

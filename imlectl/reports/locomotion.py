@@ -14,7 +14,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from imlectl.errors import ArtifactError  # noqa: E402
 from imlectl.evaluation.results import Evaluation  # noqa: E402
+from imlectl.evaluation.summaries import LocomotionSummary  # noqa: E402
 
 # (dataset level, env family) -> (Diffuser, paper's IMLE + exp RW): paper Table I
 LOCOMOTION_PUBLISHED: Final[dict[tuple[str, str], tuple[float, float]]] = {
@@ -46,12 +48,14 @@ def locomotion_table(evaluations: list[Evaluation]) -> str:
     for ev in evaluations:
         s, c = ev.summary, ev.config
         level = dataset_level(str(c["dataset"]))
-        published = LOCOMOTION_PUBLISHED.get((level, s["task"]))
+        if not isinstance(s, LocomotionSummary):
+            raise ArtifactError(f"{ev.path}: a {s.task} evaluation, not a locomotion one")
+        published = LOCOMOTION_PUBLISHED.get((level, s.task))
         diffuser, paper = ("–", "–") if published is None else (f"{v:.1f}" for v in published)
         lines.append(
-            f"| {s['task']} | {level} | {s['planner']} | {c['checkpoint_step']} | {s['episodes']} | "
-            f"{s['score_mean']:.1f} ± {s['score_se']:.1f} | {s['steps_mean']:.0f} | {diffuser} | {paper} | "
-            f"{s['latency_median_ms']:.1f} / {s['latency_p95_ms']:.1f} |"
+            f"| {s.task} | {level} | {s.planner} | {c['checkpoint_step']} | {s.episodes} | "
+            f"{s.score_mean:.1f} ± {s.score_se:.1f} | {s.steps_mean:.0f} | {diffuser} | {paper} | "
+            f"{s.latency_median_ms:.1f} / {s.latency_p95_ms:.1f} |"
         )
     return "\n".join(lines)
 
@@ -62,7 +66,7 @@ def plot_episode_outcomes(evaluations: list[Evaluation], out: Path) -> Path:
     for ev in evaluations:
         returns = ev.episodes.column("return").to_pylist()
         steps = ev.episodes.column("steps").to_pylist()
-        ax.scatter(steps, returns, s=18, alpha=0.8, label=f"{ev.summary['task']} · {ev.summary['planner']}")
+        ax.scatter(steps, returns, s=18, alpha=0.8, label=f"{ev.summary.task} · {ev.summary.planner}")
     ax.set_xlabel("episode length (env steps; the env ends an episode when the robot falls)")
     ax.set_ylabel("episode return")
     ax.set_title("Locomotion episodes")

@@ -46,12 +46,12 @@ def score_table(evaluations: list[Evaluation]) -> str:
     ]
     for ev in evaluations:
         s, c = ev.summary, ev.config
-        diffuser, paper = MAZE2D_PUBLISHED.get((s["task"], bool(c["multi_task"])), (float("nan"),) * 2)
+        diffuser, paper = MAZE2D_PUBLISHED.get((s.task, bool(c["multi_task"])), (float("nan"),) * 2)
         setting = "multi-task" if c["multi_task"] else "single-task"
         lines.append(
-            f"| {s['task']} | {setting} | {s['planner']} | {c['checkpoint_step']} | {s['episodes']} | "
-            f"{s['score_mean']:.1f} ± {s['score_se']:.1f} | {diffuser} | {paper} | "
-            f"{s['latency_median_ms']:.2f} / {s['latency_p95_ms']:.2f} |"
+            f"| {s.task} | {setting} | {s.planner} | {c['checkpoint_step']} | {s.episodes} | "
+            f"{s.score_mean:.1f} ± {s.score_se:.1f} | {diffuser} | {paper} | "
+            f"{s.latency_median_ms:.2f} / {s.latency_p95_ms:.2f} |"
         )
     return "\n".join(lines)
 
@@ -206,9 +206,10 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
         "",
     ]
     for index, ev in enumerate(evaluations):
-        name = f"{index:02d}-{ev.summary['task']}-{ev.summary['planner']}.png"
-        title = f"{ev.summary['task']} · {ev.summary['planner']} · score {ev.summary['score_mean']:.1f}"
-        maze = ev.summary["task"].removeprefix("maze2d-")
+        s = ev.summary
+        name = f"{index:02d}-{s.task}-{s.planner}.png"
+        title = f"{s.task} · {s.planner} · score {s.score_mean:.1f}"
+        maze = s.task.removeprefix("maze2d-")
         plot_maze2d_episodes(maze, ev.rollouts, folder / name, title)
         cells = start_cell_scores(ev.episodes)
         heat_map = name.removesuffix(".png") + "-start-cells.png"
@@ -216,7 +217,7 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
         plot_start_cell_scores(maze, cells, folder / heat_map, f"{title}: mean score by start cell", single_task)
         goal = "; the goal cell outlined in the heat map" if single_task else "; a random target per episode"
         sections += [
-            f"### {ev.summary['task']} · {ev.summary['planner']}",
+            f"### {s.task} · {s.planner}",
             "",
             f"Evaluation `{ev.path}`, seed {ev.config['seed']}, {ev.config['num_candidates']} candidate(s) per "
             f"plan, {ev.config.get('dtype', 'fp32')}, {ev.config['threads']} thread(s).",

@@ -11,9 +11,10 @@ recording (zara01, zara02 and the far denser students001/003), where the evaluat
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import matplotlib
 
@@ -23,6 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from imlectl.evaluation.navigation import NavigationEvaluation, read_navigation_evaluation  # noqa: E402
+from imlectl.evaluation.summaries import NavigationSummary  # noqa: E402
 
 # the paper's Table IV order: baselines, then IMLE
 PLANNER_ORDER: Final[tuple[str, ...]] = (
@@ -30,20 +32,34 @@ PLANNER_ORDER: Final[tuple[str, ...]] = (
 )  # fmt: skip
 PROPOSAL_NOTES: Final[dict[str, str]] = {"joint": "one softmax over all samples", "best": "MPPI from the best proposal"}
 TABLE_RADII_M: Final[tuple[float, ...]] = (0.5, 0.7)
-# (label, summary key, scale, format, lower is better)
-METRIC_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
-    ("Collision rate (%) ↓", "collision_rate", 100.0, "{:.2f}", True),
-    ("Goal error (m) ↓", "goal_error_m", 1.0, "{:.3f}", True),
-    ("Smoothness (m/s) ↓", "smoothness_mps", 1.0, "{:.3f}", True),
-    ("Jerk (m/s³) ↓", "jerk_mps3", 1.0, "{:.3f}", True),
+
+
+@dataclass(frozen=True)
+class MetricRow:
+    """A row of the table: its label, the summary's value (times `scale`), its format, whether lower is better
+    and whether the best value is bold."""
+
+    label: str
+    value: Callable[[NavigationSummary], float]
+    scale: float
+    fmt: str
+    lower: bool
+    bold: bool = True
+
+
+METRIC_ROWS: Final[tuple[MetricRow, ...]] = (
+    MetricRow("Collision rate (%) ↓", lambda s: s.collision_rate, 100.0, "{:.2f}", True),
+    MetricRow("Goal error (m) ↓", lambda s: s.goal_error_m, 1.0, "{:.3f}", True),
+    MetricRow("Smoothness (m/s) ↓", lambda s: s.smoothness_mps, 1.0, "{:.3f}", True),
+    MetricRow("Jerk (m/s³) ↓", lambda s: s.jerk_mps3, 1.0, "{:.3f}", True),
 )
-SPEED_ROWS: Final[tuple[tuple[str, str, float, str, bool], ...]] = (
-    ("Plans per second (CPU) ↑", "plans_per_s", 1.0, "{:.2f}", False),
-    ("Latency median (ms) ↓", "latency_median_ms", 1.0, "{:.2f}", True),
-    ("Latency p99 (ms) ↓", "latency_p99_ms", 1.0, "{:.2f}", True),
-    ("Generate (ms, median)", "generate_ms", 1.0, "{:.2f}", True),
-    ("Refine (ms, median)", "refine_ms", 1.0, "{:.2f}", True),
-    ("Select (ms, median)", "select_ms", 1.0, "{:.2f}", True),
+SPEED_ROWS: Final[tuple[MetricRow, ...]] = (
+    MetricRow("Plans per second (CPU) ↑", lambda s: s.plans_per_s, 1.0, "{:.2f}", False),
+    MetricRow("Latency median (ms) ↓", lambda s: s.latency_median_ms, 1.0, "{:.2f}", True),
+    MetricRow("Latency p99 (ms) ↓", lambda s: s.latency_p99_ms, 1.0, "{:.2f}", True, bold=False),
+    MetricRow("Generate (ms, median)", lambda s: s.generate_ms, 1.0, "{:.2f}", True, bold=False),
+    MetricRow("Refine (ms, median)", lambda s: s.refine_ms, 1.0, "{:.2f}", True, bold=False),
+    MetricRow("Select (ms, median)", lambda s: s.select_ms, 1.0, "{:.2f}", True, bold=False),
 )
 
 
@@ -70,27 +86,27 @@ def _row(label: str, values: list[float | None], fmt: str, lower: bool, bold: bo
     return f"| {label} | " + " | ".join(cells) + " |"
 
 
-def planner_label(summary: dict[str, Any]) -> str:
+def planner_label(summary: NavigationSummary) -> str:
     """The column name of an evaluation: its planner, with the replanning rate when it ran closed loop, `replan`
     when it replanned at every data step, the scene options that are not the defaults (full tracks only,
     pedestrians seen one step ahead, a start at rest, windows with all neighbours or without the start filter)
     and a proposal rule of MPPI other than per-proposal."""
-    notes = [f"closed loop {float(summary['rate_hz']):g} Hz"] if summary.get("closed_loop") else []
-    if summary.get("protocol") == "replan":
+    notes = [f"closed loop {float(summary.rate_hz or 0.0):g} Hz"] if summary.closed_loop else []
+    if summary.protocol == "replan":
         notes.append("replan")
-    if summary.get("pedestrians", "present") != "present":
-        notes.append(f"{summary['pedestrians']} pedestrians")
-    if summary.get("observe", "current") != "current":
+    if summary.pedestrians != "present":
+        notes.append(f"{summary.pedestrians} pedestrians")
+    if summary.observe != "current":
         notes.append("pedestrians seen at t + dt")
-    if summary.get("start", "recorded") != "recorded":
+    if summary.start != "recorded":
         notes.append("start at rest")
-    if summary.get("neighbours", "capped") != "capped":
+    if summary.neighbours != "capped":
         notes.append("all neighbours")
-    if summary.get("eval_filter", "clear-start") != "clear-start":
+    if summary.eval_filter != "clear-start":
         notes.append("any start")
-    if summary.get("mppi_proposals") not in (None, "per-proposal"):
-        notes.append(PROPOSAL_NOTES[summary["mppi_proposals"]])
-    return str(summary["planner"]) + (f" ({', '.join(notes)})" if notes else "")
+    if summary.mppi_proposals not in (None, "per-proposal"):
+        notes.append(PROPOSAL_NOTES[summary.mppi_proposals])
+    return summary.planner + (f" ({', '.join(notes)})" if notes else "")
 
 
 def _read(evaluations: Sequence[Path | NavigationEvaluation]) -> list[NavigationEvaluation]:
@@ -99,9 +115,9 @@ def _read(evaluations: Sequence[Path | NavigationEvaluation]) -> list[Navigation
 
 def navigation_table(evaluations: Sequence[Path | NavigationEvaluation]) -> str:
     """Markdown table in the layout of the paper's Table IV from navigation evaluation artifacts."""
-    by_key: dict[tuple[str, float], dict[str, Any]] = {}
+    by_key: dict[tuple[str, float], NavigationSummary] = {}
     for e in _read(evaluations):
-        by_key[(planner_label(e.summary), round(float(e.summary["radius_m"]), 6))] = e.summary
+        by_key[(planner_label(e.summary), round(float(e.summary.radius_m), 6))] = e.summary
     planners = _ordered({p for p, _ in by_key})
     radii = sorted({r for _, r in by_key} | set(TABLE_RADII_M))
     lines = ["| Metric | " + " | ".join(planners) + " |", "|---|" + "---|" * len(planners)]
@@ -109,19 +125,19 @@ def navigation_table(evaluations: Sequence[Path | NavigationEvaluation]) -> str:
         if not any((p, radius) in by_key for p in planners):
             continue
         lines.append(f"| **Collision radius = {radius:g} m** |" + " |" * len(planners))
-        for label, key, scale, fmt, lower in METRIC_ROWS:
-            values = [by_key[(p, radius)][key] * scale if (p, radius) in by_key else None for p in planners]
-            lines.append(_row(label, values, fmt, lower))
+        for row in METRIC_ROWS:
+            values = [row.value(by_key[(p, radius)]) * row.scale if (p, radius) in by_key else None for p in planners]
+            lines.append(_row(row.label, values, row.fmt, row.lower))
     speed_radius = 0.5 if any((p, 0.5) in by_key for p in planners) else radii[0]
     lines.append("| **Speed** |" + " |" * len(planners))
-    for label, key, scale, fmt, lower in SPEED_ROWS:
+    for row in SPEED_ROWS:
         values = []
         for p in planners:
             summary = by_key.get((p, speed_radius)) or next((s for (q, _), s in by_key.items() if q == p), None)
-            values.append(None if summary is None else summary[key] * scale)
-        lines.append(_row(label, values, fmt, lower, bold=key in ("plans_per_s", "latency_median_ms")))
-    batches = sorted({int(s["batch"]) for s in by_key.values()})
-    scenes = sorted({int(s["scenes"]) for s in by_key.values()})
+            values.append(None if summary is None else row.value(summary) * row.scale)
+        lines.append(_row(row.label, values, row.fmt, row.lower, bold=row.bold))
+    batches = sorted({int(s.batch) for s in by_key.values()})
+    scenes = sorted({int(s.scenes) for s in by_key.values()})
     lines.append("")
     lines.append(
         f"UCY scenes: {', '.join(map(str, scenes))}; trajectory samples per plan: {', '.join(map(str, batches))}; "
@@ -139,7 +155,7 @@ def scene_breakdown_table(evaluations: Sequence[Path | NavigationEvaluation], ra
             continue
         names = np.asarray(e.scenes.column("scene").to_pylist())
         hits = np.asarray(e.scenes.column(key).to_pylist(), dtype=bool)
-        label = f"{planner_label(e.summary)}, cost r {float(e.summary['radius_m']):g} m"
+        label = f"{planner_label(e.summary)}, cost r {float(e.summary.radius_m):g} m"
         columns[label] = {n: (float(hits[names == n].mean() * 100.0), int((names == n).sum())) for n in set(names)}
     if not columns:
         return ""

@@ -69,11 +69,11 @@ def _paper_table(table: PaperNavTable, evaluations: list[NavigationEvaluation]) 
         lines.append(f"| {row.column} (`{row.planner}`) | paper | {paper} | {_cells(values)} |")
         for e in evaluations:
             s = e.summary
-            if s["planner"] != row.planner or int(e.config["horizon"]) != table.horizon:
+            if s.planner != row.planner or int(e.config["horizon"]) != table.horizon:
                 continue
-            if table.radius_m is not None and abs(float(s["radius_m"]) - table.radius_m) > 1e-6:
+            if table.radius_m is not None and abs(float(s.radius_m) - table.radius_m) > 1e-6:
                 continue
-            ours = (100 * s["collision_rate"], s["goal_error_m"], s["smoothness_mps"], s["jerk_mps3"], s["plans_per_s"])
+            ours = (100 * s.collision_rate, s.goal_error_m, s.smoothness_mps, s.jerk_mps3, s.plans_per_s)
             lines.append(f"| | ours | {made_by(e.config)} | {_cells(ours)} |")
     return lines + [""]
 

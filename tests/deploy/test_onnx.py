@@ -156,7 +156,7 @@ def test_eval_with_the_onnx_planner_writes_an_evaluation(exported: Path, tmp_pat
     result = CliRunner().invoke(app, [*args, "--out", str(out), "--episodes", "2"])
     assert result.exit_code == 0, result.output
     ev = read_evaluation(out)
-    assert ev.summary["episodes"] == 2 == ev.episodes.num_rows
+    assert ev.summary.episodes == 2 == ev.episodes.num_rows
     assert ev.config["planner"] == "imle-onnx" and ev.config["num_candidates"] == 4 and ev.config["threads"] == 1
     assert ev.rollouts["plans"].shape == (2, 32, 6) and ev.rollouts["candidates"].shape == (2, 4, 32, 6)
 

@@ -82,7 +82,7 @@ def test_eval_runs_score_ranked_mpc_in_hopper_and_is_reproducible(hopper: dict, 
         assert score == pytest.approx(normalized_score("hopper", ret))
     steps = episodes["steps"]
     assert all(1 <= s <= 15 for s in steps) and first.latency.num_rows == sum(steps)
-    assert first.summary["plans"] == sum(steps) and first.rollouts["candidates"].shape == (2, 8, 32, 14)
+    assert first.summary.plans == sum(steps) and first.rollouts["candidates"].shape == (2, 8, 32, 14)
     observations, offsets = first.rollouts["observations"], first.rollouts["episode_offsets"]
     assert list(np.diff(offsets)) == [s + 1 for s in steps]
     for i in range(2):  # each episode starts from its seeded reset of the real env

@@ -62,11 +62,11 @@ def test_evaluation_artifact(tiny_run: Path, tmp_path: Path) -> None:
         task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=3, seed=0, out=tmp_path / "ev"
     )
     ev = read_evaluation(tmp_path / "ev")
-    assert ev.summary["episodes"] == 3 == ev.episodes.num_rows == ev.latency.num_rows
+    assert ev.summary.episodes == 3 == ev.episodes.num_rows == ev.latency.num_rows
     mean, se = mean_and_stderr(np.array(ev.episodes.column("score").to_pylist()))
-    assert summary["score_mean"] == pytest.approx(mean) and summary["score_se"] == pytest.approx(se)
+    assert summary.score_mean == pytest.approx(mean) and summary.score_se == pytest.approx(se)
     assert ev.rollouts["plans"].shape == (3, 32, 6) and ev.rollouts["paths"].shape == (3, 301, 4)
-    assert summary["latency_median_ms"] > 0
+    assert summary.latency_median_ms > 0
 
 
 def test_standard_error() -> None:

@@ -49,17 +49,17 @@ def test_open_loop_all_planners_and_report(setup: tuple[Path, Path], tmp_path: P
         summary = write_navigation_evaluation(out, results)
         outs.append(out)
         back = read_navigation_evaluation(out)
-        assert back.summary == summary and back.summary["planner"] == name and back.summary["task"] == "ucy"
+        assert back.summary == summary and back.summary.planner == name and back.summary.task == "ucy"
         assert back.scenes.num_rows == 3 and back.latency.num_rows == 3
-        assert 0 <= summary["collision_rate_0p5m"] <= summary["collision_rate_0p7m"] <= 1
-        assert summary["plans_per_s"] > 0 and summary["latency_p99_ms"] >= summary["latency_median_ms"]
+        assert 0 <= summary.collision_rate_0p5m <= summary.collision_rate_0p7m <= 1
+        assert summary.plans_per_s > 0 and summary.latency_p99_ms >= summary.latency_median_ms
         roll = back.rollouts
         assert roll["paths"].shape == (3, 21, 2) and roll["plans"].shape == (3, 20, 4)
         # the executed path is the plan, from the window's start
         np.testing.assert_allclose(roll["paths"][:, 1:], roll["plans"][..., :2], atol=1e-5)
         np.testing.assert_allclose(roll["paths"][:, 0], roll["start_states"][:, :2])
     straight = read_navigation_evaluation(outs[0])
-    assert straight.summary["goal_error_m"] < 1e-4  # the line ends on the goal
+    assert straight.summary.goal_error_m < 1e-4  # the line ends on the goal
     again = evaluate_navigation(_planner("imle-mppi", run), windows, scenes=3, radius=0.5, seed=0)
     np.testing.assert_array_equal(
         np.stack([r.path for r in again.results]), read_navigation_evaluation(outs[3]).rollouts["paths"]
@@ -93,9 +93,9 @@ def test_closed_loop_one_scene(setup: tuple[Path, Path], tmp_path: Path) -> None
         rate_hz=5,
     )
     s = results.summary
-    assert s["closed_loop"] and s["batch"] == 8 and s["scenes"] == 1
-    assert s["plans"] == 40  # 8 s at 5 Hz
-    assert s["deadline_misses"] + round(s["achieved_rate_hz"] * 8) == 40
+    assert s.closed_loop and s.batch == 8 and s.scenes == 1
+    assert s.plans == 40  # 8 s at 5 Hz
+    assert s.deadline_misses + round(s.achieved_rate_hz * 8) == 40
     assert results.results[0].path.shape == (21, 2) and results.results[0].tick_path.shape == (41, 2)
     np.testing.assert_allclose(results.results[0].path[-1], results.results[0].tick_path[-1], atol=1e-5)
     out = tmp_path / "closed"
@@ -128,7 +128,7 @@ def test_closed_loop_deadline_misses_keep_the_previous_plan(setup: tuple[Path, P
     results = evaluate_navigation(planner, windows, scenes=1, radius=0.5, seed=0, closed_loop=True, rate_hz=5)
     records = results.results[0].records
     assert [i for i, r in enumerate(records) if not r.on_time] == [2, 5]  # calls 3 and 6 (1-based)
-    assert results.summary["deadline_misses"] == 2 and results.summary["achieved_rate_hz"] == 38 / 8
+    assert results.summary.deadline_misses == 2 and results.summary.achieved_rate_hz == 38 / 8
 
 
 def test_bad_input(setup: tuple[Path, Path], tiny_run: Path) -> None:
@@ -162,10 +162,10 @@ def test_full_track_keeps_only_pedestrians_recorded_at_every_step(setup: tuple[P
     straight = build_planner("straight", None)
     kept = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0, pedestrians="full-track")
     every = evaluate_navigation(straight, windows, scenes=10, radius=0.5, seed=0)
-    assert kept.summary["pedestrians"] == "full-track" and every.summary["pedestrians"] == "present"
+    assert kept.summary.pedestrians == "full-track" and every.summary.pedestrians == "present"
     # a scene with nobody recorded at every step stays in the set (as in CFM-MPPI's code) and is counted
-    assert kept.summary["scenes_without_pedestrians"] == int((~expected.any(axis=1)).sum()) > 0
-    assert every.summary["scenes_without_pedestrians"] == 0
+    assert kept.summary.scenes_without_pedestrians == int((~expected.any(axis=1)).sum()) > 0
+    assert every.summary.scenes_without_pedestrians == 0
     # the same path, checked against a subset of the pedestrians: never more collisions, never less clearance
     np.testing.assert_array_equal(np.stack([r.path for r in kept.results]), np.stack([r.path for r in every.results]))
     assert (kept.metrics.min_clearance_m >= every.metrics.min_clearance_m).all()
@@ -210,19 +210,19 @@ def test_replan_every_planner_and_its_record(setup: tuple[Path, Path], tmp_path:
         out = tmp_path / name
         summary = write_navigation_evaluation(out, results)
         back = read_navigation_evaluation(out)
-        assert back.config["protocol"] == summary["protocol"] == "replan" and not summary["closed_loop"]
-        assert summary["plans"] == 2 * 20 and back.latency.num_rows == 40  # one plan per data step
+        assert back.config["protocol"] == summary.protocol == "replan" and not summary.closed_loop
+        assert summary.plans == 2 * 20 and back.latency.num_rows == 40  # one plan per data step
         paths = back.rollouts["paths"]
         assert paths.shape == (2, 21, 2) and np.isfinite(paths).all()
         np.testing.assert_allclose(paths[:, 0], back.rollouts["start_states"][:, :2])
         # the first executed step is the first plan's first step; the rest were replanned
         np.testing.assert_allclose(paths[:, 1], back.rollouts["plans"][:, 0, :2], atol=1e-5)
         outs.append(out)
-    assert read_navigation_evaluation(outs[0]).summary["goal_error_m"] < 1e-4  # the line still ends on the goal
+    assert read_navigation_evaluation(outs[0]).summary.goal_error_m < 1e-4  # the line still ends on the goal
     columns = " | ".join(f"{p} (replan)" for p in PLANNERS)
     assert navigation_table(outs).splitlines()[0] == f"| Metric | {columns} |"
     open_loop = evaluate_navigation(_planner("straight", run), windows, scenes=2, radius=0.5, seed=0)
-    assert open_loop.summary["protocol"] == "open-loop" and planner_label(open_loop.summary) == "straight"
+    assert open_loop.summary.protocol == "open-loop" and planner_label(open_loop.summary) == "straight"
     with pytest.raises(ConfigError, match="--protocol must be one of open-loop, replan"):
         evaluate_navigation(_planner("straight", run), windows, scenes=1, radius=0.5, seed=0, protocol="mpc")
 
@@ -233,10 +233,10 @@ def test_proposal_rule_is_recorded(setup: tuple[Path, Path], tmp_path: Path) -> 
     results = evaluate_navigation(planner, windows, scenes=2, radius=0.5, seed=0)
     summary = write_navigation_evaluation(tmp_path / "best", results)
     back = read_navigation_evaluation(tmp_path / "best")
-    assert back.config["mppi_proposals"] == summary["mppi_proposals"] == "best"
+    assert back.config["mppi_proposals"] == summary.mppi_proposals == "best"
     assert planner_label(summary) == "imle-mppi (MPPI from the best proposal)"
     mppi = evaluate_navigation(_planner("mppi", run), windows, scenes=1, radius=0.5, seed=0).summary
-    assert mppi["mppi_proposals"] is None and planner_label(mppi) == "mppi"
+    assert mppi.mppi_proposals is None and planner_label(mppi) == "mppi"
 
 
 def test_scene_options_start_at_rest_and_observe_next(setup: tuple[Path, Path]) -> None:
@@ -247,7 +247,7 @@ def test_scene_options_start_at_rest_and_observe_next(setup: tuple[Path, Path]) 
     assert load_eval_scenes(windows, 3, observe="next").observe_ahead == 1 and recorded.observe_ahead == 0
     straight = build_planner("straight", None)
     results = evaluate_navigation(straight, windows, scenes=3, radius=0.5, seed=0, start="rest", observe="next")
-    assert (results.summary["start"], results.summary["observe"]) == ("rest", "next")
+    assert (results.summary.start, results.summary.observe) == ("rest", "next")
     # from rest the first step's change of velocity is the line's whole speed
     speed = np.linalg.norm(recorded.goal - recorded.ego_history[:, -1, :2], axis=-1) / (20 * 0.4)
     np.testing.assert_allclose(results.metrics.smoothness_mps, speed, rtol=1e-4)

@@ -32,8 +32,8 @@ def evaluations(tmp_path_factory: pytest.TempPathFactory, project_data: Path) ->
 def _ours(path: Path) -> str:
     e = read_navigation_evaluation(path)
     s = e.summary
-    values = f"{100 * s['collision_rate']:.2f} | {s['goal_error_m']:.3f} | {s['smoothness_mps']:.3f} | "
-    values += f"{s['jerk_mps3']:.3f} | {s['plans_per_s']:.2f}"
+    values = f"{100 * s.collision_rate:.2f} | {s.goal_error_m:.3f} | {s.smoothness_mps:.3f} | "
+    values += f"{s.jerk_mps3:.3f} | {s.plans_per_s:.2f}"
     return f"| | ours | {made_by(e.config)} | {values} |"
 
 

@@ -82,7 +82,7 @@ def test_eval_plans_on_maze2d_with_start_and_goal_inpainted(baseline_run: tuple[
         + ["--episodes", "2"]
     )
     ev = read_evaluation(out)
-    assert ev.summary["episodes"] == 2 and ev.summary["planner"] == planner
+    assert ev.summary.episodes == 2 and ev.summary.planner == planner
     plans, paths, targets = ev.rollouts["plans"], ev.rollouts["paths"], ev.rollouts["targets"]
     assert plans.shape == (2, 32, 6)
     np.testing.assert_allclose(plans[:, 0, :4], paths[:, 0], atol=1e-5)  # the plan starts where the ball is
