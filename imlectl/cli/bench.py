@@ -225,7 +225,8 @@ def _print(summary: list[dict], out: Path) -> None:
         f"{'' if machine['bf16_kernels'] else 'no '}bf16 kernels, {machine['threads']} threads"
     )
     table = Table(title=f"imlectl bench -> {out}", caption=caption)
-    keys = [k for k in summary[0] if k not in ("generate_ms", "refine_ms", "select_ms", "preset", "family")]
+    hidden = ("generate_ms", "refine_ms", "select_ms", "preset", "family", "needs_checkpoint")
+    keys = [k for k in summary[0] if k not in hidden]
     for key in keys:
         names = [row[key] for row in summary if isinstance(row[key], str)]  # kept whole on a narrow terminal
         table.add_column(key.replace("_", " "), justify="right", min_width=max(map(len, names), default=None))

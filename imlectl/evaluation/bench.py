@@ -230,6 +230,7 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
                 "dtype": kind,
                 "graph": how,
                 "layout": layout,
+                "needs_checkpoint": planner_spec(name).needs_checkpoint,  # what a report's latency split asks
                 "median_ms": float(np.median(wall)),
                 "p95_ms": float(np.percentile(wall, 95)),
                 "generate_ms": float(np.median(np.array(rows["generate_ms"])[mask])),

@@ -36,6 +36,9 @@ STAGES: Final[tuple[tuple[str, str, str], ...]] = (
 # artifact column of each stage, in STAGES order
 COLUMNS: Final[tuple[str, ...]] = ("generate_ms", "refine_ms", "select_ms")
 AUTO_LOG_RATIO: Final[float] = 20.0  # log x axis when the slowest total is this many times the fastest
+# The planners that ran without a checkpoint in artifacts written before they recorded whether theirs needed one
+# (an evaluation's config "checkpoint", a benchmark row's "needs_checkpoint"); a fact about those old artifacts.
+LEGACY_CHECKPOINT_FREE: Final[tuple[str, ...]] = ("straight", "mppi")
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,7 @@ class LatencyRow:
     measured_ms: float | None = None  # median of the measured per-plan time (wall, or total for Maze2D)
     threads: int | None = None
     source: str = ""
+    needs_checkpoint: bool = False  # the planner samples a trained network (not straight or mppi)
 
     @property
     def total_ms(self) -> float:
@@ -63,6 +67,12 @@ def row_label(planner: str, task: str, batch: int | None = None, dtype: str | No
     """`planner · task · K=batch`, plus the dtype when it is not fp32."""
     parts = [planner, task] + ([f"K={batch}"] if batch is not None else [])
     return " · ".join(parts + ([dtype] if dtype and dtype != "fp32" else []))
+
+
+def _needs_checkpoint(recorded: bool | None, planner: str) -> bool:
+    """Whether the planner of a row needs a checkpoint: what its artifact `recorded`, or, for an artifact
+    written before it recorded that (`recorded` None), every planner but LEGACY_CHECKPOINT_FREE."""
+    return planner not in LEGACY_CHECKPOINT_FREE if recorded is None else bool(recorded)
 
 
 def _median(values: Sequence[Any]) -> float:
@@ -101,6 +111,9 @@ def evaluation_latency_row(path: Path) -> LatencyRow | None:
         measured_ms=measured,
         threads=config.get("threads"),
         source=str(path),
+        needs_checkpoint=_needs_checkpoint(
+            config["checkpoint"] is not None if "checkpoint" in config else None, planner
+        ),
     )
 
 
@@ -132,6 +145,7 @@ def bench_latency_rows(path: Path) -> list[LatencyRow]:
                 measured_ms=None if s.get("median_ms") is None else float(s["median_ms"]),
                 threads=config.get("machine", {}).get("threads"),
                 source=str(path),
+                needs_checkpoint=_needs_checkpoint(s.get("needs_checkpoint"), s["planner"]),
             )
         )
     return rows

@@ -18,7 +18,6 @@ from imlectl.evaluation.kinds import (
 )
 from imlectl.evaluation.results import Evaluation, read_evaluation, start_cell_scores
 from imlectl.models.checkpoint import CHECKPOINT_KIND
-from imlectl.planners.registry import PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.locomotion import locomotion_table, plot_episode_outcomes
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes, plot_start_cell_scores
@@ -74,9 +73,7 @@ def _reference(row: LatencyRow, rows: list[LatencyRow]) -> LatencyRow | None:
     """The row a ratio divides by: in the row's task, imle where present, else the fastest generative planner;
     among those, the fastest at the row's batch and dtype when there is one, else the fastest."""
     same_task = [r for r in rows if r.task == row.task]
-    pool = [r for r in same_task if r.planner == "imle"] or [
-        r for r in same_task if r.planner in PLANNERS and PLANNERS[r.planner].needs_checkpoint
-    ]
+    pool = [r for r in same_task if r.planner == "imle"] or [r for r in same_task if r.needs_checkpoint]
     matching = [r for r in pool if (r.batch, r.dtype) == (row.batch, row.dtype)]
     return min(matching or pool, key=lambda r: r.total_ms, default=None)
 

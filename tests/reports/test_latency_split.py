@@ -202,8 +202,8 @@ def test_summary_fallback_and_no_timings(tmp_path: Path) -> None:
     )
     row = evaluation_latency_row(fallback)
     assert row == LatencyRow(
-        "imle · ucy · K=4", 7.0, 0.0, 0.5, "imle", "ucy", 4, None, 9.0, None, str(fallback)
-    )  # the measured median comes from the per-plan wall times
+        "imle · ucy · K=4", 7.0, 0.0, 0.5, "imle", "ucy", 4, None, 9.0, None, str(fallback), needs_checkpoint=True
+    )  # the measured median comes from the per-plan wall times; no checkpoint recorded: imle is not straight or mppi
     none = _bare_evaluation(tmp_path / "b", {"planner": "imle"}, {"wall_ms": [8.0]})
     assert evaluation_latency_row(none) is None
     # two rows with the same label get their folder names
@@ -220,3 +220,44 @@ def test_plot_scales_and_rejects_no_rows(tmp_path: Path) -> None:
     assert not np.array_equal(imread(tmp_path / "auto.png"), imread(tmp_path / "linear.png"))
     with pytest.raises(ValueError, match="at least one row"):
         plot_latency_split([], tmp_path / "none.png")
+
+
+def test_the_reference_is_a_planner_its_artifact_records_as_needing_a_checkpoint(tmp_path: Path) -> None:
+    def case(planner: str, total: float, needs_checkpoint: bool) -> dict:
+        split = {"generate_ms": total / 2, "refine_ms": total / 4, "select_ms": total / 4}
+        return {"planner": planner, "batch": 8, "dtype": "fp32", "median_ms": total, **split} | {
+            "needs_checkpoint": needs_checkpoint
+        }
+
+    # no imle row: the fastest row recorded as needing a checkpoint is the reference; "swarm" is fastest but
+    # its benchmark says it runs without one (a name the report cannot know)
+    summary = [case("cobl", 8.0, True), case("cfm-nav", 4.0, True), case("swarm", 1.0, False)]
+    write_bench(tmp_path / "bench", {"mode": "plan", "task": "nav", "weights": "random weights"}, summary)
+    rows = latency_rows([tmp_path / "bench"])
+    assert [(r.planner, r.needs_checkpoint) for r in rows] == [("cobl", True), ("cfm-nav", True), ("swarm", False)]
+    report = write_report([tmp_path / "bench"], tmp_path / "report").read_text()
+    table = {line.split(" | ")[0][2:]: line.split(" | ") for line in report.splitlines() if "| nav | 8 |" in line}
+    assert {planner: cells[8] for planner, cells in table.items()} == {"cfm-nav": "cfm-nav", "cobl": "cfm-nav"} | {
+        "swarm": "cfm-nav"
+    }
+    assert table["cobl"][7] == "2.00" and table["swarm"][7] == "0.25"
+
+
+def test_an_evaluation_records_its_checkpoint_and_an_older_one_falls_back_to_the_planner(
+    nav_eval: Path, tmp_path: Path
+) -> None:
+    imle = _maze2d_eval(tmp_path / "maze-imle", "imle", 1.0)  # its config names a checkpoint
+    assert evaluation_latency_row(imle).needs_checkpoint
+    manifest = read_manifest(nav_eval, "navigation-evaluation")
+    assert "checkpoint" not in manifest.config  # written by the library, without `eval`'s config
+    assert not evaluation_latency_row(nav_eval).needs_checkpoint  # mppi: the fallback by name
+    # `eval --task ucy` records the checkpoint, None for a planner without one: the record wins over the name
+    split = {"generate_ms": 1.0, "refine_ms": 0.0, "select_ms": 0.5}
+    for checkpoint, needs in ((None, False), ("run", True)):
+        out = _bare_evaluation(tmp_path / str(checkpoint), {"planner": "imle", **split}, {"wall_ms": [2.0]})
+        config = read_manifest(out).config | {"checkpoint": checkpoint}
+        with atomic_directory(tmp_path / f"{checkpoint}-recorded", "evaluation") as tmp:
+            for name in ("summary.parquet", "latency.parquet"):
+                (tmp / name).write_bytes((out / name).read_bytes())
+            write_manifest(tmp, Manifest("evaluation", 1, "eval", config))
+        assert evaluation_latency_row(tmp_path / f"{checkpoint}-recorded").needs_checkpoint is needs
