@@ -3,7 +3,8 @@
 The graph is `IMLEGenerator.forward(z (N, latent_dim, H), cond (N, C)) -> (N, H, D)` normalised, with a
 dynamic batch axis N (= B K candidates), float32, EMA weights (the ones planning uses). The model's
 `metadata_props["imlectl"]` holds the JSON of `ExportedModelInfo` (imlectl/planners/onnx_runtime.py):
-dimensions, normaliser, env, checkpoint step, default K and the exporter's version.
+dimensions, normaliser, env, checkpoint step, default K and the exporter's version. This module registers the
+planner `imle-onnx` (`ONNX_PLANNER`, imlectl/planners/registry.py), whose factory exports in memory.
 
 Exporter: torch.onnx's TorchScript exporter (`dynamo=False`), which handles this graph with onnx alone;
 torch 2.13's default, torch.export-based one would add onnxscript to the deploy extra. The TorchScript
@@ -39,6 +40,7 @@ from imlectl.planners.onnx_runtime import (
     ExportedModelInfo,
     OnnxIMLEPlanner,
 )
+from imlectl.planners.registry import MAZE2D, PlannerSpec, register_planner
 
 DEFAULT_OPSET: Final = 17  # ONNX Runtime >= 1.13 runs it; 18+ adds nothing this graph uses
 MIN_OPSET: Final = 13
@@ -111,6 +113,13 @@ def onnx_planner_from_model(model: torch.nn.Module, info: CheckpointInfo, num_ca
     """An ONNX Runtime planner around a torch generator, exported in memory, on as many threads as torch."""
     data = onnx_model_bytes(model, info, num_candidates)
     return OnnxIMLEPlanner(data, num_candidates=num_candidates, threads=torch.get_num_threads())
+
+
+# `--planner imle-onnx`: registered here, beside the export its factory needs (imlectl/planners/registry.py,
+# OWNERS); an exported `.onnx` file goes to OnnxIMLEPlanner directly (`build_planner`)
+ONNX_PLANNER: Final = register_planner(
+    PlannerSpec("imle-onnx", ("imle",), onnx_planner_from_model, (MAZE2D,), onnx=True)
+)
 
 
 def _trace(model: IMLEGenerator, opset: int) -> bytes:

@@ -1,12 +1,17 @@
 """Planners by name, for `imlectl eval --planner` and `imlectl bench --planners`.
 
-`imle-onnx` is the IMLE planner on ONNX Runtime (imlectl/planners/onnx_runtime.py, docs/deploy.md): from an
-exported `.onnx` file it runs without torch; from a run folder or a torch network the generator is exported
-in memory first (needs the deploy extra either way).
+The planners of this package are in `PLANNERS` from the start; a module of a layer above registers its own
+(`register_planner`) beside the code its factory needs, and `OWNERS` names those modules, which
+`registered_planners` imports (by name, when the table is first read, so this module imports nothing above
+imlectl.planners). `imle-onnx`, the IMLE planner on ONNX Runtime (imlectl/planners/onnx_runtime.py,
+docs/deploy.md), is registered by imlectl/export/onnx.py: from an exported `.onnx` file it runs without torch
+(`build_planner` builds it here); from a run folder or a torch network the generator is exported in memory
+first (needs the deploy extra either way).
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,12 +57,6 @@ def _imle_planner(
     return IMLEPlanner(model, info, num_candidates, graph=graph)
 
 
-def _onnx_planner_from_model(model: nn.Module, info: CheckpointInfo, num_candidates: int) -> Planner:
-    from imlectl.export.onnx import onnx_planner_from_model
-
-    return onnx_planner_from_model(model, info, num_candidates)
-
-
 @dataclass(frozen=True)
 class PlannerSpec:
     """What a planner name builds and what it can do: the one table every caller asks."""
@@ -96,7 +95,6 @@ PLANNERS: dict[str, PlannerSpec] = {
     spec.name: spec
     for spec in (
         PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), frozen_graph=True, device=True),
-        PlannerSpec("imle-onnx", ("imle",), _onnx_planner_from_model, (MAZE2D,), onnx=True),
         PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner, (MAZE2D,)),
         PlannerSpec("cfm", ("cfm",), CFMPlanner, (MAZE2D,)),
         PlannerSpec(
@@ -112,20 +110,41 @@ PLANNERS: dict[str, PlannerSpec] = {
 }
 
 
+# The modules that register planners of their own (imported by registered_planners)
+OWNERS: Final[tuple[str, ...]] = ("imlectl.export.onnx",)
+
+
+def register_planner(spec: PlannerSpec) -> PlannerSpec:
+    """Add `spec` to the table (an owner's planner, listed in OWNERS); ValueError for a name taken by another."""
+    if PLANNERS.get(spec.name, spec) is not spec:
+        raise ValueError(f"planner {spec.name!r} registered twice")
+    PLANNERS[spec.name] = spec
+    return spec
+
+
+def registered_planners() -> dict[str, PlannerSpec]:
+    """Every planner, by name: this package's, then those of the owners in OWNERS (imported first)."""
+    for module in OWNERS:
+        importlib.import_module(module)
+    return PLANNERS
+
+
 def planners_for(domain: str) -> tuple[str, ...]:
     """The planner names that plan `domain` (MAZE2D or NAVIGATION), in the registry's order."""
-    return tuple(name for name, spec in PLANNERS.items() if domain in spec.domains)
+    return tuple(name for name, spec in registered_planners().items() if domain in spec.domains)
 
 
 def planner_spec(name: str) -> PlannerSpec:
     """The spec of planner `name`; ConfigError for an unknown name, listing the known ones."""
-    if name not in PLANNERS:
-        raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(PLANNERS)}")
-    return PLANNERS[name]
+    planners = registered_planners()
+    if name not in planners:
+        raise ConfigError(f"unknown --planner {name!r}; known planners: {', '.join(planners)}")
+    return planners[name]
 
 
-def _checkpoint_free_names() -> str:
-    return ", ".join(name for name, spec in PLANNERS.items() if not spec.needs_checkpoint)
+def _names(where: Callable[[PlannerSpec], bool], sep: str = ", ") -> str:
+    """The names of the planners `where` holds for, in the registry's order."""
+    return sep.join(name for name, spec in registered_planners().items() if where(spec))
 
 
 def build_planner(
@@ -154,10 +173,11 @@ def build_planner(
         _check_options(spec, num_candidates, runtime)
         return spec.factory(None, None, num_candidates, **_options(spec, runtime, cost, mppi))
     if checkpoint is None:
-        raise ConfigError(f"--planner {name} needs --checkpoint (only {_checkpoint_free_names()} run without one)")
+        only = _names(lambda s: not s.needs_checkpoint)
+        raise ConfigError(f"--planner {name} needs --checkpoint (only {only} run without one)")
     if Path(checkpoint).suffix == ".onnx":
         if not spec.onnx:
-            onnx = " or ".join(n for n, s in PLANNERS.items() if s.onnx)
+            onnx = _names(lambda s: s.onnx, " or ")
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with --planner {onnx}")
         _check_options(spec, num_candidates, runtime)
         from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
@@ -210,7 +230,7 @@ def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
     if not spec.needs_checkpoint and "num_samples" in keys:
         raise ConfigError(f"--mppi num_samples: the {spec.name} planner's samples per plan are --candidates")
     if "proposals" in keys and not spec.refines_proposals:
-        proposing = ", ".join(n for n, s in PLANNERS.items() if s.refines_proposals)
+        proposing = _names(lambda s: s.refines_proposals)
         raise ConfigError(f"--mppi proposals: --planner {spec.name} refines no proposals ({proposing} do)")
     return mppi_config(spec.mppi(), list(overrides))
 
@@ -220,7 +240,7 @@ def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runti
     name, device, layout = spec.name, runtime.device, runtime.layout
     resolve_device(device)  # CUDA asked for and not usable: said before what the planner supports
     if device != "cpu" and not spec.device:
-        on_device = ", ".join(n for n, s in PLANNERS.items() if s.device)
+        on_device = _names(lambda s: s.device)
         raise ConfigError(f"planner {name!r} runs on the CPU only; --device {device} works for {on_device}")
     if spec.onnx and layout != "channels-first":
         raise ConfigError(f"planner {name!r} runs the exported ONNX graph; --layout {layout} is not supported")
