@@ -57,6 +57,11 @@ PEDESTRIAN_RULES: Final[tuple[str, ...]] = ("present", "full-track")  # which pe
 PROTOCOLS: Final[tuple[str, ...]] = ("open-loop", "replan")  # one plan per scene, or one per data step
 OBSERVATIONS: Final[tuple[str, ...]] = ("current", "next")  # the pedestrians a plan at step t sees: t, or t + 1
 STARTS: Final[tuple[str, ...]] = ("recorded", "rest")  # the robot starts with its recorded velocity, or at rest
+# the fields of the summary (NavigationSummary) that repeat the evaluation's config
+SUMMARY_FROM_CONFIG: Final[tuple[str, ...]] = (
+    "planner", "radius_m", "scenes", "batch", "protocol", "closed_loop", "pedestrians", "observe", "start",
+    "mppi_proposals", "neighbours", "eval_filter", "scenes_without_pedestrians", "rate_hz", "threads",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -531,36 +536,20 @@ def summarize_navigation(results: NavigationResults) -> NavigationSummary:
     c, m = results.config, results.metrics
     records = [r for res in results.results for r in res.records]
     wall = np.array([r.wall_ms for r in records])
-    (goal, goal_se), (smooth, smooth_se), (jerk, jerk_se) = (
-        mean_and_stderr(values) for values in (m.goal_error_m, m.smoothness_mps, m.jerk_mps3)
-    )
+    spread: dict[str, float] = {}  # each metric's mean over the scenes and its standard error
+    metrics = {"goal_error_m": m.goal_error_m, "smoothness_mps": m.smoothness_mps, "jerk_mps3": m.jerk_mps3}
+    for name, values in metrics.items():
+        spread[name], spread[f"{name}_se"] = mean_and_stderr(values)
     achieved = None
     if c["closed_loop"]:
         achieved = float(sum(r.on_time for r in records) / (c["scenes"] * c["horizon"] * c["dt_s"]))
     return NavigationSummary(
         task=NAVIGATION_TASK,
-        planner=c["planner"],
-        radius_m=c["radius_m"],
-        scenes=c["scenes"],
-        batch=c["batch"],
-        protocol=c["protocol"],
-        closed_loop=c["closed_loop"],
-        pedestrians=c["pedestrians"],
-        observe=c["observe"],
-        start=c["start"],
-        mppi_proposals=c["mppi_proposals"],
-        neighbours=c["neighbours"],
-        eval_filter=c["eval_filter"],
-        scenes_without_pedestrians=c["scenes_without_pedestrians"],
+        **{name: c[name] for name in SUMMARY_FROM_CONFIG},
         collision_rate=float(m.collision[c["radius_m"]].mean()),
         collision_rate_0p5m=float(m.collision[0.5].mean()),
         collision_rate_0p7m=float(m.collision[0.7].mean()),
-        goal_error_m=goal,
-        goal_error_m_se=goal_se,
-        smoothness_mps=smooth,
-        smoothness_mps_se=smooth_se,
-        jerk_mps3=jerk,
-        jerk_mps3_se=jerk_se,
+        **spread,
         plans=len(records),
         plans_per_s=float(len(records) / (wall.sum() / 1e3)),
         latency_median_ms=float(np.median(wall)),
@@ -569,10 +558,8 @@ def summarize_navigation(results: NavigationResults) -> NavigationSummary:
         generate_ms=float(np.median([r.generate_ms for r in records])),
         refine_ms=float(np.median([r.refine_ms for r in records])),
         select_ms=float(np.median([r.select_ms for r in records])),
-        rate_hz=c["rate_hz"],
         deadline_misses=int(sum(not r.on_time for r in records)),
         achieved_rate_hz=achieved,
-        threads=c["threads"],
     )
 
 

@@ -73,14 +73,7 @@ class LocomotionOptions:
     def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> LocomotionSummary:
         from imlectl.evaluation.run import evaluate_locomotion_task
 
-        checkpoint = _needs_checkpoint(common)
-        if self.value is None:
-            raise ConfigError(f"--task {common.task} needs --value (a run from `imlectl train --model value`)")
-        return evaluate_locomotion_task(
-            task=common.task, planner=common.planner, checkpoint=checkpoint, value=self.value,
-            episodes=self.episodes, seed=common.seed, out=common.out, max_steps=self.max_steps,
-            num_candidates=self.candidates, runtime=common.runtime, progress=progress, workers=common.workers,
-        )  # fmt: skip
+        return evaluate_locomotion_task(common, self, progress)
 
 
 @dataclass(frozen=True)
@@ -107,18 +100,7 @@ class NavigationOptions:
     def evaluate(self, common: Common, progress: Callable[[int], None] | None = None) -> NavigationSummary:
         from imlectl.evaluation.run import evaluate_ucy
 
-        if self.data is None:
-            raise ConfigError(
-                "--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)"
-            )
-        return evaluate_ucy(
-            planner=common.planner, checkpoint=common.checkpoint, data=self.data, scenes=self.scenes,
-            radius=self.radius, seed=common.seed, out=common.out,
-            protocol=self.protocol or ("open-loop" if self.closed_loop else "replan"), closed_loop=self.closed_loop,
-            rate_hz=self.rate, batch=self.candidates, runtime=common.runtime, cost=list(self.cost),
-            mppi=list(self.mppi), pedestrians=self.pedestrians, observe=self.observe, start=self.start,
-            progress=progress, workers=common.workers,
-        )  # fmt: skip
+        return evaluate_ucy(common, self, progress)
 
 
 TaskOptions = Maze2DOptions | LocomotionOptions | NavigationOptions

@@ -31,6 +31,7 @@ from imlectl.planners.nav_base import NavigationPlanner
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for
 
 if TYPE_CHECKING:
+    from imlectl.evaluation.options import Common, LocomotionOptions, NavigationOptions
     from imlectl.evaluation.summaries import LocomotionSummary, Maze2DSummary, NavigationSummary
     from imlectl.planners.base import Planner
 
@@ -99,35 +100,19 @@ def evaluate(
 
 
 def evaluate_ucy(
-    *,
-    planner: str,
-    checkpoint: Path | None,
-    data: Path,
-    scenes: int,
-    radius: float,
-    seed: int,
-    out: Path,
-    protocol: str = "open-loop",
-    closed_loop: bool = False,
-    rate_hz: float | None = None,
-    batch: int | None = None,
-    runtime: Runtime = DEFAULT_RUNTIME,
-    cost: list[str] | None = None,
-    mppi: list[str] | None = None,
-    pedestrians: str = "present",
-    observe: str = "current",
-    start: str = "recorded",
-    progress: Callable[[int], None] | None = None,
-    workers: int = 1,
+    common: Common, options: NavigationOptions, progress: Callable[[int], None] | None = None
 ) -> NavigationSummary:
-    """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B).
+    """Evaluate a navigation planner on the seeded UCY scenes of an `eth-ucy-windows` artifact (paper V-B);
+    writes the `navigation-evaluation` artifact to `common.out` and returns its summary.
 
-    `cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner alike.
-    `mppi`: `name=value` changes to the MPPI settings (MPPIConfig) of a planner that refines with MPPI.
-    `protocol`: open-loop or replan; `pedestrians`, `observe`, `start`: the scene options
-    (imlectl/evaluation/navigation.py). `workers` > 1 splits the scenes over that many processes, each with
-    this process's torch threads (imlectl/evaluation/workers.py); the results are the same. Not closed loop.
+    `options.cost`: `name=value` changes to the planning cost's weights (NavCostConfig), for every planner
+    alike; `options.mppi`: to the MPPI settings (MPPIConfig) of a planner that refines with MPPI; the protocol
+    (open-loop or replan; None: replan, or open-loop under the closed loop) and the scene options `pedestrians`,
+    `observe`, `start`: imlectl/evaluation/navigation.py. `common.workers` > 1 splits the scenes over that many
+    processes, each with this process's torch threads (imlectl/evaluation/workers.py); the results are the
+    same. Not closed loop.
     """
+    from imlectl.control.nav_cost import cost_config
     from imlectl.evaluation.navigation import (
         check_protocol,
         evaluate_navigation,
@@ -135,73 +120,74 @@ def evaluate_ucy(
         write_navigation_evaluation,
     )
 
+    planner, checkpoint, seed, workers, data = (
+        common.planner,
+        common.checkpoint,
+        common.seed,
+        common.workers,
+        options.data,
+    )
+    if data is None:
+        raise ConfigError("--task ucy needs --data (an eth-ucy-windows artifact from `imlectl data prepare eth-ucy`)")
+    protocol = options.protocol or ("open-loop" if options.closed_loop else "replan")
     check_planner_for(NAVIGATION_TASK, planner)
-    check_protocol(protocol, closed_loop)
-    check_workers(workers, closed_loop)
-    check_output(out, NAVIGATION_EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
-    from imlectl.control.nav_cost import cost_config
-
-    settings = {"cost": cost_config(cost), "mppi": tuple(mppi or ())}  # every navigation planner scores with it
-    build = partial(build_planner, planner, checkpoint, batch, runtime, **settings)
+    check_protocol(protocol, options.closed_loop)
+    check_workers(workers, options.closed_loop)
+    check_output(common.out, NAVIGATION_EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
+    settings = {"cost": cost_config(list(options.cost)), "mppi": options.mppi}  # every navigation planner's cost
+    build = partial(build_planner, planner, checkpoint, options.candidates, common.runtime, **settings)
+    scene_options = {"scenes": options.scenes, "radius": options.radius, "seed": seed, "protocol": protocol}
+    scene_options |= {"pedestrians": options.pedestrians, "observe": options.observe, "start": options.start}
     parallel = None
     if workers > 1:
-        share = partial(
-            run_scene_share, windows=data, scenes=scenes, radius=radius, seed=seed, protocol=protocol,
-            pedestrians=pedestrians, observe=observe, start=start,
-        )  # fmt: skip
+        share = partial(run_scene_share, windows=data, **scene_options)
         parallel = partial(run_in_workers, build, share, workers=workers, seed=seed, progress=progress)
     torch.manual_seed(seed)
     built = build()
     results = evaluate_navigation(
-        built, data, scenes=scenes, radius=radius, seed=seed, protocol=protocol, closed_loop=closed_loop,
-        rate_hz=rate_hz, pedestrians=pedestrians, observe=observe, start=start, progress=progress, parallel=parallel,
+        built, data, **scene_options, closed_loop=options.closed_loop, rate_hz=options.rate, progress=progress,
+        parallel=parallel,
     )  # fmt: skip
     results.config["workers"] = workers
     results.config["checkpoint"] = None if checkpoint is None else str(checkpoint)
     results.config["cost"] = asdict(built.cost)
     if isinstance(built, NavigationPlanner) and built.mppi is not None:  # proposal rule: None for mppi
         results.config["mppi"] = asdict(built.mppi) | {"proposals": built.proposal_rule}
-    results.config.update(runtime.record())
+    results.config.update(common.runtime.record())
     inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
-    return write_navigation_evaluation(out, results, inputs)
+    return write_navigation_evaluation(common.out, results, inputs)
 
 
 def evaluate_locomotion_task(
-    *,
-    task: str,
-    planner: str,
-    checkpoint: Path,
-    value: Path,
-    episodes: int,
-    seed: int,
-    out: Path,
-    max_steps: int,
-    num_candidates: int | None = None,
-    runtime: Runtime = DEFAULT_RUNTIME,
-    progress: Callable[[int], None] | None = None,
-    workers: int = 1,
+    common: Common, options: LocomotionOptions, progress: Callable[[int], None] | None = None
 ) -> LocomotionSummary:
     """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the
-    `locomotion-evaluation` artifact to `out` and returns its summary. `workers`: as in `_run_episodes`."""
+    `locomotion-evaluation` artifact to `common.out` and returns its summary. Workers: as in `_run_episodes`."""
     from imlectl.evaluation.locomotion import evaluate_locomotion, write_locomotion_evaluation
     from imlectl.planners.locomotion import load_locomotion_planner
 
+    task, planner, checkpoint, value = common.task, common.planner, common.checkpoint, options.value
+    if checkpoint is None:
+        raise ConfigError(f"--task {task} needs --checkpoint")
+    if value is None:
+        raise ConfigError(f"--task {task} needs --value (a run from `imlectl train --model value`)")
+    episodes, max_steps, seed, workers = options.episodes, options.max_steps, common.seed, common.workers
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if max_steps <= 0:
         raise ConfigError(f"--max-steps must be > 0, got {max_steps}")
-    check_output(out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
+    check_output(common.out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; --task {task} needs a {task} checkpoint")
-    build = partial(load_locomotion_planner, planner, checkpoint, value, num_candidates, runtime)
+    build = partial(load_locomotion_planner, planner, checkpoint, value, options.candidates, common.runtime)
     run = partial(evaluate_locomotion, env_family=task, max_steps=max_steps)
     built, results = _run_episodes(build, run, episodes, seed, workers, progress)
     config = _episodes_config(
-        task, planner, checkpoint, info.step, built, runtime, workers,
+        task, planner, checkpoint, info.step, built, common.runtime, workers,
         {"dataset": info.env, "value": str(value), "episodes": episodes, "max_steps": max_steps, "seed": seed},
     )  # fmt: skip
-    return write_locomotion_evaluation(out, results, config, [input_record(checkpoint), input_record(value)])
+    return write_locomotion_evaluation(common.out, results, config, [input_record(checkpoint), input_record(value)])
 
 
 def _run_episodes(
