@@ -18,7 +18,6 @@ from imlectl.evaluation.kinds import (
 )
 from imlectl.evaluation.results import Evaluation, read_evaluation, start_cell_scores
 from imlectl.models.checkpoint import CHECKPOINT_KIND
-from imlectl.planners.registry import PLANNERS
 from imlectl.reports.latency_plot import LatencyRow, latency_rows, plot_latency_split
 from imlectl.reports.locomotion import locomotion_table, plot_episode_outcomes
 from imlectl.reports.maze2d_plot import plot_maze2d_episodes, plot_start_cell_scores
@@ -46,12 +45,12 @@ def score_table(evaluations: list[Evaluation]) -> str:
     ]
     for ev in evaluations:
         s, c = ev.summary, ev.config
-        diffuser, paper = MAZE2D_PUBLISHED.get((s["task"], bool(c["multi_task"])), (float("nan"),) * 2)
+        diffuser, paper = MAZE2D_PUBLISHED.get((s.task, bool(c["multi_task"])), (float("nan"),) * 2)
         setting = "multi-task" if c["multi_task"] else "single-task"
         lines.append(
-            f"| {s['task']} | {setting} | {s['planner']} | {c['checkpoint_step']} | {s['episodes']} | "
-            f"{s['score_mean']:.1f} ± {s['score_se']:.1f} | {diffuser} | {paper} | "
-            f"{s['latency_median_ms']:.2f} / {s['latency_p95_ms']:.2f} |"
+            f"| {s.task} | {setting} | {s.planner} | {c['checkpoint_step']} | {s.episodes} | "
+            f"{s.score_mean:.1f} ± {s.score_se:.1f} | {diffuser} | {paper} | "
+            f"{s.latency_median_ms:.2f} / {s.latency_p95_ms:.2f} |"
         )
     return "\n".join(lines)
 
@@ -74,9 +73,7 @@ def _reference(row: LatencyRow, rows: list[LatencyRow]) -> LatencyRow | None:
     """The row a ratio divides by: in the row's task, imle where present, else the fastest generative planner;
     among those, the fastest at the row's batch and dtype when there is one, else the fastest."""
     same_task = [r for r in rows if r.task == row.task]
-    pool = [r for r in same_task if r.planner == "imle"] or [
-        r for r in same_task if r.planner in PLANNERS and PLANNERS[r.planner].needs_checkpoint
-    ]
+    pool = [r for r in same_task if r.planner == "imle"] or [r for r in same_task if r.needs_checkpoint]
     matching = [r for r in pool if (r.batch, r.dtype) == (row.batch, row.dtype)]
     return min(matching or pool, key=lambda r: r.total_ms, default=None)
 
@@ -206,9 +203,10 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
         "",
     ]
     for index, ev in enumerate(evaluations):
-        name = f"{index:02d}-{ev.summary['task']}-{ev.summary['planner']}.png"
-        title = f"{ev.summary['task']} · {ev.summary['planner']} · score {ev.summary['score_mean']:.1f}"
-        maze = ev.summary["task"].removeprefix("maze2d-")
+        s = ev.summary
+        name = f"{index:02d}-{s.task}-{s.planner}.png"
+        title = f"{s.task} · {s.planner} · score {s.score_mean:.1f}"
+        maze = s.task.removeprefix("maze2d-")
         plot_maze2d_episodes(maze, ev.rollouts, folder / name, title)
         cells = start_cell_scores(ev.episodes)
         heat_map = name.removesuffix(".png") + "-start-cells.png"
@@ -216,7 +214,7 @@ def _maze2d_sections(evaluations: list[Evaluation], folder: Path) -> list[str]:
         plot_start_cell_scores(maze, cells, folder / heat_map, f"{title}: mean score by start cell", single_task)
         goal = "; the goal cell outlined in the heat map" if single_task else "; a random target per episode"
         sections += [
-            f"### {ev.summary['task']} · {ev.summary['planner']}",
+            f"### {s.task} · {s.planner}",
             "",
             f"Evaluation `{ev.path}`, seed {ev.config['seed']}, {ev.config['num_candidates']} candidate(s) per "
             f"plan, {ev.config.get('dtype', 'fp32')}, {ev.config['threads']} thread(s).",

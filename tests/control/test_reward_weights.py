@@ -44,7 +44,7 @@ def test_linear_and_none() -> None:
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
-    [({"scheme": "softmax"}, "--scheme"), ({"beta": 0.0}, "--beta"), ({"clip": (2.0, 1.0)}, "--clip")],
+    [({"scheme": "softmax"}, "`scheme`"), ({"beta": 0.0}, "`beta`"), ({"clip": (2.0, 1.0)}, "`clip`")],
 )
 def test_bad_config(kwargs: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
