@@ -92,7 +92,8 @@ def test_unknown_planner_and_task(capsys, tiny_run: Path, tmp_path: Path) -> Non
     _one_error_line(*_run(capsys, "eval", "--planner", "imle", "--task", "x", *args), "known tasks: maze2d-umaze")
     _one_error_line(  # a navigation planner on Maze2D: the Maze2D planners listed
         *_run(capsys, "eval", "--planner", "mppi", "--task", "maze2d-umaze", *args),
-        "--planner mppi does not plan --task maze2d-umaze; its planners: imle, diffuser, cfm (alias cfm-nav), imle-onnx",
+        "--planner mppi does not plan --task maze2d-umaze; its planners: imle, diffuser, cfm (alias cfm-nav), "
+        "imle-onnx",
     )
     ucy = ["--task", "ucy", "--data", str(tmp_path), "--out", str(tmp_path / "ev")]  # refused before reading data
     _one_error_line(*_run(capsys, "eval", "--planner", "diffuser", *ucy), "--planner diffuser does not plan --task ucy")
