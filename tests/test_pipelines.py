@@ -1,15 +1,18 @@
-"""The benchmark pipelines (pipelines/locomotion.sh, pipelines/ucy-benchmark.sh) end to end on tiny sizes.
+"""The benchmark pipelines (locomotion.sh, ucy-benchmark.sh, serve-bench.sh in pipelines/) end to end on tiny sizes.
 
 The same scripts a user runs for the paper's tables, through the real CLI, data, simulators and training; only
 their size knobs (environment variables) are turned down, so a renamed option or a broken stage fails CI.
 """
 
+import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from nav_helpers import small_windows, tiny_nav_run
 
 from imlectl.artifacts import read_manifest
 
@@ -21,11 +24,11 @@ TINY_SET = (
 )
 
 
-def _run(script: str, work: Path, **knobs: str) -> str:
+def _run(script: str, *args: Path, **knobs: str) -> str:
     venv_bin = Path(sys.executable).parent
     path = f"{venv_bin}{os.pathsep}{os.environ['PATH']}"
     env = os.environ | knobs | {"PATH": path, "VIRTUAL_ENV": str(venv_bin.parent)}
-    command = ["bash", str(ROOT / "pipelines" / script), str(work)]
+    command = ["bash", str(ROOT / "pipelines" / script), *map(str, args)]
     result = subprocess.run(command, env=env, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-3000:]
     return result.stdout
@@ -63,3 +66,17 @@ def test_ucy_benchmark_pipeline(project_data: Path, tmp_path: Path) -> None:
         assert closed.config["summary"]["closed_loop"]
     report = (tmp_path / "report" / "report.md").read_text()
     assert "## UCY navigation" in report and all(f"| {planner} |" in report for planner in open_loop)
+
+
+@pytest.mark.slow
+def test_serve_bench_pipeline(tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path) -> None:
+    run, windows = tiny_nav_run(tmp_path_factory, project_data), small_windows(tmp_path_factory, project_data)
+    with socket.socket() as probe:  # a free port for the server
+        probe.bind(("127.0.0.1", 0))
+        port = str(probe.getsockname()[1])
+    knobs = {"REQUESTS": "40", "RATE": "20", "CANDIDATES": "4", "FAST": "0", "THREADS": "1", "PORT": port}
+    _run("serve-bench.sh", run, windows, tmp_path, **knobs)
+    replay = json.loads((tmp_path / "replay.json").read_text())
+    assert (replay["requests"], replay["scenes"], replay["errors"], replay["candidates"]) == (40, 1, 0, 4)
+    summary = read_manifest(tmp_path / "closed-loop", "navigation-evaluation").config["summary"]
+    assert summary["scenes"] == 1 and summary["closed_loop"] and summary["batch"] == 4

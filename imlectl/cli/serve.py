@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from imlectl.cli.console import console, progress_bar
 from imlectl.cli.options import Seed, Threads, configure_compute
+
+if TYPE_CHECKING:
+    from imlectl.client import PlanClient
 
 SERVER = "Server"
 REPLAY = "Replay (load generator)"
@@ -80,6 +83,10 @@ def serve(
     timeout: Annotated[
         float, typer.Option("--timeout", help="Seconds to wait for a reply.", rich_help_panel=REPLAY)
     ] = 1.0,
+    wait: Annotated[
+        float,
+        typer.Option("--wait", help="Seconds to wait for the server to answer a first ping.", rich_help_panel=REPLAY),
+    ] = 120.0,
     out: Annotated[
         Path | None, typer.Option("--out", help="JSON file for the replay's summary.", rich_help_panel=REPLAY)
     ] = None,
@@ -103,7 +110,7 @@ def serve(
     if not rate > 0:
         raise ConfigError(f"--rate must be > 0, got {rate}")
     if replay is not None:
-        _replay(replay, connect, rate, requests, scenes, timeout, out)
+        _replay(replay, connect, rate, requests, scenes, timeout, wait, out)
         return
     configure_compute(threads)
     _serve(
@@ -174,8 +181,31 @@ def _serve(
     )
 
 
+def _wait_for_server(client: PlanClient, seconds: float) -> dict:
+    """The server's pong, pinging until it answers (it warms its planner up before it binds); ConfigError after
+    `seconds`."""
+    import time
+
+    from imlectl.errors import ConfigError
+
+    give_up = time.monotonic() + seconds
+    while True:
+        try:
+            return client.ping()
+        except TimeoutError:
+            if time.monotonic() > give_up:
+                raise ConfigError(f"no server answers at {client.address} (start one with `imlectl serve`)") from None
+
+
 def _replay(
-    windows: Path, connect: str, rate: float, requests: int, scenes: int, timeout: float, out: Path | None
+    windows: Path,
+    connect: str,
+    rate: float,
+    requests: int,
+    scenes: int,
+    timeout: float,
+    wait: float,
+    out: Path | None,
 ) -> None:
     import json
 
@@ -185,14 +215,11 @@ def _replay(
     from imlectl.evaluation.navigation import load_eval_scenes
     from imlectl.serve.replay import replay
 
-    if requests < 1 or not timeout > 0:
-        raise ConfigError(f"--requests must be >= 1 and --timeout > 0, got {requests} and {timeout}")
+    if requests < 1 or not timeout > 0 or wait < 0:
+        raise ConfigError(f"--requests must be >= 1, --timeout > 0 and --wait >= 0, got {requests}, {timeout}, {wait}")
     data = load_eval_scenes(windows, scenes)
     with PlanClient(connect, timeout_ms=int(timeout * 1000)) as client:
-        try:
-            server = client.ping()
-        except TimeoutError:
-            raise ConfigError(f"no server answers at {connect} (start one with `imlectl serve`)") from None
+        server = _wait_for_server(client, wait)
         if server["horizon"] != data.horizon or abs(server["dt"] - data.dt_s) > 1e-9:
             raise ConfigError(
                 f"the server plans H {server['horizon']} at dt {server['dt']:g} s; {windows} has H {data.horizon} "
