@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -37,15 +38,27 @@ from imlectl.models.samplers import (
     sampler_step,
     sampling_timesteps,
 )
-from imlectl.planners.base import Plan, PlanContext, PlanTimings
+from imlectl.planners.base import PlanContext
+from imlectl.planners.generator import GeneratorPlanner, Sampled
+from imlectl.planners.imle import endpoint_costs
 
 Guide = Callable[[torch.Tensor], torch.Tensor]  # normalised trajectories (N, H, D) -> costs (N,)
 
 
-class SamplingPlanner:
-    """Shared loop of the iterative (diffusion, flow) planners around a sampler with its timesteps set."""
+class _Denoised(NamedTuple):
+    """A sampling planner's candidates: in raw units for the plan, normalised for the guide's cost."""
+
+    candidates: np.ndarray  # (B, K, H, D) raw
+    x: torch.Tensor  # (B K, H, D) normalised
+
+
+class SamplingPlanner(GeneratorPlanner[PlanContext]):
+    """Shared loop of the iterative (diffusion, flow) planners around a sampler with its timesteps set: the
+    core's `sample` hook (imlectl/planners/generator.py); the condition and the score are the IMLE planner's
+    (start, goal) and endpoint cost, plus the guide's cost."""
 
     name = "sampling"
+    grad_mode = torch.no_grad  # the guide takes gradients
 
     def __init__(
         self,
@@ -63,19 +76,14 @@ class SamplingPlanner:
             raise ValueError("call sampler.set_timesteps() before handing it to the planner")
         if guide_steps < 0 or guide_scale < 0:
             raise ValueError(f"guide_steps and guide_scale must be >= 0, got {guide_steps} and {guide_scale}")
-        self.model = model.eval()
+        super().__init__(model, info, num_candidates)
         self.sampler = sampler
-        self.info = info
-        self.num_candidates = num_candidates
         self.inpaint = inpaint
         self.guide = guide
         self.guide_scale = guide_scale
         self.guide_steps = guide_steps
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
         self._normalizer = info.normalizer
-
-    def reset(self) -> None:  # noqa: B027 (the protocol's reset; sampling planners keep no state)
-        """Stateless: nothing to reset."""
 
     def follow_guide(self, x: torch.Tensor) -> torch.Tensor:
         """`guide_steps` gradient steps down the guide's cost from x (N, H, D); x itself is left as it is."""
@@ -88,17 +96,24 @@ class SamplingPlanner:
             x = x - self.guide_scale * grad
         return x
 
-    @torch.no_grad()
-    def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan:
+    def condition(self, ctx: PlanContext) -> torch.Tensor:
+        """(start, goal), normalised, on the network's device: (B, 2 O)."""
         if ctx.goal is None:
             raise ValueError(f"the {self.name} Maze2D planner needs a goal")
-        begin = time.perf_counter()
+        device = next(self.model.parameters()).device
+        start = torch.from_numpy(self._obs_norm.normalize(ctx.observation)).to(device)
+        goal = torch.from_numpy(self._obs_norm.normalize(ctx.goal)).to(device)
+        return torch.cat([start, goal], dim=1)
+
+    def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
+        """K samples per problem from noise through the sampler's steps, start and goal inpainted (where the
+        family does), the guide followed between the network call and the step (timed as refine)."""
         weight = next(self.model.parameters())
         device, dtype = weight.device, weight.dtype  # the sampler runs in float32, the network in its own dtype
         k, horizon, dim = self.num_candidates, self.info.run.task.horizon, self.info.transition_dim
-        start = torch.from_numpy(self._obs_norm.normalize(ctx.observation)).to(device)
-        goal = torch.from_numpy(self._obs_norm.normalize(ctx.goal)).to(device)
-        cond = torch.cat([start, goal], dim=1).repeat_interleave(k, dim=0)  # (B K, 2 O)
+        pair = self.condition(ctx)
+        start, goal = pair.split(self.info.observation_dim, dim=1)
+        cond = pair.repeat_interleave(k, dim=0)  # (B K, 2 O)
         known = endpoint_inpainting(start.repeat_interleave(k, 0), goal.repeat_interleave(k, 0), horizon, dim)
         apply = known.apply if self.inpaint else (lambda x: x)
         x = apply(torch.randn((cond.shape[0], horizon, dim), generator=generator, device=device))
@@ -112,18 +127,17 @@ class SamplingPlanner:
             x = apply(sampler_step(self.sampler, output, index, t, x, generator))
         batch = ctx.observation.shape[0]
         candidates = self._normalizer.unnormalize(x.float().cpu()).view(batch, k, horizon, dim).numpy()
-        generated = time.perf_counter()
-        obs = self.info.observation_dim
-        first_gap = np.linalg.norm(candidates[:, :, 0, :obs] - ctx.observation[:, None], axis=-1)
-        last_gap = np.linalg.norm(candidates[:, :, -1, :obs] - ctx.goal[:, None], axis=-1)
-        costs = first_gap + last_gap
+        return Sampled(_Denoised(candidates, x), guide_s * 1e3)
+
+    def score(self, candidates: _Denoised, ctx: PlanContext) -> np.ndarray:
+        """The IMLE planner's endpoint cost, plus the guide's cost of the final sample when a guide is given."""
+        costs = endpoint_costs(candidates.candidates, ctx, self.info.observation_dim)
         if self.guide is not None:
-            costs = costs + self.guide(x).float().cpu().view(batch, k).numpy()
-        best = costs.argmin(axis=1)
-        trajectory = candidates[np.arange(batch), best]
-        done = time.perf_counter()
-        generate_ms = (generated - begin - guide_s) * 1e3
-        return Plan(trajectory, candidates, costs, PlanTimings(generate_ms, guide_s * 1e3, (done - generated) * 1e3))
+            costs = costs + self.guide(candidates.x).float().cpu().view(costs.shape).numpy()
+        return costs
+
+    def trajectories(self, candidates: _Denoised, ctx: PlanContext) -> np.ndarray:
+        return candidates.candidates
 
 
 class DiffuserPlanner(SamplingPlanner):
