@@ -40,7 +40,8 @@ from imlectl.control.nav_cost import NavScene, remaining_steps
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step, sampling_timesteps
-from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, SampledControls
+from imlectl.planners.generator import Sampled
+from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
 from imlectl.planners.nav_base import NavPlanContext, cost_scene
 
 
@@ -92,10 +93,11 @@ def _detached_scene(scene: NavScene) -> NavScene:
 
 
 class GuidedNavSampling:
-    """An iterative sampler with CoBL guidance as the `generate_controls` of a navigation planner.
+    """An iterative sampler with CoBL guidance as the `sample` hook of a navigation planner.
 
-    Mixed in before `NavIMLEPlanner` or `IMLEMPPIPlanner`, whose selection and MPPI it keeps; subclasses
-    set `self.sampler` (the diffusion or flow sampler of the checkpoint).
+    Mixed in before `NavIMLEPlanner` or `IMLEMPPIPlanner`, whose condition, scoring and MPPI (the core's other
+    hooks, imlectl/planners/generator.py) it keeps; subclasses set `self.sampler` (the diffusion or flow
+    sampler of the checkpoint).
     """
 
     model: nn.Module
@@ -137,7 +139,7 @@ class GuidedNavSampling:
                 x = x.detach() + step
         return x
 
-    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> SampledControls:
+    def sample(self, ctx: NavPlanContext, generator: torch.Generator | None) -> Sampled:
         """World-frame candidate controls (B, K, H, 2), float32, and the time spent guiding them."""
         weight = next(self.model.parameters())
         cond = self.condition(ctx).repeat_interleave(self.num_candidates, dim=0).to(weight.dtype)
@@ -152,9 +154,7 @@ class GuidedNavSampling:
                 x = self.guide(x, scene)
                 guide_s += time.perf_counter() - begin
         controls = self.info.normalizer.unnormalize(x.float())
-        return SampledControls(
-            controls.view(ctx.observation.shape[0], self.num_candidates, self.horizon, 2), guide_s * 1e3
-        )
+        return Sampled(controls.view(ctx.observation.shape[0], self.num_candidates, self.horizon, 2), guide_s * 1e3)
 
 
 class _DDIMSampling(GuidedNavSampling):

@@ -16,9 +16,7 @@ The perturbation std (0.3 m/s) is ours.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -27,10 +25,10 @@ from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, padded_o
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.frozen import compiled_function, network_forward
+from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
-from imlectl.planners.base import Plan, PlanTimings
+from imlectl.planners.generator import GeneratorPlanner, Refined, Sampled
 from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator
 from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, cost_scene, nav_trajectories
 
@@ -78,15 +76,13 @@ def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], tor
     return cost
 
 
-class SampledControls(NamedTuple):
-    """A navigation planner's candidate controls and the time its sampler spent guiding them."""
+class NavIMLEPlanner(GeneratorPlanner[NavPlanContext], NavigationPlanner):
+    """K candidates from one forward pass of the navigation generator; the lowest-cost one is chosen.
 
-    controls: torch.Tensor  # (B, K, H, 2) world-frame velocities, float32, on the CPU
-    guide_ms: float  # refinement inside the sampler (guided samplers), reported as refine time; 0 for IMLE
-
-
-class NavIMLEPlanner(NavigationPlanner):
-    """K candidates from one forward pass of the navigation generator; the lowest-cost one is chosen."""
+    The core's hooks (imlectl/planners/generator.py) on world-frame controls (B, K, H, 2): `sample` draws them,
+    `score` is the navigation cost, `trajectories` rolls them out into plan rows [p_{t+1}, u_t]. The guided
+    samplers (imlectl/planners/cobl.py, cfm_nav.py) replace `sample`.
+    """
 
     name = "imle"
 
@@ -98,16 +94,13 @@ class NavIMLEPlanner(NavigationPlanner):
         cost: NavCostConfig | None = None,
         graph: str = "frozen",
     ):
-        self.model = model.eval()
-        self._forward = network_forward(model, graph)  # imlectl/models/frozen.py
+        super().__init__(model, info, num_candidates, graph)  # the network's forward: imlectl/models/frozen.py
         # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
         self.compiled = graph == "compiled"  # warm up cold and warm-started (imlectl.evaluation.navigation.warm_up)
         self._cost = compiled_nav_cost() if self.compiled else nav_cost
-        self.info = info
         self.layout, self._cond_norm = navigation_facts(info)
         self.horizon = self.layout.horizon
         self.dt_s = self.layout.dt_s
-        self.num_candidates = num_candidates
         self.cost = cost or NavCostConfig()
 
     def check_context(self, ctx: NavPlanContext) -> None:
@@ -125,30 +118,27 @@ class NavIMLEPlanner(NavigationPlanner):
         cond = nav_condition(self.layout, ctx.observation, goal, ctx.neighbours, ctx.neighbour_mask, ctx.ego_history)
         return torch.from_numpy(self._cond_norm.normalize(cond))
 
-    def generate_controls(self, ctx: NavPlanContext, generator: torch.Generator | None) -> SampledControls:
+    def sample(self, ctx: NavPlanContext, generator: torch.Generator | None) -> Sampled:
         """World-frame candidate controls (B, K, H, 2), float32, on the CPU (wherever the network runs)."""
-        normalised = self.model.generate(self.condition(ctx), self.num_candidates, generator, self._forward)
-        return SampledControls(self.info.normalizer.unnormalize(normalised.float().cpu()), 0.0)
+        return Sampled(self.info.normalizer.unnormalize(self.generate(ctx, generator).float().cpu()))
 
-    @torch.inference_mode()
-    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
-        start = time.perf_counter()
-        controls, guide_ms = self.generate_controls(ctx, generator)
-        generated = time.perf_counter()
-        scene = cost_scene(ctx)
-        costs = self._cost(controls, scene, self.cost)
-        candidates = nav_trajectories(scene.position, controls, ctx.dt_s)
-        best = costs.argmin(dim=1)
-        trajectory = candidates[torch.arange(len(best)), best]
-        done = time.perf_counter()
-        generate_ms = (generated - start) * 1e3 - guide_ms
-        timings = PlanTimings(generate_ms, guide_ms, (done - generated) * 1e3)
-        return Plan(trajectory.numpy(), candidates.numpy(), costs.numpy(), timings)
+    def score(self, candidates: torch.Tensor, ctx: NavPlanContext) -> torch.Tensor:
+        """The navigation cost (B, K) of controls (B, K, H, 2) (imlectl/control/nav_cost.py)."""
+        return self._cost(candidates, cost_scene(ctx), self.cost)
+
+    def trajectories(self, candidates: torch.Tensor, ctx: NavPlanContext) -> torch.Tensor:
+        """Controls (B, K, H, 2) as plan rows (B, K, H, 4) from the robot's position."""
+        return nav_trajectories(_position(ctx), candidates, ctx.dt_s)
+
+
+def _position(ctx: NavPlanContext) -> torch.Tensor:
+    """The robot's position (B, 2), float32: `cost_scene(ctx).position`."""
+    return torch.as_tensor(ctx.observation, dtype=torch.float32)[:, :2]
 
 
 class IMLEMPPIPlanner(NavIMLEPlanner):
     """IMLE proposals (K = 64) each refined by MPPI over its own perturbations (32), the cheapest one chosen
-    (or another `MPPIConfig.proposals` rule)."""
+    (or another `MPPIConfig.proposals` rule): the core's `refine` hook."""
 
     name = "imle-mppi"
 
@@ -169,19 +159,9 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         """How MPPI refines the proposals (`mppi.proposals`)."""
         return self.mppi.proposals
 
-    @torch.inference_mode()
-    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
-        start = time.perf_counter()
-        proposals, guide_ms = self.generate_controls(ctx, generator)  # (B, P, H, 2)
-        generated = time.perf_counter()
+    def refine(self, candidates: torch.Tensor, ctx: NavPlanContext, *, generator: torch.Generator | None) -> Refined:
+        """MPPI over the proposals (B, P, H, 2) by `mppi.proposals` (imlectl/planners/mppi.py)."""
         scene = cost_scene(ctx)
         cost = nav_cost_fn(scene, self.cost, self._cost)
-        result = refine_proposals(proposals, scene.position, single_integrator(ctx.dt_s), cost, self.mppi, generator)
-        refined = time.perf_counter()
-        trajectory = nav_trajectories(scene.position, result.actions[:, None], ctx.dt_s)[:, 0]
-        candidates = nav_trajectories(scene.position, result.candidates, ctx.dt_s)
-        done = time.perf_counter()
-        generate_ms = (generated - start) * 1e3 - guide_ms
-        refine_ms = (refined - generated) * 1e3 + guide_ms
-        timings = PlanTimings(generate_ms, refine_ms, (done - refined) * 1e3)
-        return Plan(trajectory.numpy(), candidates.numpy(), result.costs.numpy(), timings)
+        result = refine_proposals(candidates, scene.position, single_integrator(ctx.dt_s), cost, self.mppi, generator)
+        return Refined(result.candidates, result.costs, result.actions)

@@ -94,7 +94,7 @@ def test_guidance_lowers_cbf_clf_cost(runs: dict[str, Path], family: str, planne
     for iterations in (0, 10):
         planner = planner_cls(model, info, 32, guidance=GuidanceConfig(iterations=iterations))
         with torch.inference_mode():
-            controls, guide_ms = planner.generate_controls(ctx, torch.Generator().manual_seed(0))
+            controls, guide_ms = planner.sample(ctx, torch.Generator().manual_seed(0))
         cbf, clf = guidance_costs(controls, scene, planner.guidance)
         costs[iterations] = float((cbf + clf).mean())
         assert (guide_ms > 0) == (iterations > 0)
