@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -35,18 +36,21 @@ from imlectl.models.imle import IMLEGenerator
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
 from imlectl.models.value import ValueFunction
-from imlectl.planners.base import Plan, PlanContext, PlanTimings
+from imlectl.planners.base import PlanContext
+from imlectl.planners.generator import GeneratorPlanner, Sampled
 
 
-def _ranked(values: torch.Tensor, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(the highest-value candidate per problem (B, H, D), costs = -values (B, K)) of candidates (B, K, H, D)."""
-    costs = -values.float().cpu().view(candidates.shape[:2]).numpy()
-    best = costs.argmin(axis=1)
-    return candidates[np.arange(len(best)), best], costs
+def _value_costs(values: torch.Tensor, num_candidates: int) -> np.ndarray:
+    """Costs = -values (B, K), numpy, from the values (B K,) of K candidates per problem."""
+    return -values.float().cpu().view(-1, num_candidates).numpy()
 
 
-class LocomotionIMLEPlanner:
-    """Score-ranked IMLE: K candidates from one generator pass, the one of highest value chosen."""
+class LocomotionIMLEPlanner(GeneratorPlanner[PlanContext]):
+    """Score-ranked IMLE: K candidates from one generator pass, the one of highest value chosen.
+
+    The core's hooks (imlectl/planners/generator.py) on normalised candidates (B, K, H, D): the value scores them
+    where they are (on the network's device), `trajectories` unnormalises them.
+    """
 
     name = "imle"
 
@@ -58,37 +62,46 @@ class LocomotionIMLEPlanner:
         num_candidates: int,
         graph: str = "frozen",
     ):
-        self.model = model.eval()
+        super().__init__(model, info, num_candidates, graph)
         self.value = value.eval()
-        self.info = info
-        self.num_candidates = num_candidates
-        self._forward = network_forward(model, graph)
         self._value = network_forward(value, graph)
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
 
-    def reset(self) -> None:
-        """Stateless: every step plans from the current observation."""
+    def condition(self, ctx: PlanContext) -> torch.Tensor:
+        """The current observation, normalised: (B, O)."""
+        return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
 
-    @torch.inference_mode()
-    def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan:
-        start = time.perf_counter()
-        cond = torch.from_numpy(self._obs_norm.normalize(ctx.observation))
-        normalised = self.model.generate(cond, self.num_candidates, generator, self._forward)  # (B, K, H, D)
+    def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
+        """Normalised candidates (B, K, H, D) on the network's device, their computation finished."""
+        normalised = self.generate(ctx, generator)
         synchronize(normalised.device)
-        generated = time.perf_counter()
-        flat = normalised.flatten(0, 1)
+        return Sampled(normalised)
+
+    def score(self, candidates: torch.Tensor, ctx: PlanContext) -> np.ndarray:
+        """Minus the value at t = 0 of every candidate: (B, K)."""
+        flat = candidates.flatten(0, 1)
         values = self._value(flat, torch.zeros((), dtype=flat.dtype, device=flat.device))  # t = 0 for all
-        candidates = self.info.normalizer.unnormalize(normalised.float().cpu()).numpy()
-        trajectory, costs = _ranked(values, candidates)
-        done = time.perf_counter()
-        timings = PlanTimings((generated - start) * 1e3, 0.0, (done - generated) * 1e3)
-        return Plan(trajectory, candidates, costs, timings)
+        return _value_costs(values, self.num_candidates)
+
+    def trajectories(self, candidates: torch.Tensor, ctx: PlanContext) -> np.ndarray:
+        return self.info.normalizer.unnormalize(candidates.float().cpu()).numpy()
 
 
-class LocomotionDiffuserPlanner:
-    """Diffuser with value guidance: K samples denoised together from the current observation, ranked by value."""
+class _Denoised(NamedTuple):
+    """The Diffuser's samples and the value the last guidance step computed (None: no guidance step ran)."""
+
+    x: torch.Tensor  # (B K, H, D) normalised
+    values: torch.Tensor | None  # (B K,)
+
+
+class LocomotionDiffuserPlanner(GeneratorPlanner[PlanContext]):
+    """Diffuser with value guidance: K samples denoised together from the current observation, ranked by value.
+
+    The core's hooks: `sample` is the guided denoising loop (guidance timed as refine), `score` minus the value.
+    """
 
     name = "diffuser"
+    grad_mode = torch.no_grad  # the guidance takes gradients of the value
 
     def __init__(
         self,
@@ -99,10 +112,8 @@ class LocomotionDiffuserPlanner:
         guidance: ValueConfig | None = None,
         sampler: DDPMSampler | None = None,
     ):
-        self.model = model.eval()
+        super().__init__(model, info, num_candidates)
         self.value = value.eval()
-        self.info = info
-        self.num_candidates = num_candidates
         self.guidance = guidance or info.run.value
         built = sampler or build_diffusion_sampler(info.run.diffusion)
         if not isinstance(built, DDPMSampler):
@@ -110,9 +121,6 @@ class LocomotionDiffuserPlanner:
         self.sampler = built
         self._value_dtype = next(value.parameters()).dtype
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
-
-    def reset(self) -> None:
-        """Stateless: every step plans from the current observation."""
 
     def guide(self, x: torch.Tensor, t: torch.Tensor, known: Inpainting) -> tuple[torch.Tensor, torch.Tensor | None]:
         """`guide_steps` value ascents from x (N, H, D) at step t; returns (x, V(x, t) before the last ascent).
@@ -131,12 +139,15 @@ class LocomotionDiffuserPlanner:
                 x = known.apply(x + scale * grad)
         return x, None if value is None else value.detach()
 
-    @torch.no_grad()
-    def plan(self, ctx: PlanContext, *, generator: torch.Generator | None = None) -> Plan:
-        begin = time.perf_counter()
+    def condition(self, ctx: PlanContext) -> torch.Tensor:
+        """The current observation, normalised: (B, O)."""
+        return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
+
+    def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
+        """K samples per problem denoised from noise with the observation inpainted, guided before every step."""
         dtype = next(self.model.parameters()).dtype  # the sampler and guide run in float32, the network in its own
         k, horizon, dim = self.num_candidates, self.info.run.task.horizon, self.info.transition_dim
-        start = torch.from_numpy(self._obs_norm.normalize(ctx.observation)).repeat_interleave(k, dim=0)
+        start = self.condition(ctx).repeat_interleave(k, dim=0)
         known = start_inpainting(start, horizon, dim)
         x = known.apply(torch.randn((len(start), horizon, dim), generator=generator))
         guide_s, values = 0.0, None
@@ -146,14 +157,18 @@ class LocomotionDiffuserPlanner:
             guide_s += time.perf_counter() - guided
             output = self.model(x.to(dtype), t, start.to(dtype)).float()
             x = known.apply(self.sampler.step(output, t, x, generator).prev_sample)
-        generated = time.perf_counter()
+        return Sampled(_Denoised(x, values), guide_s * 1e3)
+
+    def score(self, candidates: _Denoised, ctx: PlanContext) -> np.ndarray:
+        """Minus the value the last guidance step computed (or, without guidance, the value at t = 0): (B, K)."""
+        x, values = candidates
         if values is None or not self.guidance.guide_steps:
             values = self.value(x.to(self._value_dtype), torch.zeros(len(x), dtype=torch.long))
-        candidates = self.info.normalizer.unnormalize(x).view(-1, k, horizon, dim).numpy()
-        trajectory, costs = _ranked(values, candidates)
-        done = time.perf_counter()
-        generate_ms = (generated - begin - guide_s) * 1e3
-        return Plan(trajectory, candidates, costs, PlanTimings(generate_ms, guide_s * 1e3, (done - generated) * 1e3))
+        return _value_costs(values, self.num_candidates)
+
+    def trajectories(self, candidates: _Denoised, ctx: PlanContext) -> np.ndarray:
+        k, horizon, dim = self.num_candidates, self.info.run.task.horizon, self.info.transition_dim
+        return self.info.normalizer.unnormalize(candidates.x).view(-1, k, horizon, dim).numpy()
 
 
 # --planner names of `imlectl eval --task hopper|walker2d|halfcheetah`: each family's `locomotion_planner`
