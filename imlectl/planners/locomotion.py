@@ -45,7 +45,22 @@ def _value_costs(values: torch.Tensor, num_candidates: int) -> np.ndarray:
     return -values.float().cpu().view(-1, num_candidates).numpy()
 
 
-class LocomotionIMLEPlanner(GeneratorPlanner[PlanContext]):
+class _ValueRanked(GeneratorPlanner[PlanContext]):
+    """A locomotion planner: conditioned on the current observation, its candidates ranked by a value function."""
+
+    def __init__(
+        self, model: nn.Module, value: ValueFunction, info: CheckpointInfo, num_candidates: int, graph: str | None
+    ):
+        super().__init__(model, info, num_candidates, graph)
+        self.value = value.eval()
+        self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
+
+    def condition(self, ctx: PlanContext) -> torch.Tensor:
+        """The current observation, normalised: (B, O)."""
+        return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
+
+
+class LocomotionIMLEPlanner(_ValueRanked):
     """Score-ranked IMLE: K candidates from one generator pass, the one of highest value chosen.
 
     The core's hooks (imlectl/planners/generator.py) on normalised candidates (B, K, H, D): the value scores them
@@ -62,14 +77,8 @@ class LocomotionIMLEPlanner(GeneratorPlanner[PlanContext]):
         num_candidates: int,
         graph: str = "frozen",
     ):
-        super().__init__(model, info, num_candidates, graph)
-        self.value = value.eval()
+        super().__init__(model, value, info, num_candidates, graph)
         self._value = network_forward(value, graph)
-        self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
-
-    def condition(self, ctx: PlanContext) -> torch.Tensor:
-        """The current observation, normalised: (B, O)."""
-        return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
 
     def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
         """Normalised candidates (B, K, H, D) on the network's device, their computation finished."""
@@ -94,7 +103,7 @@ class _Denoised(NamedTuple):
     values: torch.Tensor | None  # (B K,)
 
 
-class LocomotionDiffuserPlanner(GeneratorPlanner[PlanContext]):
+class LocomotionDiffuserPlanner(_ValueRanked):
     """Diffuser with value guidance: K samples denoised together from the current observation, ranked by value.
 
     The core's hooks: `sample` is the guided denoising loop (guidance timed as refine), `score` minus the value.
@@ -112,15 +121,13 @@ class LocomotionDiffuserPlanner(GeneratorPlanner[PlanContext]):
         guidance: ValueConfig | None = None,
         sampler: DDPMSampler | None = None,
     ):
-        super().__init__(model, info, num_candidates)
-        self.value = value.eval()
+        super().__init__(model, value, info, num_candidates, graph=None)
         self.guidance = guidance or info.run.value
         built = sampler or build_diffusion_sampler(info.run.diffusion)
         if not isinstance(built, DDPMSampler):
             raise ValueError("value-guided Diffuser samples with DDPM (diffusion.sampler = 'ddpm')")
         self.sampler = built
         self._value_dtype = next(value.parameters()).dtype
-        self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
 
     def guide(self, x: torch.Tensor, t: torch.Tensor, known: Inpainting) -> tuple[torch.Tensor, torch.Tensor | None]:
         """`guide_steps` value ascents from x (N, H, D) at step t; returns (x, V(x, t) before the last ascent).
@@ -138,10 +145,6 @@ class LocomotionDiffuserPlanner(GeneratorPlanner[PlanContext]):
             if int(t) >= g.t_stopgrad:
                 x = known.apply(x + scale * grad)
         return x, None if value is None else value.detach()
-
-    def condition(self, ctx: PlanContext) -> torch.Tensor:
-        """The current observation, normalised: (B, O)."""
-        return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
 
     def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
         """K samples per problem denoised from noise with the observation inpainted, guided before every step."""
