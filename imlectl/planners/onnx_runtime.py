@@ -18,6 +18,8 @@ Deviations from `IMLEPlanner`, and why:
 - Latent, condition and output buffers are allocated once per batch shape and bound to the session
   (ONNX Runtime I/O binding), so a real-time loop at a fixed batch allocates only the returned plan.
 - Float32 only: the exported graph is float32.
+- Its own `plan` skeleton, not the torch planners' core (imlectl/planners/generator.py `GeneratorPlanner`):
+  that module imports torch.
 """
 
 from __future__ import annotations
