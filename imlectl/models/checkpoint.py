@@ -24,6 +24,7 @@ from imlectl.artifacts.registry import ArtifactKind, register_kind
 from imlectl.config import RunConfig
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ArtifactError
+from imlectl.models.nav_condition import NavLayout
 
 CHECKPOINT_KIND = "checkpoint"
 CHECKPOINT_SCHEMA_VERSION = 1
@@ -51,6 +52,30 @@ class TrainingState:
 
 
 @dataclass(frozen=True)
+class NavigationFacts:
+    """What a navigation checkpoint records for its planners: the condition layout (imlectl/models/nav_condition.py),
+    the condition normaliser, and what its trajectories are."""
+
+    layout: NavLayout
+    condition_normalizer: LimitsNormalizer
+    trajectory: str = "ego-centric (translated, not rotated) single-integrator controls u_0..u_{H-1}"
+
+    def as_dict(self) -> dict[str, Any]:
+        norm = self.condition_normalizer
+        return {
+            "layout": self.layout.as_dict(),
+            "condition_normalizer": {"low": norm.low.tolist(), "high": norm.high.tolist()},
+            "trajectory": self.trajectory,
+        }
+
+    @classmethod
+    def from_dict(cls, record: dict[str, Any]) -> NavigationFacts:
+        norm = record["condition_normalizer"]
+        low, high = np.asarray(norm["low"], np.float32), np.asarray(norm["high"], np.float32)
+        return cls(NavLayout.from_dict(record["layout"]), LimitsNormalizer(low, high), record["trajectory"])
+
+
+@dataclass(frozen=True)
 class CheckpointInfo:
     """What a checkpoint says about itself (its manifest config)."""
 
@@ -64,12 +89,11 @@ class CheckpointInfo:
     step: int
     seed: int
     data_sha256: str
-    # Navigation runs only (eth-ucy-windows data): condition layout, dt, condition normaliser; see
-    # imlectl/models/nav_condition.py. None for other data; absent from older manifests.
-    navigation: dict[str, Any] | None = None
+    # Navigation runs only (eth-ucy-windows data); None for other data
+    navigation: NavigationFacts | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        extra = {} if self.navigation is None else {"navigation": self.navigation}
+        extra = {} if self.navigation is None else {"navigation": self.navigation.as_dict()}
         return {
             "run": self.run.as_dict(),
             "family": self.family,
@@ -98,7 +122,7 @@ class CheckpointInfo:
             step=int(record["step"]),
             seed=int(record["seed"]),
             data_sha256=record["data_sha256"],
-            navigation=record.get("navigation"),
+            navigation=None if record.get("navigation") is None else NavigationFacts.from_dict(record["navigation"]),
         )
 
 

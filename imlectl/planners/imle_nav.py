@@ -54,9 +54,7 @@ def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]
     """The condition layout and condition normaliser of a navigation checkpoint; ConfigError for any other."""
     if info.navigation is None:
         raise ConfigError(f"a {info.env} checkpoint is not a navigation model; train one on eth-ucy-windows data")
-    norm = info.navigation["condition_normalizer"]
-    layout = NavLayout.from_dict(info.navigation["layout"])
-    return layout, LimitsNormalizer(np.asarray(norm["low"], np.float32), np.asarray(norm["high"], np.float32))
+    return info.navigation.layout, info.navigation.condition_normalizer
 
 
 def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:

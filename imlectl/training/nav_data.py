@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import numpy as np
 import torch
@@ -19,6 +19,7 @@ from imlectl.artifacts import read_table
 from imlectl.datasets.eth_ucy.windows import read_nav_windows
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError, DataError
+from imlectl.models.checkpoint import NavigationFacts
 from imlectl.models.nav_condition import DEFAULT_HISTORY, DEFAULT_NEIGHBOURS, NavLayout, nav_condition
 
 NAV_ENV: Final[str] = "eth-ucy"
@@ -42,14 +43,9 @@ class NavWindowTensors:
     def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return self.trajectories[idx], self.conditions[idx], self.weights[idx]
 
-    def checkpoint_facts(self) -> dict[str, Any]:
+    def checkpoint_facts(self) -> NavigationFacts:
         """The navigation facts a planner needs, for `CheckpointInfo.navigation`."""
-        norm = self.condition_normalizer
-        return {
-            "layout": self.layout.as_dict(),
-            "condition_normalizer": {"low": norm.low.tolist(), "high": norm.high.tolist()},
-            "trajectory": "ego-centric (translated, not rotated) single-integrator controls u_0..u_{H-1}",
-        }
+        return NavigationFacts(self.layout, self.condition_normalizer)
 
 
 def load_nav_tensors(

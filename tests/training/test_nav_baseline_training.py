@@ -11,7 +11,6 @@ from nav_helpers import TINY_NAV, small_windows
 from imlectl.config import resolve_preset
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import read_checkpoint_info
-from imlectl.models.nav_condition import NavLayout
 from imlectl.models.registry import load_model
 from imlectl.training.run import train_model
 
@@ -27,7 +26,7 @@ def test_baseline_trains_on_nav_windows(tmp_path_factory, project_data: Path, tm
     info = train_model(windows, tmp_path / "run", config, seed=0, family=family)
     assert info.step == 10 and info.family == family and info.transition_dim == 2
     saved = read_checkpoint_info(tmp_path / "run")
-    layout = NavLayout.from_dict(saved.navigation["layout"])
+    layout = saved.navigation.layout
     assert saved.condition_dim == layout.condition_dim
     model, _ = load_model(tmp_path / "run")
     x = torch.randn(3, 20, 2, generator=torch.Generator().manual_seed(0))

@@ -61,9 +61,9 @@ def test_tiny_run_records_what_the_planner_needs(tmp_path_factory: pytest.TempPa
     run = tiny_nav_run(tmp_path_factory, project_data)
     info = read_checkpoint_info(run)
     assert info.env == "eth-ucy" and info.step == 20 and info.transition_dim == 2
-    layout = NavLayout.from_dict(info.navigation["layout"])
+    layout = info.navigation.layout
     assert (layout.horizon, layout.dt_s) == (20, 0.4) and info.condition_dim == layout.condition_dim
-    assert len(info.navigation["condition_normalizer"]["low"]) == info.condition_dim
+    assert len(info.navigation.condition_normalizer.low) == info.condition_dim
     model, _ = load_model(run)
     out = model.generate(torch.zeros(2, info.condition_dim), 3, torch.Generator().manual_seed(0))
     assert out.shape == (2, 3, 20, 2)
