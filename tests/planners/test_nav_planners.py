@@ -15,7 +15,7 @@ from imlectl.config import resolve_preset
 from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, nav_cost_terms, padded_obstacles
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
-from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.checkpoint import CheckpointInfo, NavigationFacts
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout
 from imlectl.planners.base import Plan, PlanTimings
@@ -60,10 +60,9 @@ def _nav_info(horizon: int = H, dt: float = DT) -> tuple[IMLEGenerator, Checkpoi
         step=0,
         seed=0,
         data_sha256="0" * 64,
-        navigation={
-            "layout": layout.as_dict(),
-            "condition_normalizer": {"low": [-10.0] * c, "high": [10.0] * c},
-        },
+        navigation=NavigationFacts(
+            layout, LimitsNormalizer(np.full(c, -10.0, np.float32), np.full(c, 10.0, np.float32))
+        ),
     )
     torch.manual_seed(0)
     return IMLEGenerator.from_info(info).eval(), info
