@@ -25,6 +25,7 @@ this module imports torch, and that planner must run without it.
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
@@ -71,7 +72,7 @@ def _numpy(array: Array) -> np.ndarray:
     return array.numpy() if isinstance(array, torch.Tensor) else array
 
 
-class GeneratorPlanner(Generic[Context]):
+class GeneratorPlanner(ABC, Generic[Context]):
     """A planner around a trained network: the skeleton of `plan`, run through the hooks of the subclass.
 
     `__init__` keeps the network (in eval mode), the checkpoint facts and K; with `graph` it also builds the
@@ -94,17 +95,17 @@ class GeneratorPlanner(Generic[Context]):
 
     # the hooks
 
+    @abstractmethod
     def condition(self, ctx: Context) -> torch.Tensor:
         """The network's condition (B, C) for the context's problems."""
-        raise NotImplementedError(f"{type(self).__name__} has no condition hook")
 
+    @abstractmethod
     def sample(self, ctx: Context, generator: torch.Generator | None) -> Sampled:
         """K candidates per problem (B, K, ...), drawing from `generator`."""
-        raise NotImplementedError(f"{type(self).__name__} has no sample hook")
 
+    @abstractmethod
     def score(self, candidates: Any, ctx: Context) -> Array:
         """The candidates' costs (B, K), lower is better."""
-        raise NotImplementedError(f"{type(self).__name__} has no score hook")
 
     def refine(self, candidates: Any, ctx: Context, *, generator: torch.Generator | None) -> Refined | None:
         """The refined candidates with their costs and the plan; None: no refinement (score picks)."""
