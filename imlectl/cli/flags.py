@@ -45,6 +45,8 @@ FLAGS: Final[dict[str, str]] = {
     "protocol": "--protocol",
     "closed_loop": "--closed-loop",
     "rate": "--rate",
+    "max_request_bytes": "--max-request-bytes",
+    "metrics_every": "--metrics-every",
     "pedestrians": "--pedestrians",
     "observe": "--observe",
     "start": "--start",

@@ -12,6 +12,8 @@ from imlectl.cli.options import Seed, Threads, configure_compute
 
 if TYPE_CHECKING:
     from imlectl.client import PlanClient
+    from imlectl.models.runtime import Runtime
+    from imlectl.serve.server import ServeConfig
 
 SERVER = "Server"
 REPLAY = "Replay (load generator)"
@@ -112,49 +114,46 @@ def serve(
     if replay is not None:
         _replay(replay, connect, rate, requests, scenes, timeout, wait, out)
         return
+    from imlectl.models.runtime import Runtime
+    from imlectl.serve.server import ServeConfig
+
+    config = ServeConfig(bind, rate, max_request_bytes, metrics_every)  # both validated before the planner loads
+    runtime = Runtime(dtype, graph, layout, device)
     configure_compute(threads)
     _serve(
-        planner, checkpoint, rate, bind, candidates, radius, horizon, dt, tuple(cost or ()), tuple(mppi or ()),
-        max_request_bytes, metrics_every, foxglove_port if foxglove else None, (dtype, graph, layout, device), seed,
+        planner, checkpoint, candidates, radius, horizon, dt, tuple(cost or ()), tuple(mppi or ()), runtime, config,
+        foxglove_port if foxglove else None, seed,
     )  # fmt: skip
 
 
 def _serve(
     planner_name: str,
     checkpoint: Path | None,
-    rate: float,
-    bind: str,
     candidates: int | None,
     radius: float,
     horizon: int | None,
     dt: float | None,
     cost: tuple[str, ...],
     mppi: tuple[str, ...],
-    max_request_bytes: int,
-    metrics_every: float,
+    runtime: Runtime,
+    config: ServeConfig,
     foxglove_port: int | None,
-    runtime_flags: tuple[str, str, str, str],
     seed: int,
 ) -> None:
     import torch
 
     from imlectl.control.nav_cost import cost_config
     from imlectl.errors import ConfigError
-    from imlectl.models.runtime import Runtime
     from imlectl.planners.nav_base import NavigationPlanner
     from imlectl.planners.registry import NAVIGATION, build_planner, planner_spec, planners_for
-    from imlectl.serve.server import PlanServer, ServeConfig
+    from imlectl.serve.server import PlanServer
     from imlectl.serve.session import open_session
 
     if NAVIGATION not in planner_spec(planner_name).domains:
         known = ", ".join(planners_for(NAVIGATION))
         raise ConfigError(f"--planner {planner_name} does not plan navigation; serve takes {known}")
-    if max_request_bytes < 1024 or not metrics_every > 0:
-        raise ConfigError("--max-request-bytes must be >= 1024 and --metrics-every > 0")
     torch.manual_seed(seed)
-    built = build_planner(
-        planner_name, checkpoint, candidates, Runtime(*runtime_flags), cost=cost_config(list(cost)), mppi=mppi
-    )
+    built = build_planner(planner_name, checkpoint, candidates, runtime, cost=cost_config(list(cost)), mppi=mppi)
     assert isinstance(built, NavigationPlanner)  # every NAVIGATION planner is one (planners/registry.py)
     session = open_session(built, horizon=horizon, dt_s=dt, radius_m=radius, seed=seed)
     listener = None
@@ -163,12 +162,11 @@ def _serve(
 
         listener = LiveView("127.0.0.1", foxglove_port, radius)
         console.print(f"Foxglove: connect to ws://127.0.0.1:{listener.port}")
-    config = ServeConfig(bind=bind, rate_hz=rate, max_request_bytes=max_request_bytes, metrics_every_s=metrics_every)
     server = PlanServer(session, config, log=lambda line: console.print(line, highlight=False), listener=listener)
     server.install_signal_handlers()
     console.print(
         f"[green]serving[/green] {planner_name} (K {built.num_candidates}, H {session.horizon}, dt {session.dt_s:g} s) "
-        f"on {server.address} at {rate:g} Hz; SIGTERM or Ctrl-C stops"
+        f"on {server.address} at {config.rate_hz:g} Hz; SIGTERM or Ctrl-C stops"
     )
     try:
         totals = server.serve_forever()

@@ -25,6 +25,7 @@ from typing import Any, Final, Protocol
 import numpy as np
 import zmq
 
+from imlectl.errors import ConfigError
 from imlectl.serve.protocol import (
     MAX_REQUEST_BYTES,
     ControlRequest,
@@ -56,6 +57,14 @@ class ServeConfig:
     rate_hz: float = 50.0  # the deadline is 1 / rate after a request arrives
     max_request_bytes: int = MAX_REQUEST_BYTES
     metrics_every_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ConfigError(f"`rate` must be > 0, got {self.rate_hz}")
+        if self.max_request_bytes < 1024:
+            raise ConfigError(f"`max_request_bytes` must be >= 1024, got {self.max_request_bytes}")
+        if not self.metrics_every_s > 0:
+            raise ConfigError(f"`metrics_every` must be > 0, got {self.metrics_every_s}")
 
 
 @dataclass
@@ -214,9 +223,9 @@ class PlanServer:
             except FutureTimeout:
                 served = None
         if served is None and not self.session.has_plan:
-            running.result()  # nothing to shift before the first plan: wait for it
+            first = running.result()  # nothing to shift before the first plan: wait for it
             if mine:
-                served = running.result()
+                served = first
         stale = served is None
         if served is None:
             served = self.session.shifted(request.state, stamp)

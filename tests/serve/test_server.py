@@ -19,6 +19,7 @@ import zmq
 from nav_helpers import small_windows, tiny_nav_run
 
 from imlectl.client import PlanClient, ServerError
+from imlectl.errors import ConfigError
 from imlectl.evaluation.navigation import load_eval_scenes
 from imlectl.models.nav_condition import DEFAULT_HISTORY
 from imlectl.planners.base import Plan
@@ -182,3 +183,16 @@ def test_sigterm_stops_the_server_cleanly(tmp_path: Path) -> None:
     output, _ = process.communicate(timeout=60)
     assert process.returncode == 0
     assert "stopped: 1 plans" in output
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"rate_hz": 0.0}, "`rate` must be > 0"),
+        ({"max_request_bytes": 10}, "`max_request_bytes` must be >= 1024"),
+        ({"metrics_every_s": 0.0}, "`metrics_every` must be > 0"),
+    ],
+)
+def test_bad_server_settings_are_refused(settings: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        ServeConfig(**settings)
