@@ -142,7 +142,7 @@ def _serve(
 ) -> None:
     import torch
 
-    from imlectl.control.nav_cost import cost_config
+    from imlectl.control.nav_cost_config import cost_config
     from imlectl.errors import ConfigError
     from imlectl.planners.nav_base import NavigationPlanner
     from imlectl.planners.registry import NAVIGATION, build_planner, planner_spec, planners_for

@@ -111,7 +111,7 @@ def evaluate_ucy(
     processes, each with this process's torch threads (imlectl/evaluation/workers.py); the results are the
     same. Not closed loop.
     """
-    from imlectl.control.nav_cost import cost_config
+    from imlectl.control.nav_cost_config import cost_config
     from imlectl.evaluation.navigation import (
         check_protocol,
         evaluate_navigation,

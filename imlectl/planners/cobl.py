@@ -42,7 +42,8 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.samplers import Sampler, build_diffusion_sampler, sampler_step, sampling_timesteps
 from imlectl.planners.generator import Sampled
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner
-from imlectl.planners.nav_base import NavPlanContext, cost_scene
+from imlectl.planners.nav_base import NavPlanContext
+from imlectl.planners.nav_tensors import cost_scene
 
 
 @dataclass(frozen=True)

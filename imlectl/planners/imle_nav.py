@@ -30,7 +30,8 @@ from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.generator import GeneratorPlanner, Refined, Sampled
 from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator
-from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, cost_scene, nav_trajectories
+from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext
+from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
 MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1

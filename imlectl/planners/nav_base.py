@@ -4,23 +4,25 @@ A navigation plan's trajectory is (B, H, 4): rows [x_{t+1}, y_{t+1}, u_x,t, u_y,
 metres and metres per second, with single-integrator controls u and p_{t+1} = p_t + dt u_t (CoBL's robot,
 docs/sources.md, "CoBL-Diffusion"). `NavPlanContext` extends `PlanContext` with the pedestrians' last observed states,
 the safety radius chosen at inference, and the time grid; the warm start travels in `previous`.
+This module imports no torch (the server and the ONNX Runtime planner run without it); the torch side of the
+layout, the cost's scene of a context and the rollout into plan rows, is imlectl/planners/nav_tensors.py.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from imlectl.control.nav_cost import NavCostConfig, NavScene
+from imlectl.control.nav_cost_config import NavCostConfig
 from imlectl.errors import ConfigError
 from imlectl.planners.base import Plan, PlanContext
+from imlectl.planners.mppi_config import MPPIConfig
 
 if TYPE_CHECKING:
-    from imlectl.planners.mppi import MPPIConfig
+    import torch
 
 NAV_TRAJECTORY_DIM = 4  # x, y, u_x, u_y
 MAX_SPEED_MPS = 2.5  # control bound of sampled plans (pedestrian speeds in ETH/UCY stay below ~2 m/s; ours)
@@ -78,8 +80,15 @@ class NavigationPlanner(ABC):
         """How MPPI refines a generator's proposals (`mppi.proposals`); None where there are none to refine."""
         return None
 
+    def random_source(self, seed: int) -> Any:
+        """A seeded source of the randomness its plans draw (`plan(generator=)`): a torch.Generator; the ONNX
+        Runtime planner's is a numpy Generator (imlectl/planners/onnx_nav.py)."""
+        import torch
+
+        return torch.Generator().manual_seed(seed)
+
     @abstractmethod
-    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | None = None) -> Plan:
+    def plan(self, ctx: NavPlanContext, *, generator: torch.Generator | np.random.Generator | None = None) -> Plan:
         """The plan for ctx's problems (B of them), drawing its randomness from `generator`."""
 
 
@@ -91,42 +100,9 @@ def shifted_controls(previous: Plan, shift_s: float, dt: float, horizon: int) ->
     return controls[:, index]
 
 
-def cost_scene(ctx: NavPlanContext) -> NavScene:
-    """The cost's view of a context (float32 tensors): pedestrian slots empty in every problem dropped, the
-    previous plan shifted to now when there is one."""
-    obs = torch.as_tensor(ctx.observation, dtype=torch.float32)
-    present = np.asarray(ctx.neighbour_mask, bool)
-    keep = present.any(0)  # slots empty in every problem cost time and add nothing
-    neighbours = torch.as_tensor(np.asarray(ctx.neighbours)[:, keep], dtype=torch.float32)
-    previous = None
-    if ctx.previous is not None:
-        previous = torch.as_tensor(
-            shifted_controls(ctx.previous, ctx.previous_shift_s, ctx.dt_s, ctx.horizon), dtype=torch.float32
-        )
-    return NavScene(
-        position=obs[:, :2],
-        velocity=obs[:, 2:4],
-        goal=torch.as_tensor(ctx.goal, dtype=torch.float32)[:, :2],
-        obstacles=neighbours[..., :2],
-        obstacle_velocities=neighbours[..., 2:4],
-        obstacle_mask=torch.as_tensor(present[:, keep]),
-        radius_m=ctx.radius_m,
-        dt_s=ctx.dt_s,
-        previous=previous,
-        steps=ctx.steps_left,
-    )
-
-
 def straight_controls(ctx: NavPlanContext) -> np.ndarray:
     """Constant-velocity line from the robot to the goal, arriving at step `ctx.goal_step` and resting there
     for the rest of the H steps: (B, H, 2)."""
     velocity = (np.asarray(ctx.goal)[:, :2] - ctx.observation[:, :2]) / (ctx.goal_step * ctx.dt_s)
     moving = (np.arange(ctx.horizon) < ctx.goal_step)[None, :, None]
     return np.where(moving, velocity[:, None], 0.0).astype(np.float32)
-
-
-def nav_trajectories(position: torch.Tensor, controls: torch.Tensor, dt: float) -> torch.Tensor:
-    """[p_{t+1}, u_t] rows from p_0 (B, 2) and controls (B, ..., H, 2) -> (B, ..., H, 4)."""
-    p0 = position.view(position.shape[0], *([1] * (controls.dim() - 3)), 2)
-    positions = p0[..., None, :] + dt * controls.cumsum(-2)
-    return torch.cat([positions, controls], dim=-1)

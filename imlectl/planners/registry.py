@@ -40,7 +40,8 @@ from imlectl.planners.cobl import CoBLMPPIPlanner, CoBLPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, navigation_facts, proposal_mppi
-from imlectl.planners.mppi import MPPIConfig, MPPIPlanner, gaussian_mppi, mppi_config
+from imlectl.planners.mppi import MPPIPlanner, gaussian_mppi
+from imlectl.planners.mppi_config import MPPIConfig, mppi_config
 from imlectl.planners.straight import StraightPlanner
 
 MAZE2D: Final[str] = "maze2d"  # the domains a planner plans for (PlannerSpec.domains)

@@ -13,13 +13,8 @@ import torch
 
 from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.planners.base import Plan, PlanTimings
-from imlectl.planners.nav_base import (
-    NavigationPlanner,
-    NavPlanContext,
-    cost_scene,
-    nav_trajectories,
-    straight_controls,
-)
+from imlectl.planners.nav_base import NavigationPlanner, NavPlanContext, straight_controls
+from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
 
 class StraightPlanner(NavigationPlanner):

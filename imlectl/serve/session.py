@@ -3,7 +3,8 @@
 `PlanningSession.plan(request, now)` builds the navigation context from a request (imlectl/serve/protocol.py)
 and plans; the plan becomes the warm start of the next request, shifted by the seconds between them.
 `PlanningSession.shifted(state, now)` is the previous plan from `now` on, re-anchored at the robot's state: the
-answer when the planner misses the deadline. Thread-safe: the server plans on a worker thread.
+answer when the planner misses the deadline. Thread-safe: the server plans on a worker thread. Imports no torch:
+the planner's `random_source` makes the session's seeded generator (torch's, or numpy's for the ONNX planner).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-import torch
 
 from imlectl.errors import ConfigError
 from imlectl.models.nav_condition import DEFAULT_HISTORY
@@ -53,7 +53,7 @@ class PlanningSession:
         self.horizon = horizon
         self.dt_s = dt_s
         self.radius_m = radius_m
-        self._generator = torch.Generator().manual_seed(seed)
+        self._generator = planner.random_source(seed)
         self._lock = threading.Lock()
         self._last: tuple[Plan, float] | None = None  # the previous plan and its stamp, replaced as one
         self._states: deque[tuple[float, np.ndarray]] = deque()

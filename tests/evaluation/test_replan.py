@@ -14,7 +14,8 @@ from imlectl.control.nav_cost import NavCostConfig, nav_cost
 from imlectl.errors import ConfigError
 from imlectl.evaluation.navigation import NavScenes, check_protocol, navigation_metrics, run_scenes
 from imlectl.planners.mppi import MPPIConfig, MPPIPlanner
-from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, cost_scene, straight_controls
+from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext, straight_controls
+from imlectl.planners.nav_tensors import cost_scene
 from imlectl.planners.registry import build_planner
 
 H, DT, PAST = 20, 0.4, 4  # 8 s at 0.4 s, as nav-h20; the robot goes (0, 0) -> (8, 0) at 1 m/s on the line

@@ -24,7 +24,8 @@ from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.registry import load_model
 from imlectl.planners.cfm_nav import CFMNavPlanner
 from imlectl.planners.cobl import CoBLPlanner, GuidanceConfig, guidance_costs
-from imlectl.planners.nav_base import NavPlanContext, cost_scene
+from imlectl.planners.nav_base import NavPlanContext
+from imlectl.planners.nav_tensors import cost_scene
 from imlectl.planners.registry import PLANNERS, build_planner, planner_spec
 
 TINY_BASELINE = [s for s in TINY_NAV if not s.startswith("imle.")] + ["train.steps=10"]

@@ -20,8 +20,10 @@ from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost, proposal_mppi
-from imlectl.planners.mppi import PROPOSAL_RULES, MPPIConfig, MPPIPlanner
-from imlectl.planners.nav_base import NavPlanContext, cost_scene, shifted_controls
+from imlectl.planners.mppi import MPPIConfig, MPPIPlanner
+from imlectl.planners.mppi_config import PROPOSAL_RULES
+from imlectl.planners.nav_base import NavPlanContext, shifted_controls
+from imlectl.planners.nav_tensors import cost_scene
 from imlectl.planners.registry import PLANNERS, build_planner
 from imlectl.planners.straight import StraightPlanner
 

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from imlectl.errors import ConfigError
-from imlectl.planners.mppi import MPPIConfig, mppi_config, mppi_weights, refine_proposals, single_integrator
+from imlectl.planners.mppi import mppi_weights, refine_proposals, single_integrator
+from imlectl.planners.mppi_config import MPPIConfig, mppi_config
 
 A, B = (1.0, 0.0), (-1.0, 0.0)
 PROPOSALS = torch.tensor([[[A], [B]]])  # (B 1, P 2, T 1, 2)
