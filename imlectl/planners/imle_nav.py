@@ -29,7 +29,7 @@ from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.generator import GeneratorPlanner, Refined, Sampled
-from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator
+from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator, torch_noise
 from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext
 from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
@@ -162,5 +162,6 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         """MPPI over the proposals (B, P, H, 2) by `mppi.proposals` (imlectl/planners/mppi.py)."""
         scene = cost_scene(ctx)
         cost = nav_cost_fn(scene, self.cost, self._cost)
-        result = refine_proposals(candidates, scene.position, single_integrator(ctx.dt_s), cost, self.mppi, generator)
+        noise = torch_noise(generator)
+        result = refine_proposals(candidates, scene.position, single_integrator(ctx.dt_s), cost, self.mppi, noise)
         return Refined(result.candidates, result.costs, result.actions)

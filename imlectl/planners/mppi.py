@@ -46,6 +46,9 @@ from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
 Dynamics = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # ((..., K, nx), (..., K, nu)) -> (..., K, nx)
 Cost = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # ((..., K, T, nx), (..., K, T, nu)) -> (..., K)
+# standard normal draws of a shape: torch.randn on a generator (`torch_noise`), or draws given as an input of the
+# exported navigation plan (imlectl/export/onnx_nav.py); one call per MPPI iteration
+NoiseSource = Callable[[tuple[int, ...], torch.dtype], torch.Tensor]
 
 
 @dataclass(frozen=True)
@@ -86,13 +89,21 @@ def _interpolation(steps: int, knots: int) -> torch.Tensor:
     return weights
 
 
-def perturbation_noise(
-    shape: tuple[int, ...], knots: int, generator: torch.Generator | None, dtype: torch.dtype
-) -> torch.Tensor:
-    """Standard normal noise of `shape` (..., T, nu): independent per step (knots 0), or linear between knots."""
-    if not knots:
+def torch_noise(generator: torch.Generator | None = None) -> NoiseSource:
+    """MPPI's standard normal draws from torch.randn on `generator` (None: torch's default one)."""
+
+    def draw(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
         return torch.randn(shape, generator=generator, dtype=dtype)
-    coarse = torch.randn((*shape[:-2], knots, shape[-1]), generator=generator, dtype=dtype)
+
+    return draw
+
+
+def perturbation_noise(shape: tuple[int, ...], knots: int, noise: NoiseSource, dtype: torch.dtype) -> torch.Tensor:
+    """Standard normal noise of `shape` (..., T, nu): independent per step (knots 0), or linear between knots;
+    `noise` draws the per-step or knot values, (..., T, nu) or (..., knots, nu)."""
+    if not knots:
+        return noise(shape, dtype)
+    coarse = noise((*shape[:-2], knots, shape[-1]), dtype)
     return _interpolation(shape[-2], knots).to(dtype) @ coarse
 
 
@@ -118,21 +129,23 @@ def mppi_update(
     dynamics: Dynamics,
     cost: Cost,
     config: MPPIConfig,
-    generator: torch.Generator | None = None,
+    noise: NoiseSource | None = None,
     joint: bool = False,
 ) -> MPPIResult:
-    """`config.iterations` MPPI updates of nominal (..., T, nu) from state (..., nx).
+    """`config.iterations` MPPI updates of nominal (..., T, nu) from state (..., nx), the perturbations drawn by
+    `noise` (None: torch.randn on torch's default generator).
 
     joint: the nominals of the last leading dim (..., P, T, nu) share one softmax over their P x K samples, and
     each gets the same result, the weighted mean of them all (the next iteration perturbs it P x K times).
     """
     result = None
+    draw = noise or torch_noise()
     for _ in range(config.iterations):
         shape = (*nominal.shape[:-2], config.num_samples, *nominal.shape[-2:])
-        noise = config.noise_sigma * perturbation_noise(shape, config.noise_knots, generator, nominal.dtype)
+        perturbation = config.noise_sigma * perturbation_noise(shape, config.noise_knots, draw, nominal.dtype)
         if config.keep_nominal:
-            noise[..., 0, :, :] = 0.0
-        samples = bound_norm(nominal[..., None, :, :] + noise, config.max_action_norm)
+            perturbation[..., 0, :, :] = 0.0
+        samples = bound_norm(nominal[..., None, :, :] + perturbation, config.max_action_norm)
         states = rollout_states(dynamics, state, samples)
         costs = cost(states, samples)
         weights = mppi_weights(costs, config.temperature, joint)
@@ -160,9 +173,10 @@ def refine_proposals(
     dynamics: Dynamics,
     cost: Cost,
     config: MPPIConfig,
-    generator: torch.Generator | None = None,
+    noise: NoiseSource | None = None,
 ) -> RefinedProposals:
-    """MPPI over proposals (B, P, T, nu) from state (B, nx) by `config.proposals` (module docstring)."""
+    """MPPI over proposals (B, P, T, nu) from state (B, nx) by `config.proposals` (module docstring), the
+    perturbations drawn by `noise` (as in `mppi_update`)."""
     rows = torch.arange(proposals.shape[0])
 
     def scored(actions: torch.Tensor) -> torch.Tensor:  # (B, P, T, nu) -> (B, P)
@@ -171,11 +185,11 @@ def refine_proposals(
     if config.proposals == "best":
         costs = scored(proposals)
         best = proposals[rows, costs.argmin(dim=1)]
-        result = mppi_update(best, state, dynamics, cost, config, generator)
+        result = mppi_update(best, state, dynamics, cost, config, noise)
         return RefinedProposals(result.actions, proposals, costs)
     starts = state[:, None].expand(-1, proposals.shape[1], -1)
     joint = config.proposals == "joint"
-    refined = mppi_update(proposals, starts, dynamics, cost, config, generator, joint=joint).actions
+    refined = mppi_update(proposals, starts, dynamics, cost, config, noise, joint=joint).actions
     if joint:
         return RefinedProposals(refined[:, 0], proposals, scored(proposals))
     costs = scored(refined)
@@ -251,7 +265,12 @@ class MPPIPlanner(NavigationPlanner):
         scene = cost_scene(ctx)
         generated = time.perf_counter()
         result = mppi_update(
-            nominal_t, scene.position, single_integrator(ctx.dt_s), nav_cost_fn(scene, self.cost), self.mppi, generator
+            nominal_t,
+            scene.position,
+            single_integrator(ctx.dt_s),
+            nav_cost_fn(scene, self.cost),
+            self.mppi,
+            torch_noise(generator),
         )
         refined = time.perf_counter()
         chosen = nav_trajectories(scene.position, result.actions[:, None], ctx.dt_s)[:, 0]

@@ -16,6 +16,7 @@ from imlectl.planners.mppi import (
     perturbation_noise,
     rollout_states,
     single_integrator,
+    torch_noise,
 )
 
 DT = 0.5
@@ -36,7 +37,7 @@ def _run(config: MPPIConfig, seed: int = 0, nominal: torch.Tensor | None = None)
     state = torch.zeros(2)
     nominal = torch.zeros(HORIZON, 2) if nominal is None else nominal
     generator = torch.Generator().manual_seed(seed)
-    return mppi_update(nominal, state, single_integrator(DT), quadratic_cost, config, generator)
+    return mppi_update(nominal, state, single_integrator(DT), quadratic_cost, config, torch_noise(generator))
 
 
 def _cost_of(actions: torch.Tensor) -> float:
@@ -100,7 +101,8 @@ def test_bad_config() -> None:
 
 def test_knot_noise_is_linear_between_its_knots() -> None:
     generator = torch.Generator().manual_seed(0)
-    noise = perturbation_noise((5, 7, 21, 2), 6, generator, torch.float32)  # knots at steps 0, 4, 8, 12, 16, 20
+    # knots at steps 0, 4, 8, 12, 16, 20
+    noise = perturbation_noise((5, 7, 21, 2), 6, torch_noise(generator), torch.float32)
     coarse = torch.randn((5, 7, 6, 2), generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(noise[..., ::4, :], coarse)
     second_difference = noise[..., 2:, :] - 2 * noise[..., 1:-1, :] + noise[..., :-2, :]

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from imlectl.errors import ConfigError
-from imlectl.planners.mppi import mppi_weights, refine_proposals, single_integrator
+from imlectl.planners.mppi import mppi_weights, refine_proposals, single_integrator, torch_noise
 from imlectl.planners.mppi_config import MPPIConfig, mppi_config
 
 A, B = (1.0, 0.0), (-1.0, 0.0)
@@ -33,7 +33,7 @@ def cliff_cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
 def _refine(cost, rule: str, **config: object):
     settings = MPPIConfig(proposals=rule, **config)  # type: ignore[arg-type]
     generator = torch.Generator().manual_seed(0)
-    return refine_proposals(PROPOSALS, ORIGIN, single_integrator(1.0), cost, settings, generator)
+    return refine_proposals(PROPOSALS, ORIGIN, single_integrator(1.0), cost, settings, torch_noise(generator))
 
 
 def test_joint_weights_are_one_softmax_over_every_sample() -> None:
