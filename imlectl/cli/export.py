@@ -19,12 +19,19 @@ def onnx(
     candidates: Annotated[
         int | None, typer.Option("--candidates", help="Default candidates per plan stored in the file.")
     ] = None,
-    opset: Annotated[int | None, typer.Option("--opset", help="ONNX opset (default 17).")] = None,
+    opset: Annotated[
+        int | None, typer.Option("--opset", help="ONNX opset (default 17; a navigation plan's is 18).")
+    ] = None,
+    planner: Annotated[
+        str | None,
+        typer.Option("--planner", help="A navigation run's plan to export whole: imle (default) or imle-mppi."),
+    ] = None,
 ) -> None:
-    """Export the EMA generator to ONNX for the torch-free ONNX Runtime planner (needs the deploy extra)."""
+    """Export the EMA generator to ONNX for the torch-free ONNX Runtime planner (needs the deploy extra); of a
+    navigation run, its whole plan (generator, cost, MPPI) as one graph, with --candidates fixed."""
     from imlectl.export import export_onnx
 
-    path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset)
+    path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset, planner=planner)
     console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
 
 

@@ -29,8 +29,9 @@ Overrides = Annotated[
 ]
 
 
-def configure_compute(threads: int) -> None:
-    """Apply --threads (imports torch) and keep freed memory in the process heap (imlectl/allocator.py)."""
+def configure_compute(threads: int, *, torch_threads: bool = True) -> None:
+    """Apply --threads to torch (imports it; `torch_threads` False: check it only, for a planner without torch)
+    and keep freed memory in the process heap (imlectl/allocator.py)."""
     if threads < 0:
         from imlectl.errors import ConfigError
 
@@ -38,7 +39,7 @@ def configure_compute(threads: int) -> None:
     from imlectl.allocator import keep_freed_memory
 
     keep_freed_memory()
-    if threads:
+    if threads and torch_threads:
         import torch
 
         torch.set_num_threads(threads)

@@ -12,7 +12,9 @@ from imlectl.cli.options import Seed, Threads, configure_compute
 
 if TYPE_CHECKING:
     from imlectl.client import PlanClient
+    from imlectl.control.nav_cost_config import NavCostConfig
     from imlectl.models.runtime import Runtime
+    from imlectl.planners.nav_base import NavigationPlanner
     from imlectl.serve.server import ServeConfig
 
 SERVER = "Server"
@@ -114,47 +116,66 @@ def serve(
     if replay is not None:
         _replay(replay, connect, rate, requests, scenes, timeout, wait, out)
         return
-    from imlectl.models.runtime import Runtime
+    from imlectl.control.nav_cost_config import cost_config
     from imlectl.serve.server import ServeConfig
 
-    config = ServeConfig(bind, rate, max_request_bytes, metrics_every)  # both validated before the planner loads
-    runtime = Runtime(dtype, graph, layout, device)
-    configure_compute(threads)
-    _serve(
-        planner, checkpoint, candidates, radius, horizon, dt, tuple(cost or ()), tuple(mppi or ()), runtime, config,
-        foxglove_port if foxglove else None, seed,
-    )  # fmt: skip
+    config = ServeConfig(bind, rate, max_request_bytes, metrics_every)  # validated before the planner loads
+    weights, settings = cost_config(list(cost or ())), tuple(mppi or ())
+    if checkpoint is not None and checkpoint.suffix == ".onnx":  # without torch (docs/deploy.md)
+        from imlectl.planners.nav_base import NavigationPlanner
+        from imlectl.planners.onnx_nav import check_onnx_runtime, load_onnx_planner
+
+        check_onnx_runtime(planner, dtype, layout, device)
+        configure_compute(threads, torch_threads=False)
+        onnx = load_onnx_planner(planner, checkpoint, candidates, threads=threads or 1, cost=weights, mppi=settings)
+        assert isinstance(onnx, NavigationPlanner)  # given a cost, it refuses a Maze2D file
+        built = onnx
+    else:
+        from imlectl.models.runtime import Runtime
+
+        runtime = Runtime(dtype, graph, layout, device)  # validated before the planner loads
+        configure_compute(threads)
+        built = _torch_planner(planner, checkpoint, candidates, runtime, weights, settings, seed)
+    _serve(built, planner, radius, horizon, dt, config, foxglove_port if foxglove else None, seed)
 
 
-def _serve(
+def _torch_planner(
     planner_name: str,
     checkpoint: Path | None,
     candidates: int | None,
-    radius: float,
-    horizon: int | None,
-    dt: float | None,
-    cost: tuple[str, ...],
-    mppi: tuple[str, ...],
     runtime: Runtime,
-    config: ServeConfig,
-    foxglove_port: int | None,
+    cost: NavCostConfig,
+    mppi: tuple[str, ...],
     seed: int,
-) -> None:
+) -> NavigationPlanner:
     import torch
 
-    from imlectl.control.nav_cost_config import cost_config
     from imlectl.errors import ConfigError
     from imlectl.planners.nav_base import NavigationPlanner
     from imlectl.planners.registry import NAVIGATION, build_planner, planner_spec, planners_for
-    from imlectl.serve.server import PlanServer
-    from imlectl.serve.session import open_session
 
     if NAVIGATION not in planner_spec(planner_name).domains:
         known = ", ".join(planners_for(NAVIGATION))
         raise ConfigError(f"--planner {planner_name} does not plan navigation; serve takes {known}")
     torch.manual_seed(seed)
-    built = build_planner(planner_name, checkpoint, candidates, runtime, cost=cost_config(list(cost)), mppi=mppi)
+    built = build_planner(planner_name, checkpoint, candidates, runtime, cost=cost, mppi=mppi)
     assert isinstance(built, NavigationPlanner)  # every NAVIGATION planner is one (planners/registry.py)
+    return built
+
+
+def _serve(
+    built: NavigationPlanner,
+    planner_name: str,
+    radius: float,
+    horizon: int | None,
+    dt: float | None,
+    config: ServeConfig,
+    foxglove_port: int | None,
+    seed: int,
+) -> None:
+    from imlectl.serve.server import PlanServer
+    from imlectl.serve.session import open_session
+
     session = open_session(built, horizon=horizon, dt_s=dt, radius_m=radius, seed=seed)
     listener = None
     if foxglove_port is not None:

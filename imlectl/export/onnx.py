@@ -1,10 +1,12 @@
-"""Export a trained IMLE generator to ONNX, for the torch-free ONNX Runtime planner.
+"""Export a trained IMLE generator to ONNX, for the torch-free ONNX Runtime planner (a navigation run's whole
+plan: imlectl/export/onnx_nav.py).
 
 The graph is `IMLEGenerator.forward(z (N, latent_dim, H), cond (N, C)) -> (N, H, D)` normalised, with a
 dynamic batch axis N (= B K candidates), float32, EMA weights (the ones planning uses). The model's
 `metadata_props["imlectl"]` holds the JSON of `ExportedModelInfo` (imlectl/planners/onnx_runtime.py):
 dimensions, normaliser, env, checkpoint step, default K and the exporter's version. This module registers the
-planner `imle-onnx` (`ONNX_PLANNER`, imlectl/planners/registry.py), whose factory exports in memory.
+planner `imle-onnx` (`ONNX_PLANNER`, imlectl/planners/registry.py) for Maze2D and navigation alike, whose factory
+exports in memory.
 
 Exporter: torch.onnx's TorchScript exporter (`dynamo=False`), which handles this graph with onnx alone;
 torch 2.13's default, torch.export-based one would add onnxscript to the deploy extra. The TorchScript
@@ -28,19 +30,24 @@ import torch
 
 from imlectl import __version__
 from imlectl.artifacts import atomic_file, input_record
+from imlectl.control.nav_cost_config import NavCostConfig
 from imlectl.errors import ConfigError
+from imlectl.export.onnx_nav import NAV_OPSET, export_nav_plan, nav_plan_bytes
 from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
+from imlectl.planners.imle_nav import navigation_facts
+from imlectl.planners.onnx_nav import OnnxNavPlanner
 from imlectl.planners.onnx_runtime import (
     INPUT_CONDITION,
     INPUT_LATENTS,
     METADATA_KEY,
+    ONNX_PLANNER_NAME,
     OUTPUT_TRAJECTORY,
     ExportedModelInfo,
     OnnxIMLEPlanner,
 )
-from imlectl.planners.registry import MAZE2D, PlannerSpec, register_planner
+from imlectl.planners.registry import MAZE2D, NAVIGATION, PlannerSpec, register_planner
 
 DEFAULT_OPSET: Final = 17  # ONNX Runtime >= 1.13 runs it; 18+ adds nothing this graph uses
 MIN_OPSET: Final = 13
@@ -48,10 +55,19 @@ MAX_OPSET: Final = 20  # the TorchScript exporter's newest in torch 2.13
 _TRACE_BATCH: Final = 2  # example batch for tracing; any size works at run time
 
 
-def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, opset: int | None = None) -> Path:
+def export_onnx(
+    run_dir: Path,
+    out: Path,
+    *,
+    num_candidates: int | None = None,
+    opset: int | None = None,
+    planner: str | None = None,
+) -> Path:
     """Write the EMA generator of imle run `run_dir` to `out` (.onnx), atomically; returns `out`.
 
-    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`).
+    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`). A navigation
+    run's whole `planner` plan (imle, the default, or imle-mppi) is exported instead, with K fixed
+    (imlectl/export/onnx_nav.py); its opset is NAV_OPSET.
     """
     out = Path(out)
     if out.suffix != ".onnx":
@@ -59,6 +75,12 @@ def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, 
     info = read_checkpoint_info(run_dir)
     if info.family != "imle":
         raise ConfigError(f"{run_dir}: a {info.family} checkpoint; ONNX export supports imle generators only")
+    if info.navigation is not None:
+        if opset not in (None, NAV_OPSET):
+            raise ConfigError(f"`opset`: a navigation plan is exported at opset {NAV_OPSET}, got {opset}")
+        return export_nav_plan(run_dir, out, planner or "imle", num_candidates)
+    if planner not in (None, "imle"):
+        raise ConfigError(f"`planner` {planner}: a {info.env} run exports its imle generator only")
     model, info = load_model(run_dir)
     content = onnx_model_bytes(model, info, num_candidates, opset, source=input_record(run_dir))
     with atomic_file(out, ".onnx", [run_dir]) as tmp:
@@ -109,16 +131,25 @@ def onnx_model_bytes(
     return proto.SerializeToString()
 
 
-def onnx_planner_from_model(model: torch.nn.Module, info: CheckpointInfo, num_candidates: int) -> OnnxIMLEPlanner:
-    """An ONNX Runtime planner around a torch generator, exported in memory, on as many threads as torch."""
+def onnx_planner_from_model(
+    model: torch.nn.Module, info: CheckpointInfo, num_candidates: int, cost: NavCostConfig | None = None
+) -> OnnxIMLEPlanner | OnnxNavPlanner:
+    """An ONNX Runtime planner around a torch generator, exported in memory, on as many threads as torch: a
+    navigation generator's `imle` plan with `cost` (imlectl/export/onnx_nav.py), or a Maze2D generator."""
+    threads = torch.get_num_threads()
+    if info.navigation is not None:
+        return OnnxNavPlanner(nav_plan_bytes(model, info, "imle", num_candidates, cost=cost), threads=threads)
+    if cost is not None:
+        navigation_facts(info)  # ConfigError: not a navigation model
     data = onnx_model_bytes(model, info, num_candidates)
-    return OnnxIMLEPlanner(data, num_candidates=num_candidates, threads=torch.get_num_threads())
+    return OnnxIMLEPlanner(data, num_candidates=num_candidates, threads=threads)
 
 
 # `--planner imle-onnx`: registered here, beside the export its factory needs (imlectl/planners/registry.py,
-# OWNERS); an exported `.onnx` file goes to OnnxIMLEPlanner directly (`build_planner`)
+# OWNERS); an exported `.onnx` file goes to its planner directly, by its metadata (`build_planner`,
+# imlectl/planners/onnx_nav.py `load_onnx_planner`)
 ONNX_PLANNER: Final = register_planner(
-    PlannerSpec("imle-onnx", ("imle",), onnx_planner_from_model, (MAZE2D,), onnx=True)
+    PlannerSpec(ONNX_PLANNER_NAME, ("imle",), onnx_planner_from_model, (MAZE2D, NAVIGATION), onnx=True)
 )
 
 

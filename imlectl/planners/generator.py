@@ -63,7 +63,7 @@ def cheapest(candidates: Array, costs: Array) -> Array:
     """The lowest-cost candidate of each problem: candidates (B, K, ...), costs (B, K) -> (B, ...)."""
     if isinstance(costs, torch.Tensor):
         best = costs.argmin(dim=1)
-        return candidates[torch.arange(len(best)), best]
+        return candidates[torch.arange(best.shape[0]), best]  # shape, not len(): a dynamic batch axis when exported
     best = costs.argmin(axis=1)
     return candidates[np.arange(len(best)), best]
 

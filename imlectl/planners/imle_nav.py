@@ -102,14 +102,6 @@ class NavIMLEPlanner(GeneratorPlanner[NavPlanContext], NavigationPlanner):
         self.dt_s = self.layout.dt_s
         self.cost = cost or NavCostConfig()
 
-    def check_context(self, ctx: NavPlanContext) -> None:
-        """ConfigError when the context's time grid is not the one the model was trained for."""
-        if ctx.horizon != self.horizon or abs(ctx.dt_s - self.dt_s) > 1e-9:
-            raise ConfigError(
-                f"the checkpoint was trained for H {self.horizon} at dt {self.dt_s:g} s; the scenes have "
-                f"H {ctx.horizon} at dt {ctx.dt_s:g} s"
-            )
-
     def condition(self, ctx: NavPlanContext) -> torch.Tensor:
         """The normalised navigation condition (B, C) of a context, after checking its time grid."""
         self.check_context(ctx)

@@ -80,6 +80,16 @@ class NavigationPlanner(ABC):
         """How MPPI refines a generator's proposals (`mppi.proposals`); None where there are none to refine."""
         return None
 
+    def check_context(self, ctx: NavPlanContext) -> None:
+        """ConfigError when the context's time grid is not the one the checkpoint was trained for (if any)."""
+        if self.horizon is None or self.dt_s is None:
+            return
+        if ctx.horizon != self.horizon or abs(ctx.dt_s - self.dt_s) > 1e-9:
+            raise ConfigError(
+                f"the checkpoint was trained for H {self.horizon} at dt {self.dt_s:g} s; the scenes have "
+                f"H {ctx.horizon} at dt {ctx.dt_s:g} s"
+            )
+
     def random_source(self, seed: int) -> Any:
         """A seeded source of the randomness its plans draw (`plan(generator=)`): a torch.Generator; the ONNX
         Runtime planner's is a numpy Generator (imlectl/planners/onnx_nav.py)."""

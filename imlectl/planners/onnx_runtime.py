@@ -41,6 +41,9 @@ if TYPE_CHECKING:
 
 METADATA_KEY: Final = "imlectl"  # metadata_props key of the JSON below
 METADATA_SCHEMA_VERSION: Final = 1
+ONNX_PLANNER_NAME: Final = "imle-onnx"  # the planner of every exported file, chosen by its metadata's `graph`
+GENERATOR_GRAPH: Final = "generator"  # `graph` of the Maze2D generator's file (this module); files without one
+NAV_PLAN_GRAPH: Final = "navigation-plan"  # `graph` of a navigation run's whole plan (imlectl/planners/onnx_nav.py)
 INPUT_LATENTS: Final = "z"  # (N, latent_dim, H) standard-normal latents
 INPUT_CONDITION: Final = "cond"  # (N, condition_dim) normalised (start, goal)
 OUTPUT_TRAJECTORY: Final = "trajectory"  # (N, H, D) normalised trajectories
@@ -76,6 +79,7 @@ class ExportedModelInfo:
     def as_dict(self) -> dict[str, Any]:
         return {
             "schema_version": METADATA_SCHEMA_VERSION,
+            "graph": GENERATOR_GRAPH,
             "family": self.family,
             "env": self.env,
             "observation_dim": self.observation_dim,
@@ -94,15 +98,9 @@ class ExportedModelInfo:
         return json.dumps(self.as_dict(), sort_keys=True)
 
     @classmethod
-    def from_json(cls, text: str, where: str) -> ExportedModelInfo:
-        """Parse the metadata JSON; `where` names the file in the one-line error."""
+    def from_record(cls, record: dict[str, Any], where: str) -> ExportedModelInfo:
+        """From the metadata record (`graph_metadata`); `where` names the file in the one-line error."""
         try:
-            record = json.loads(text)
-            version = int(record["schema_version"])
-            if version != METADATA_SCHEMA_VERSION:
-                raise ArtifactError(
-                    f"{where}: imlectl ONNX metadata schema {version}, this imlectl reads {METADATA_SCHEMA_VERSION}"
-                )
             norm = record["normalizer"]
             return cls(
                 family=str(record["family"]),
@@ -119,8 +117,58 @@ class ExportedModelInfo:
                 imlectl_version=str(record["imlectl_version"]),
                 source=dict(record.get("source", {})),
             )
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"{where}: malformed imlectl ONNX metadata ({exc!r})") from None
+
+
+def graph_metadata(session: onnxruntime.InferenceSession, where: str) -> dict[str, Any]:
+    """The imlectl metadata record of a session's model (its schema version checked); its `graph` says which
+    graph it is (GENERATOR_GRAPH, also for files written before `graph` was, or NAV_PLAN_GRAPH)."""
+    text = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
+    if text is None:
+        raise ArtifactError(f"{where}: no imlectl metadata; export it with `imlectl export onnx`")
+    try:
+        record = json.loads(text)
+        version = int(record["schema_version"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ArtifactError(f"{where}: malformed imlectl ONNX metadata ({exc!r})") from None
+    if version != METADATA_SCHEMA_VERSION:
+        raise ArtifactError(
+            f"{where}: imlectl ONNX metadata schema {version}, this imlectl reads {METADATA_SCHEMA_VERSION}"
+        )
+    return record | {"graph": record.get("graph", GENERATOR_GRAPH)}
+
+
+def limits_scale(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """LimitsNormalizer's scale (imlectl/datasets/normalization.py, which imports torch): max(high - low, eps)."""
+    return np.maximum(high - low, _EPS)
+
+
+def limits_normalize(x: np.ndarray, low: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """LimitsNormalizer.normalize in numpy: 2 (x - low) / scale - 1, with `limits_scale`'s scale."""
+    return (2.0 * (x - low) / scale - 1.0).astype(np.float32)
+
+
+class NumpyRandom:
+    """The numpy Generator an ONNX planner's plan draws from: its own (seeded with `seed`), the numpy one passed,
+    or the one a foreign generator with `initial_seed()` (torch's) seeded when first passed, kept so that its
+    draws advance from plan to plan (module docstring)."""
+
+    def __init__(self, seed: int | None = None):
+        self._rng = np.random.default_rng(seed)
+        self._seeded_by: SupportsInitialSeed | None = None  # the last foreign generator passed
+        self._seeded_rng = self._rng  # the numpy Generator it seeded
+
+    def generator(self, generator: np.random.Generator | SupportsInitialSeed | None) -> np.random.Generator:
+        if generator is None:
+            return self._rng
+        if isinstance(generator, np.random.Generator):
+            return generator
+        if not isinstance(generator, SupportsInitialSeed):
+            raise TypeError(f"generator must be a numpy Generator, got {type(generator).__name__}")
+        if generator is not self._seeded_by:
+            self._seeded_by, self._seeded_rng = generator, np.random.default_rng(generator.initial_seed())
+        return self._seeded_rng
 
 
 def _onnxruntime() -> Any:
@@ -159,11 +207,14 @@ def create_session(
 
 
 def session_info(session: onnxruntime.InferenceSession, where: str) -> ExportedModelInfo:
-    """The imlectl metadata of a session's model, checked against its inputs and outputs."""
-    text = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
-    if text is None:
-        raise ArtifactError(f"{where}: no imlectl metadata; export it with `imlectl export onnx`")
-    info = ExportedModelInfo.from_json(text, where)
+    """The imlectl metadata of a session's Maze2D generator, checked against its inputs and outputs."""
+    record = graph_metadata(session, where)
+    if record["graph"] != GENERATOR_GRAPH:
+        raise ConfigError(
+            f"{where}: the exported plan of a navigation run ({record.get('env')}); it plans navigation "
+            "(`imlectl eval --task ucy`, `imlectl serve`)"
+        )
+    info = ExportedModelInfo.from_record(record, where)
     inputs = {arg.name: arg.shape for arg in session.get_inputs()}
     outputs = {arg.name: arg.shape for arg in session.get_outputs()}
     expected_inputs = {INPUT_LATENTS: [info.latent_dim, info.horizon], INPUT_CONDITION: [info.condition_dim]}
@@ -186,7 +237,7 @@ def read_onnx_info(path: Path) -> ExportedModelInfo:
 class OnnxIMLEPlanner:
     """Goal-conditioned IMLE planner running an exported generator on ONNX Runtime (numpy in and out)."""
 
-    name = "imle-onnx"
+    name = ONNX_PLANNER_NAME
 
     def __init__(
         self,
@@ -208,12 +259,10 @@ class OnnxIMLEPlanner:
             raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
         self.num_candidates = num_candidates or self.info.num_candidates
         self.threads = threads
-        self._rng = np.random.default_rng(seed)
-        self._seeded_by: SupportsInitialSeed | None = None  # the last foreign generator passed to plan()
-        self._seeded_rng = self._rng  # the numpy Generator it seeded, advancing from plan to plan
+        self._random = NumpyRandom(seed)
         obs = self.info.observation_dim
         low, high = self.info.normalizer_low, self.info.normalizer_high
-        self._low, self._scale = low, np.maximum(high - low, _EPS)  # (D,) LimitsNormalizer's
+        self._low, self._scale = low, limits_scale(low, high)  # (D,)
         self._obs_low, self._obs_scale = self._low[:obs], self._scale[:obs]
         self._batch = -1  # batch B the buffers below are bound for
         self._latents = np.empty(0, np.float32)
@@ -229,7 +278,7 @@ class OnnxIMLEPlanner:
         start = time.perf_counter()
         batch = self._check(ctx)
         self._bind(batch)
-        self._generator(generator).standard_normal(out=self._latents, dtype=np.float32)
+        self._random.generator(generator).standard_normal(out=self._latents, dtype=np.float32)
         return self._plan(ctx, batch, start)
 
     def plan_with_latents(self, ctx: PlanContext, latents: np.ndarray) -> Plan:
@@ -244,19 +293,6 @@ class OnnxIMLEPlanner:
         except ValueError:
             raise ValueError(f"latents of shape {np.shape(latents)}, need {self._latents.shape}") from None
         return self._plan(ctx, batch, start)
-
-    def _generator(self, generator: np.random.Generator | SupportsInitialSeed | None) -> np.random.Generator:
-        """The numpy Generator a plan draws from: the planner's own, the one given, or the one a foreign
-        generator seeded when first passed (kept, so that its draws advance)."""
-        if generator is None:
-            return self._rng
-        if isinstance(generator, np.random.Generator):
-            return generator
-        if not isinstance(generator, SupportsInitialSeed):
-            raise TypeError(f"generator must be a numpy Generator, got {type(generator).__name__}")
-        if generator is not self._seeded_by:
-            self._seeded_by, self._seeded_rng = generator, np.random.default_rng(generator.initial_seed())
-        return self._seeded_rng
 
     def _check(self, ctx: PlanContext) -> int:
         if ctx.goal is None:
@@ -305,4 +341,4 @@ class OnnxIMLEPlanner:
         )
 
     def _normalize_obs(self, x: np.ndarray) -> np.ndarray:
-        return (2.0 * (x - self._obs_low) / self._obs_scale - 1.0).astype(np.float32)
+        return limits_normalize(x, self._obs_low, self._obs_scale)

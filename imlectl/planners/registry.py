@@ -42,6 +42,7 @@ from imlectl.planners.imle import IMLEPlanner
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, navigation_facts, proposal_mppi
 from imlectl.planners.mppi import MPPIPlanner, gaussian_mppi
 from imlectl.planners.mppi_config import MPPIConfig, mppi_config
+from imlectl.planners.onnx_nav import check_onnx_runtime, load_onnx_planner
 from imlectl.planners.straight import StraightPlanner
 
 MAZE2D: Final[str] = "maze2d"  # the domains a planner plans for (PlannerSpec.domains)
@@ -208,9 +209,8 @@ def build_planner(
             onnx = _names(lambda s: s.onnx, " or ")
             raise ConfigError(f"{checkpoint}: an ONNX file; it runs with `planner` {onnx}")
         _check_options(spec, num_candidates, runtime)
-        from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
-
-        return OnnxIMLEPlanner(checkpoint, num_candidates=num_candidates, threads=torch.get_num_threads())
+        threads = torch.get_num_threads()
+        return load_onnx_planner(name, Path(checkpoint), num_candidates, threads=threads, cost=cost, mppi=mppi)
     model, info = load_model(checkpoint)
     return wrap_model(name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi)
 
@@ -270,11 +270,7 @@ def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runti
     if device != "cpu" and not spec.device:
         on_device = _names(lambda s: s.device)
         raise ConfigError(f"planner {name!r} runs on the CPU only; `runtime.device` {device} works for {on_device}")
-    if spec.onnx and layout != "channels-first":
-        raise ConfigError(f"planner {name!r} runs the exported ONNX graph; `runtime.layout` {layout} is not supported")
+    if spec.onnx:
+        check_onnx_runtime(name, runtime.dtype, layout, device)
     if num_candidates is not None and num_candidates <= 0:
         raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
-    if spec.onnx and runtime.dtype != "fp32":
-        raise ConfigError(
-            f"planner {name!r} runs the float32 ONNX graph; `runtime.dtype` {runtime.dtype} is not supported"
-        )
