@@ -1,4 +1,5 @@
-"""Shared builders for the navigation tests: a small eth-ucy-windows artifact and a tiny nav-h20 run.
+"""Shared builders for the navigation tests: a small eth-ucy-windows artifact and a tiny nav-h20 run, and a
+generator with random weights (in memory or as a run folder) for tests that need no data.
 
 Built once per pytest session under its base temp folder (imported by the tests as `nav_helpers`; tests/
 is on sys.path because tests/conftest.py lives there). Small settings as in tests/datasets/test_eth_ucy_cli.py:
@@ -8,6 +9,7 @@ train on eth, evaluate on 10 zara1 windows, one augmented copy, 6 neighbour slot
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -50,4 +52,53 @@ def tiny_nav_run(tmp_path_factory: pytest.TempPathFactory, project_data: Path) -
     out = windows.parent / "run"
     if not (out / "manifest.json").exists():
         train_model(windows, out, resolve_preset("nav-h20", TINY_NAV), seed=0)
+    return out
+
+
+def random_nav_generator(horizon: int = 20, dt: float = 0.4) -> tuple[Any, Any]:
+    """A tiny nav-h20 generator with random weights (seed 0) and its CheckpointInfo: 4 neighbour slots, 2 past
+    positions; for tests whose outcome does not depend on training."""
+    import numpy as np
+    import torch
+
+    from imlectl.config import resolve_preset
+    from imlectl.datasets.normalization import LimitsNormalizer
+    from imlectl.models.checkpoint import CheckpointInfo, NavigationFacts
+    from imlectl.models.imle import IMLEGenerator
+    from imlectl.models.nav_condition import NavLayout
+
+    tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", f"task.horizon={horizon}"]
+    run = resolve_preset("nav-h20", tiny)
+    layout = NavLayout(horizon=horizon, dt_s=dt, max_neighbours=4, history=2)
+    c = layout.condition_dim
+    info = CheckpointInfo(
+        run=run,
+        family="imle",
+        env="eth-ucy",
+        observation_dim=4,
+        transition_dim=2,
+        condition_dim=c,
+        normalizer=LimitsNormalizer(np.full(2, -2.0, np.float32), np.full(2, 2.0, np.float32)),
+        step=0,
+        seed=0,
+        data_sha256="0" * 64,
+        navigation=NavigationFacts(
+            layout, LimitsNormalizer(np.full(c, -10.0, np.float32), np.full(c, 10.0, np.float32))
+        ),
+    )
+    torch.manual_seed(0)
+    return IMLEGenerator.from_info(info).eval(), info
+
+
+def random_nav_run(out: Path) -> Path:
+    """`random_nav_generator` saved as a checkpoint run folder at `out` (no data, no training)."""
+    import torch
+
+    from imlectl.models.checkpoint import TrainingState, save_checkpoint
+
+    model, info = random_nav_generator()
+    weights = {name: value.detach().clone() for name, value in model.state_dict().items()}
+    optimizer = torch.optim.Adam(model.parameters()).state_dict()
+    state = TrainingState(step=0, model=weights, ema=weights, optimizer=optimizer, rng=torch.get_rng_state(), log=[])
+    save_checkpoint(out, info, state, [])
     return out

@@ -80,3 +80,27 @@ def test_serve_bench_pipeline(tmp_path_factory: pytest.TempPathFactory, project_
     assert (replay["requests"], replay["scenes"], replay["errors"], replay["candidates"]) == (40, 1, 0, 4)
     summary = read_manifest(tmp_path / "closed-loop", "navigation-evaluation").config["summary"]
     assert summary["scenes"] == 1 and summary["closed_loop"] and summary["batch"] == 4
+
+
+DEPLOY_VENV = ROOT / ".venv-deploy"  # the deploy extra's environment, beside .venv (pipelines/test.sh)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (DEPLOY_VENV / "bin" / "imlectl").exists(), reason="needs .venv-deploy (pipelines/test.sh)")
+def test_serve_bench_pipeline_with_an_exported_plan(
+    tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path
+) -> None:
+    run, windows = tiny_nav_run(tmp_path_factory, project_data), small_windows(tmp_path_factory, project_data)
+    plan = tmp_path / "plan.onnx"
+    export = [str(DEPLOY_VENV / "bin" / "imlectl"), "export", "onnx", "--checkpoint", str(run), "--out", str(plan)]
+    exported = subprocess.run([*export, "--planner", "imle-mppi", "--candidates", "4"], capture_output=True, text=True)
+    assert exported.returncode == 0, exported.stderr[-3000:]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = str(probe.getsockname()[1])
+    knobs = {"REQUESTS": "40", "RATE": "20", "THREADS": "1", "PORT": port, "DEPLOY_VENV": str(DEPLOY_VENV)}
+    _run("serve-bench.sh", plan, windows, tmp_path / "bench", **knobs)
+    replay = json.loads((tmp_path / "bench" / "replay.json").read_text())
+    assert (replay["requests"], replay["errors"], replay["planner"], replay["candidates"]) == (40, 0, "imle-onnx", 4)
+    closed = read_manifest(tmp_path / "bench" / "closed-loop", "navigation-evaluation").config
+    assert closed["planner"] == "imle-onnx" and closed["summary"]["closed_loop"] and closed["summary"]["batch"] == 4

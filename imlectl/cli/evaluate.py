@@ -26,7 +26,7 @@ def evaluate(
         typer.Option(
             "--planner",
             help="Maze2D: imle, imle-onnx, diffuser, cfm. "
-            "ucy: straight, mppi, imle, imle-mppi, cobl, cobl-mppi, cfm (alias cfm-nav), cfm-mppi. "
+            "ucy: straight, mppi, imle, imle-mppi, cobl, cobl-mppi, cfm (alias cfm-nav), cfm-mppi, imle-onnx. "
             "hopper, walker2d, halfcheetah: imle, diffuser.",
         ),
     ],

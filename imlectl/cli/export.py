@@ -17,7 +17,8 @@ def onnx(
     checkpoint: Annotated[Path, typer.Option("--checkpoint", help="Run folder from `imlectl train` (imle).")],
     out: Annotated[Path, typer.Option("--out", help="ONNX file to write (.onnx).")],
     candidates: Annotated[
-        int | None, typer.Option("--candidates", help="Default candidates per plan stored in the file.")
+        int | None,
+        typer.Option("--candidates", help="Candidates per plan stored in the file (a navigation plan's are fixed)."),
     ] = None,
     opset: Annotated[
         int | None, typer.Option("--opset", help="ONNX opset (default 17; a navigation plan's is 18).")

@@ -24,10 +24,20 @@ RUNTIME = "How the planner runs"
 
 def serve(
     planner: Annotated[
-        str, typer.Option("--planner", help="A navigation planner: imle-mppi, imle, mppi, straight, cobl, cfm-nav, ...")
+        str,
+        typer.Option(
+            "--planner",
+            help="A navigation planner: imle-mppi, imle, mppi, straight, cobl, cfm-nav, ...; imle-onnx for an "
+            "exported plan (.onnx), which serves without torch.",
+        ),
     ] = "imle-mppi",
     checkpoint: Annotated[
-        Path | None, typer.Option("--checkpoint", help="Run folder from `imlectl train` (not for straight, mppi).")
+        Path | None,
+        typer.Option(
+            "--checkpoint",
+            help="Run folder from `imlectl train` (not for straight, mppi), or a navigation plan from "
+            "`imlectl export onnx` (.onnx).",
+        ),
     ] = None,
     rate: Annotated[
         float, typer.Option("--rate", help="Requests per second; the deadline of a reply is 1 / rate.")

@@ -39,7 +39,7 @@ from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
 from imlectl.planners.generator import cheapest
 from imlectl.planners.imle_nav import navigation_facts, proposal_mppi
-from imlectl.planners.mppi import NoiseSource, nav_cost_fn, refine_proposals, single_integrator
+from imlectl.planners.mppi import NoiseSource, knot_weights, nav_cost_fn, refine_proposals, single_integrator
 from imlectl.planners.mppi_config import MPPIConfig
 from imlectl.planners.onnx_nav import (
     INPUT_CONDITION,
@@ -252,22 +252,29 @@ def _export(graph: NavPlanGraph, info: ExportedPlanInfo) -> Any:
     with warnings.catch_warnings(), torch.no_grad():
         warnings.filterwarnings("ignore", category=UserWarning)
         warnings.filterwarnings("ignore", category=FutureWarning)
-        program = torch.onnx.export(
-            graph,
-            args,
-            dynamo=True,
-            input_names=list(names),
-            output_names=[OUTPUT_CANDIDATES, OUTPUT_COSTS, OUTPUT_CHOSEN],
-            dynamic_shapes=shapes,
-            opset_version=NAV_OPSET,
-            verbose=False,
-        )
+        try:
+            program = _exported_program(graph, args, names, shapes)
+        finally:
+            knot_weights.cache_clear()  # it cached the fake tensors of the trace
     return program.model_proto
+
+
+def _exported_program(graph: NavPlanGraph, args: Any, names: Any, shapes: Any) -> Any:
+    return torch.onnx.export(
+        graph,
+        args,
+        dynamo=True,
+        input_names=list(names),
+        output_names=[OUTPUT_CANDIDATES, OUTPUT_COSTS, OUTPUT_CHOSEN],
+        dynamic_shapes=shapes,
+        opset_version=NAV_OPSET,
+        verbose=False,
+    )
 
 
 def _onnx() -> Any:
     try:
-        import onnx  # noqa: F401
+        import onnx
         import onnxscript  # noqa: F401 (the torch.export-based exporter's)
     except ImportError:
         raise ConfigError(

@@ -78,8 +78,11 @@ def rollout_states(dynamics: Dynamics, state: torch.Tensor, actions: torch.Tenso
 
 
 @cache
-def _interpolation(steps: int, knots: int) -> torch.Tensor:
-    """(steps, knots) weights of linear interpolation between knots at steps 0 and steps - 1, evenly spaced."""
+def knot_weights(steps: int, knots: int) -> torch.Tensor:
+    """(steps, knots) weights of linear interpolation between knots at steps 0 and steps - 1, evenly spaced.
+
+    Cached; a graph export traces it with fake tensors, so the exporter clears the cache after it
+    (imlectl/export/onnx_nav.py)."""
     where = torch.linspace(0, knots - 1, steps, dtype=torch.float64)
     left = where.floor().clamp(max=knots - 2).long()
     frac = where - left
@@ -104,7 +107,7 @@ def perturbation_noise(shape: tuple[int, ...], knots: int, noise: NoiseSource, d
     if not knots:
         return noise(shape, dtype)
     coarse = noise((*shape[:-2], knots, shape[-1]), dtype)
-    return _interpolation(shape[-2], knots).to(dtype) @ coarse
+    return knot_weights(shape[-2], knots).to(dtype) @ coarse
 
 
 def mppi_weights(costs: torch.Tensor, temperature: float, joint: bool = False) -> torch.Tensor:

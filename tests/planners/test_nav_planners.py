@@ -10,14 +10,10 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from nav_helpers import random_nav_generator
 
-from imlectl.config import resolve_preset
 from imlectl.control.nav_cost import NavCostConfig, NavScene, nav_cost, nav_cost_terms, padded_obstacles
-from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.errors import ConfigError
-from imlectl.models.checkpoint import CheckpointInfo, NavigationFacts
-from imlectl.models.imle import IMLEGenerator
-from imlectl.models.nav_condition import NavLayout
 from imlectl.planners.base import Plan, PlanTimings
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, compiled_nav_cost, proposal_mppi
 from imlectl.planners.mppi import MPPIConfig, MPPIPlanner
@@ -44,30 +40,6 @@ def _context(**overrides: object) -> NavPlanContext:
         dt_s=DT,
     )
     return NavPlanContext(**(values | overrides))
-
-
-def _nav_info(horizon: int = H, dt: float = DT) -> tuple[IMLEGenerator, CheckpointInfo]:
-    tiny = ["model.base_dim=8", "model.cond_dim=16", "model.groups=4", f"task.horizon={horizon}"]
-    run = resolve_preset("nav-h20", tiny)
-    layout = NavLayout(horizon=horizon, dt_s=dt, max_neighbours=4, history=2)
-    c = layout.condition_dim
-    info = CheckpointInfo(
-        run=run,
-        family="imle",
-        env="eth-ucy",
-        observation_dim=4,
-        transition_dim=2,
-        condition_dim=c,
-        normalizer=LimitsNormalizer(np.full(2, -2.0, np.float32), np.full(2, 2.0, np.float32)),
-        step=0,
-        seed=0,
-        data_sha256="0" * 64,
-        navigation=NavigationFacts(
-            layout, LimitsNormalizer(np.full(c, -10.0, np.float32), np.full(c, 10.0, np.float32))
-        ),
-    )
-    torch.manual_seed(0)
-    return IMLEGenerator.from_info(info).eval(), info
 
 
 def test_straight_line_arrives_at_the_goal_after_the_horizon() -> None:
@@ -122,7 +94,7 @@ def test_shifted_controls() -> None:
 
 
 def test_imle_planners_generate_select_and_refine() -> None:
-    model, info = _nav_info()
+    model, info = random_nav_generator()
     imle = NavIMLEPlanner(model, info, num_candidates=16)
     plan = imle.plan(_context(), generator=torch.Generator().manual_seed(0))
     assert plan.candidates.shape == (1, 16, H, 4) and plan.costs.shape == (1, 16)
@@ -140,7 +112,7 @@ def test_imle_planners_generate_select_and_refine() -> None:
 
 def test_imle_mppi_proposal_rules() -> None:
     """joint and best keep IMLE's proposals, with IMLE's costs, as candidates; per-proposal keeps the refined ones."""
-    model, info = _nav_info()
+    model, info = random_nav_generator()
     imle = NavIMLEPlanner(model, info, num_candidates=8).plan(_context(), generator=torch.Generator().manual_seed(0))
     for rule in PROPOSAL_RULES:
         planner = IMLEMPPIPlanner(model, info, 8, mppi=dataclasses.replace(proposal_mppi(), proposals=rule))
@@ -156,7 +128,7 @@ def test_imle_mppi_proposal_rules() -> None:
 
 
 def test_time_grid_and_registry_checks() -> None:
-    model, info = _nav_info(horizon=40, dt=0.2)
+    model, info = random_nav_generator(horizon=40, dt=0.2)
     with pytest.raises(ConfigError, match="trained for H 40"):
         NavIMLEPlanner(model, info, 8).plan(_context())
     assert build_planner("straight", None).name == "straight"
