@@ -1,5 +1,8 @@
 """The IMLE planner on ONNX Runtime: the exported generator, numpy and onnxruntime only, no torch.
 
+This module is the Maze2D one and what every exported file shares (the session, the metadata record and its
+`graph`, the numpy normaliser, the seeding); a navigation run's exported plan runs in imlectl/planners/onnx_nav.py.
+
 For a robot that runs `imlectl export onnx` files (docs/deploy.md). Same semantics as `IMLEPlanner`
 (imlectl/planners/imle.py; paper imle_gmpc.tex section IV-D): normalise start and goal with the
 normaliser's observation slice, run K candidates per problem from standard-normal latents through one

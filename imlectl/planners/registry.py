@@ -3,10 +3,12 @@
 The planners of this package are in `PLANNERS` from the start; a module of a layer above registers its own
 (`register_planner`) beside the code its factory needs, and `OWNERS` names those modules, which
 `registered_planners` imports (by name, when the table is first read, so this module imports nothing above
-imlectl.planners). `imle-onnx`, the IMLE planner on ONNX Runtime (imlectl/planners/onnx_runtime.py,
-docs/deploy.md), is registered by imlectl/export/onnx.py: from an exported `.onnx` file it runs without torch
-(`build_planner` builds it here); from a run folder or a torch network the generator is exported in memory
-first (needs the deploy extra either way).
+imlectl.planners). `imle-onnx`, the IMLE planner on ONNX Runtime (docs/deploy.md), is registered by
+imlectl/export/onnx.py for Maze2D and navigation: from an exported `.onnx` file it runs without torch
+(`build_planner` builds it here, imlectl/planners/onnx_nav.py `load_onnx_planner`: the Maze2D generator's planner,
+imlectl/planners/onnx_runtime.py, or a navigation run's whole plan, imlectl/planners/onnx_nav.py, by the file's
+metadata); from a run folder or a torch network the generator (a navigation run: its `imle` plan) is exported in
+memory first (needs the deploy extra either way).
 One name per planner across domains: `imle` and `cfm` plan Maze2D and navigation alike, the class chosen by the
 checkpoint (one trained on eth-ucy-windows records its navigation facts). `cfm-nav`, the navigation CFM
 planner's older name, is an alias of `cfm` (`PLANNER_ALIASES`, from the families' specs in imlectl/families.py):

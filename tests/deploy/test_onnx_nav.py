@@ -142,6 +142,17 @@ def test_metadata_and_seeded_draws(exported: dict[str, Path]) -> None:
     assert a.timings.generate_ms > 0 and a.timings.refine_ms == 0
 
 
+def test_a_run_folder_is_exported_in_memory(nav_run: Path, exported: dict[str, Path]) -> None:
+    from imlectl.control.nav_cost_config import NavCostConfig
+    from imlectl.planners.registry import build_planner
+
+    from_run = build_planner("imle-onnx", nav_run, K, cost=NavCostConfig())  # the imle plan, exported in memory
+    from_file = build_planner("imle-onnx", exported["imle"], cost=NavCostConfig())
+    a = from_run.plan(_context(2), generator=np.random.default_rng(5))
+    b = from_file.plan(_context(2), generator=np.random.default_rng(5))
+    assert np.array_equal(a.candidates, b.candidates) and np.array_equal(a.trajectory, b.trajectory)
+
+
 def test_the_server_plans_without_torch(exported: dict[str, Path]) -> None:
     """`imlectl serve` on the exported imle-mppi plan in a process where `import torch` fails."""
     from imlectl.client import PlanClient
