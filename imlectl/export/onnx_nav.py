@@ -13,15 +13,20 @@ term: the other terms are summed as `nav_cost` sums them. K, MPPI's sample count
 of the cost and the time grid are constants, recorded in the metadata (`ExportedPlanInfo`).
 
 Exporter: torch.export-based (`torch.onnx.export(dynamo=True)`, which needs onnxscript, in the deploy extra),
-at opset 18. Deviation inside the graph: `NavScene` decides in Python whether every pedestrian slot is filled
-(`dense`) and checks the radius; on graph inputs those are data-dependent branches, so the graph's scene
-(`GraphScene`) always takes the masked path (the same costs when every slot is filled) and the planner checks
-the radius in numpy (`NavPlanContext`).
+at opset 18; its notes on every export (torchvision's ops skipped, empty attributes typed as ints, torch's
+deprecation warnings) are silenced. Deviation inside the graph: `NavScene` decides in Python whether every
+pedestrian slot is filled (`dense`) and checks the radius; on graph inputs those are data-dependent branches,
+so the graph's scene (`GraphScene`) always takes the masked path (the same costs when every slot is filled)
+and the planner checks the radius in numpy (`NavPlanContext`). The dynamic-shape trace runs on fake tensors,
+which `mppi.knot_weights` would keep in its cache: the cache is cleared after an export.
 """
 
 from __future__ import annotations
 
+import logging
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -65,6 +70,8 @@ from imlectl.planners.onnx_runtime import METADATA_KEY
 NAV_OPSET: Final = 18  # the torch.export-based exporter's first opset
 _TRACE_BATCH: Final = 2  # example sizes for the export; any work at run time
 _TRACE_PEDESTRIANS: Final = 3
+# the exporter's notes on every export: torchvision's ops skipped, empty attributes defaulted to ints
+_CHATTY_LOGGERS: Final = ("torch.onnx", "onnx_ir")
 
 
 @dataclass(frozen=True)
@@ -249,7 +256,7 @@ def _export(graph: NavPlanGraph, info: ExportedPlanInfo) -> Any:
     if info.noise_shape:
         inputs.append((INPUT_NOISE, torch.randn(b, *info.noise_shape), {0: batch}))
     names, args, shapes = zip(*inputs, strict=True)
-    with warnings.catch_warnings(), torch.no_grad():
+    with warnings.catch_warnings(), _quiet(_CHATTY_LOGGERS), torch.no_grad():
         warnings.filterwarnings("ignore", category=UserWarning)
         warnings.filterwarnings("ignore", category=FutureWarning)
         try:
@@ -270,6 +277,20 @@ def _exported_program(graph: NavPlanGraph, args: Any, names: Any, shapes: Any) -
         opset_version=NAV_OPSET,
         verbose=False,
     )
+
+
+@contextmanager
+def _quiet(names: tuple[str, ...]) -> Iterator[None]:
+    """Only errors from the loggers `names` while the block runs."""
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
 
 
 def _onnx() -> Any:
