@@ -132,14 +132,8 @@ def serve(
     config = ServeConfig(bind, rate, max_request_bytes, metrics_every)  # validated before the planner loads
     weights, settings = cost_config(list(cost or ())), tuple(mppi or ())
     if checkpoint is not None and checkpoint.suffix == ".onnx":  # without torch (docs/deploy.md)
-        from imlectl.planners.nav_base import NavigationPlanner
-        from imlectl.planners.onnx_nav import check_onnx_runtime, load_onnx_planner
-
-        check_onnx_runtime(planner, dtype, layout, device)
         configure_compute(threads, torch_threads=False)
-        onnx = load_onnx_planner(planner, checkpoint, candidates, threads=threads or 1, cost=weights, mppi=settings)
-        assert isinstance(onnx, NavigationPlanner)  # given a cost, it refuses a Maze2D file
-        built = onnx
+        built = _onnx_planner(planner, checkpoint, candidates, (dtype, layout, device), weights, settings, threads)
     else:
         from imlectl.models.runtime import Runtime
 
@@ -147,6 +141,25 @@ def serve(
         configure_compute(threads)
         built = _torch_planner(planner, checkpoint, candidates, runtime, weights, settings, seed)
     _serve(built, planner, radius, horizon, dt, config, foxglove_port if foxglove else None, seed)
+
+
+def _onnx_planner(
+    planner_name: str,
+    checkpoint: Path,
+    candidates: int | None,
+    runtime: tuple[str, str, str],
+    cost: NavCostConfig,
+    mppi: tuple[str, ...],
+    threads: int,
+) -> NavigationPlanner:
+    """The exported plan's planner, built without importing torch; `runtime` (dtype, layout, device) checked."""
+    from imlectl.planners.nav_base import NavigationPlanner
+    from imlectl.planners.onnx_nav import check_onnx_runtime, load_onnx_planner
+
+    check_onnx_runtime(planner_name, *runtime)
+    built = load_onnx_planner(planner_name, checkpoint, candidates, threads=threads or 1, cost=cost, mppi=mppi)
+    assert isinstance(built, NavigationPlanner)  # given a cost, it refuses a Maze2D file
+    return built
 
 
 def _torch_planner(

@@ -29,7 +29,8 @@ from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.generator import GeneratorPlanner, Refined, Sampled
-from imlectl.planners.mppi import MPPIConfig, nav_cost_fn, refine_proposals, single_integrator, torch_noise
+from imlectl.planners.mppi import nav_cost_fn, refine_proposals, single_integrator, torch_noise
+from imlectl.planners.mppi_config import MPPIConfig
 from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext
 from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
