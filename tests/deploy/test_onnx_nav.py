@@ -124,6 +124,22 @@ def test_the_graph_plans_as_the_torch_planner(
     _assert_same_plan(onnx.plan_with_draws(warm, *_torch_draws(onnx, batch, 4)), expected_warm)
 
 
+def test_mppi_from_the_best_proposal_over_two_iterations(nav_run: Path) -> None:
+    """The `best` rule draws no proposal axis, and each MPPI iteration takes its own slice of `noise`."""
+    from imlectl.export.onnx_nav import nav_plan_bytes
+    from imlectl.models.registry import load_model
+    from imlectl.planners.imle_nav import IMLEMPPIPlanner, proposal_mppi
+    from imlectl.planners.onnx_nav import OnnxNavPlanner
+
+    model, info = load_model(nav_run)
+    mppi = replace(proposal_mppi(), proposals="best", iterations=2)
+    onnx = OnnxNavPlanner(nav_plan_bytes(model, info, "imle-mppi", K, mppi=mppi))
+    assert onnx.info.noise_shape == (2, 32, 6, 2) and onnx.proposal_rule == "best"
+    ctx = _context(2, steps_left=9)
+    expected = IMLEMPPIPlanner(model, info, K, mppi=mppi).plan(ctx, generator=torch.Generator().manual_seed(1))
+    _assert_same_plan(onnx.plan_with_draws(ctx, *_torch_draws(onnx, 2, 1)), expected)
+
+
 def test_metadata_and_seeded_draws(exported: dict[str, Path]) -> None:
     from imlectl.control.nav_cost_config import NavCostConfig
     from imlectl.planners.imle_nav import proposal_mppi
