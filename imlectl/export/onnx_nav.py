@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,7 +82,7 @@ class GraphScene(NavScene):
         object.__setattr__(self, "dense", False)
 
 
-def gated_cost(has_previous: torch.Tensor) -> Any:
+def gated_cost(has_previous: torch.Tensor) -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:
     """`nav_cost` with its previous-plan term times `has_previous` (B,): the cost without a previous plan where
     it is 0. The terms are summed in `nav_cost`'s order."""
 
