@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from imlectl.cli.console import console
+from imlectl.cli.options import Seed
 
 app = typer.Typer(help="Export trained models (ONNX) and evaluations (MCAP).", no_args_is_help=True)
 
@@ -20,11 +21,24 @@ def onnx(
         int | None, typer.Option("--candidates", help="Default candidates per plan stored in the file.")
     ] = None,
     opset: Annotated[int | None, typer.Option("--opset", help="ONNX opset (default 17).")] = None,
+    quantize: Annotated[
+        str | None, typer.Option("--quantize", help="int8: static QDQ quantization (default: float32).")
+    ] = None,
+    calibration: Annotated[
+        Path | None, typer.Option("--calibration", help="--quantize: the run's training windows to calibrate on.")
+    ] = None,
+    calibration_windows: Annotated[
+        int | None,
+        typer.Option("--calibration-windows", help="--quantize: windows to calibrate on.", show_default="256"),
+    ] = None,
+    seed: Seed = 0,
 ) -> None:
     """Export the EMA generator to ONNX for the torch-free ONNX Runtime planner (needs the deploy extra)."""
     from imlectl.export import export_onnx
+    from imlectl.export.quantize import quantization_options
 
-    path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset)
+    quantization = quantization_options(quantize, calibration, calibration_windows, seed)
+    path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset, quantization=quantization)
     console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
 
 

@@ -92,6 +92,9 @@ FLAGS: Final[dict[str, str]] = {
     "weights": "--weights",
     # export onnx
     "opset": "--opset",
+    "quantize": "--quantize",
+    "calibration": "--calibration",
+    "calibration_windows": "--calibration-windows",
     # sweep run
     "imlectl": "--imlectl",
     "cpus": "--cpus",

@@ -29,6 +29,7 @@ import torch
 from imlectl import __version__
 from imlectl.artifacts import atomic_file, input_record
 from imlectl.errors import ConfigError
+from imlectl.export.quantize import Quantization, quantize_model
 from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
@@ -48,10 +49,18 @@ MAX_OPSET: Final = 20  # the TorchScript exporter's newest in torch 2.13
 _TRACE_BATCH: Final = 2  # example batch for tracing; any size works at run time
 
 
-def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, opset: int | None = None) -> Path:
+def export_onnx(
+    run_dir: Path,
+    out: Path,
+    *,
+    num_candidates: int | None = None,
+    opset: int | None = None,
+    quantization: Quantization | None = None,
+) -> Path:
     """Write the EMA generator of imle run `run_dir` to `out` (.onnx), atomically; returns `out`.
 
-    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`).
+    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`);
+    `quantization`: int8 instead of float32 (imlectl/export/quantize.py).
     """
     out = Path(out)
     if out.suffix != ".onnx":
@@ -61,7 +70,9 @@ def export_onnx(run_dir: Path, out: Path, *, num_candidates: int | None = None, 
         raise ConfigError(f"{run_dir}: a {info.family} checkpoint; ONNX export supports imle generators only")
     model, info = load_model(run_dir)
     content = onnx_model_bytes(model, info, num_candidates, opset, source=input_record(run_dir))
-    with atomic_file(out, ".onnx", [run_dir]) as tmp:
+    if quantization is not None:
+        content = quantize_model(content, info, model.latent_dim, quantization)
+    with atomic_file(out, ".onnx", [run_dir, *([quantization.calibration] if quantization else [])]) as tmp:
         tmp.write_bytes(content)
     return out
 

@@ -1,0 +1,155 @@
+"""int8 generators for the ONNX Runtime planner: `imlectl export onnx --quantize int8 --calibration WINDOWS`.
+
+ONNX Runtime's post-training static quantization (`onnxruntime.quantization.quantize_static`), QDQ format: every
+Conv, ConvTranspose and Gemm of the float32 export gets int8 weights (signed, symmetric, one scale per output
+channel, in 7 bits: `reduce_range`) and uint8 activations (asymmetric, one scale per tensor), and ONNX Runtime
+fuses each
+QuantizeLinear -> DequantizeLinear pair around a Conv into one integer kernel (QLinearConv) when it loads the
+file. GroupNorm, FiLM and Mish stay float32: the graph's inputs and output are float32 as before, so the planner
+(imlectl/planners/onnx_runtime.py) runs the file unchanged.
+
+Calibration (MinMax ranges): the conditions (start, goal) of `windows` training windows drawn with `seed`, each
+with a standard-normal latent drawn from the same seed, the inputs a plan feeds the network. The same windows,
+count and seed give the same bytes. What was done is written into the model's `metadata_props` under
+QUANTIZATION_KEY, beside the float32 export's `imlectl` record. docs/deploy.md has the measurements.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from imlectl.artifacts import input_record
+from imlectl.datasets.windows import WindowSet, load_windows
+from imlectl.errors import ConfigError
+from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.planners.onnx_runtime import INPUT_CONDITION, INPUT_LATENTS
+
+QUANTIZATIONS: Final = ("int8",)  # `export onnx --quantize`
+QUANTIZATION_KEY: Final = "imlectl.quantization"  # metadata_props key of the quantization record
+DEFAULT_CALIBRATION_WINDOWS: Final = 256
+QUANTIZED_OPS: Final = ("Conv", "ConvTranspose", "Gemm")  # the convolutions and the FiLM / condition linears
+_CALIBRATION_BATCH: Final = 32  # rows per calibration run
+
+
+@dataclass(frozen=True)
+class Quantization:
+    """How `export_onnx` quantizes: `dtype` (QUANTIZATIONS), calibrated on `windows` windows of the windows
+    artifact `calibration` (the run's training data), drawn with `seed`; ConfigError for a bad setting."""
+
+    dtype: str
+    calibration: Path | None
+    windows: int = DEFAULT_CALIBRATION_WINDOWS
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.dtype not in QUANTIZATIONS:
+            raise ConfigError(f"unknown `quantize` {self.dtype!r}; known: {', '.join(QUANTIZATIONS)}")
+        if self.calibration is None:
+            raise ConfigError(f"`quantize` {self.dtype} needs `calibration`, the run's training windows")
+        if self.windows <= 0:
+            raise ConfigError(f"`calibration_windows` must be > 0, got {self.windows}")
+
+
+def quantization_options(
+    dtype: str | None, calibration: Path | None, windows: int | None, seed: int
+) -> Quantization | None:
+    """The Quantization the options ask for, None for a float32 export; ConfigError for calibration options
+    without `quantize`."""
+    if dtype is None:
+        if calibration is not None or windows is not None:
+            raise ConfigError("`calibration` and `calibration_windows` are for `quantize` int8; add it or drop them")
+        return None
+    return Quantization(dtype, calibration, DEFAULT_CALIBRATION_WINDOWS if windows is None else windows, seed)
+
+
+def calibration_inputs(windows: WindowSet, info: CheckpointInfo, latent_dim: int, count: int, seed: int) -> dict:
+    """{INPUT_LATENTS: (N, latent_dim, H), INPUT_CONDITION: (N, C)}: the normalised (start, goal) of N = min(count,
+    windows) windows drawn without replacement, and N standard-normal latents, all from `seed`."""
+    if windows.env != info.env:
+        raise ConfigError(f"`calibration` holds {windows.env} windows, the checkpoint was trained on {info.env}")
+    if windows.horizon != info.run.task.horizon or windows.condition_dim != info.condition_dim:
+        raise ConfigError(
+            f"`calibration` windows have horizon {windows.horizon} and conditions of {windows.condition_dim}, "
+            f"the checkpoint {info.run.task.horizon} and {info.condition_dim}"
+        )
+    rng = np.random.default_rng(seed)
+    starts = np.sort(rng.choice(windows.starts, min(count, len(windows.starts)), replace=False))
+    obs = windows.observation_dim
+    first = windows.trajectories[starts, :obs]
+    cond = (
+        first
+        if windows.conditioning == "start"
+        else np.concatenate([first, windows.trajectories[starts + windows.horizon - 1, :obs]], 1)
+    )
+    latents = rng.standard_normal((len(starts), latent_dim, windows.horizon), dtype=np.float32)
+    return {INPUT_LATENTS: latents, INPUT_CONDITION: cond.astype(np.float32)}
+
+
+def quantize_model(model: bytes, info: CheckpointInfo, latent_dim: int, quantization: Quantization) -> bytes:
+    """The int8 QDQ model of the float32 export `model`, calibrated as `quantization` says, with its record."""
+    import onnx
+    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
+
+    assert quantization.calibration is not None  # Quantization checks it
+    windows = load_windows(quantization.calibration)
+    inputs = calibration_inputs(windows, info, latent_dim, quantization.windows, quantization.seed)
+    with tempfile.TemporaryDirectory(prefix="imlectl-quantize-") as folder:
+        source, target = Path(folder) / "fp32.onnx", Path(folder) / "int8.onnx"
+        source.write_bytes(model)
+        quantize_static(
+            source,
+            target,
+            _Batches(inputs),
+            quant_format=QuantFormat.QDQ,
+            op_types_to_quantize=list(QUANTIZED_OPS),
+            per_channel=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            reduce_range=True,
+            calibrate_method=CalibrationMethod.MinMax,
+        )
+        proto = onnx.load(target)
+    record = {
+        "dtype": quantization.dtype,
+        "format": "QDQ",
+        "tool": "onnxruntime.quantization.quantize_static",
+        "ops": list(QUANTIZED_OPS),
+        "weights": "int8 in 7 bits (reduce_range), symmetric, per output channel",
+        "activations": "uint8, asymmetric, per tensor",
+        "calibration": {
+            "method": "MinMax",
+            "windows": len(inputs[INPUT_CONDITION]),
+            "seed": quantization.seed,
+            "latents": "standard normal",
+            "source": input_record(quantization.calibration),
+        },
+    }
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = QUANTIZATION_KEY, json.dumps(record, sort_keys=True)
+    return proto.SerializeToString()
+
+
+def quantization_record(metadata: dict[str, str]) -> dict[str, Any] | None:
+    """The quantization record of a model's custom metadata map (ONNX Runtime's), or None for a float32 one."""
+    text = metadata.get(QUANTIZATION_KEY)
+    return None if text is None else json.loads(text)
+
+
+class _Batches:
+    """ONNX Runtime's CalibrationDataReader over `inputs` in _CALIBRATION_BATCH-row feeds."""
+
+    def __init__(self, inputs: dict[str, np.ndarray]):
+        count = len(next(iter(inputs.values())))
+        self._feeds: Iterator[dict[str, np.ndarray]] = iter(
+            [{k: v[i : i + _CALIBRATION_BATCH] for k, v in inputs.items()} for i in range(0, count, _CALIBRATION_BATCH)]
+        )
+
+    def get_next(self) -> dict[str, np.ndarray] | None:
+        return next(self._feeds, None)
