@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -94,28 +94,10 @@ def calibration_inputs(windows: WindowSet, info: CheckpointInfo, latent_dim: int
 
 def quantize_model(model: bytes, info: CheckpointInfo, latent_dim: int, quantization: Quantization) -> bytes:
     """The int8 QDQ model of the float32 export `model`, calibrated as `quantization` says, with its record."""
-    import onnx
-    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
-
     assert quantization.calibration is not None  # Quantization checks it
     windows = load_windows(quantization.calibration)
     inputs = calibration_inputs(windows, info, latent_dim, quantization.windows, quantization.seed)
-    with tempfile.TemporaryDirectory(prefix="imlectl-quantize-") as folder:
-        source, target = Path(folder) / "fp32.onnx", Path(folder) / "int8.onnx"
-        source.write_bytes(model)
-        quantize_static(
-            source,
-            target,
-            _Batches(inputs),
-            quant_format=QuantFormat.QDQ,
-            op_types_to_quantize=list(QUANTIZED_OPS),
-            per_channel=True,
-            activation_type=QuantType.QUInt8,
-            weight_type=QuantType.QInt8,
-            reduce_range=True,
-            calibrate_method=CalibrationMethod.MinMax,
-        )
-        proto = onnx.load(target)
+    proto = quantize_int8(model, inputs)
     record = {
         "dtype": quantization.dtype,
         "format": "QDQ",
@@ -134,6 +116,33 @@ def quantize_model(model: bytes, info: CheckpointInfo, latent_dim: int, quantiza
     entry = proto.metadata_props.add()
     entry.key, entry.value = QUANTIZATION_KEY, json.dumps(record, sort_keys=True)
     return proto.SerializeToString()
+
+
+def quantize_int8(model: bytes, inputs: dict[str, np.ndarray], exclude: Sequence[str] = ()) -> Any:
+    """ONNX Runtime's static QDQ quantization of the float32 `model` (QUANTIZED_OPS, but not the nodes named in
+    `exclude`), its ranges calibrated (MinMax) on `inputs`; the onnx.ModelProto."""
+    import onnx
+    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    with tempfile.TemporaryDirectory(prefix="imlectl-quantize-") as folder:
+        source, prepared, target = (Path(folder) / name for name in ("fp32.onnx", "prepared.onnx", "int8.onnx"))
+        source.write_bytes(model)
+        quant_pre_process(source, prepared, skip_symbolic_shape=True)  # shape inference and folding, as ORT asks
+        quantize_static(
+            prepared,
+            target,
+            _Batches(inputs),
+            quant_format=QuantFormat.QDQ,
+            op_types_to_quantize=list(QUANTIZED_OPS),
+            nodes_to_exclude=list(exclude),
+            per_channel=True,
+            reduce_range=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            calibrate_method=CalibrationMethod.MinMax,
+        )
+        return onnx.load(target)
 
 
 def quantization_record(metadata: dict[str, str]) -> dict[str, Any] | None:
