@@ -1,17 +1,17 @@
 """int8 generators for the ONNX Runtime planner: `imlectl export onnx --quantize int8 --calibration WINDOWS`.
 
-ONNX Runtime's post-training static quantization (`onnxruntime.quantization.quantize_static`), QDQ format: every
-Conv, ConvTranspose and Gemm of the float32 export gets int8 weights (signed, symmetric, one scale per output
-channel, in 7 bits: `reduce_range`) and uint8 activations (asymmetric, one scale per tensor), and ONNX Runtime
-fuses each
-QuantizeLinear -> DequantizeLinear pair around a Conv into one integer kernel (QLinearConv) when it loads the
-file. GroupNorm, FiLM and Mish stay float32: the graph's inputs and output are float32 as before, so the planner
+ONNX Runtime's post-training static quantization (`quant_pre_process`, then `quantize_static`), QDQ format: every
+Conv and Gemm of the float32 export (the convolutions; the FiLM and condition linears) gets int8 weights
+(symmetric, one scale per output channel, in 7 bits: without VNNI, ORT's uint8 x int8 products saturate with
+8-bit weights) and uint8 inputs (asymmetric, one scale per tensor); ONNX Runtime fuses them into QLinearConv
+and QGemm kernels when it loads the file. ConvTranspose (no integer kernel in ORT's CPU provider), GroupNorm,
+FiLM's affine and Mish stay float32, and so do the graph's inputs and output: the planner
 (imlectl/planners/onnx_runtime.py) runs the file unchanged.
 
 Calibration (MinMax ranges): the conditions (start, goal) of `windows` training windows drawn with `seed`, each
-with a standard-normal latent drawn from the same seed, the inputs a plan feeds the network. The same windows,
-count and seed give the same bytes. What was done is written into the model's `metadata_props` under
-QUANTIZATION_KEY, beside the float32 export's `imlectl` record. docs/deploy.md has the measurements.
+with a standard-normal latent from the same seed, the inputs a plan feeds the network. The same windows, count
+and seed give the same bytes. The record of what was done is in the model's `metadata_props` under
+QUANTIZATION_KEY, beside the float32 export's `imlectl` one. docs/deploy.md has the measurements.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from imlectl.planners.onnx_runtime import INPUT_CONDITION, INPUT_LATENTS
 QUANTIZATIONS: Final = ("int8",)  # `export onnx --quantize`
 QUANTIZATION_KEY: Final = "imlectl.quantization"  # metadata_props key of the quantization record
 DEFAULT_CALIBRATION_WINDOWS: Final = 256
-QUANTIZED_OPS: Final = ("Conv", "ConvTranspose", "Gemm")  # the convolutions and the FiLM / condition linears
+QUANTIZED_OPS: Final = ("Conv", "Gemm")  # the convolutions and the FiLM / condition linears; not ConvTranspose
 _CALIBRATION_BATCH: Final = 32  # rows per calibration run
 
 

@@ -17,7 +17,7 @@ Deviations from `IMLEPlanner`, and why:
   numpy with the same formula and epsilon, because that module imports torch.
 - Latent, condition and output buffers are allocated once per batch shape and bound to the session
   (ONNX Runtime I/O binding), so a real-time loop at a fixed batch allocates only the returned plan.
-- Float32 only: the exported graph is float32.
+- Float32 inputs and outputs, the exported graph's; an int8 export (imlectl/export/quantize.py) has the same.
 - Its own `plan` skeleton, not the torch planners' core (imlectl/planners/generator.py `GeneratorPlanner`):
   that module imports torch.
 """
