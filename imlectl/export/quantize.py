@@ -122,8 +122,15 @@ def quantize_int8(model: bytes, inputs: dict[str, np.ndarray], exclude: Sequence
     """ONNX Runtime's static QDQ quantization of the float32 `model` (QUANTIZED_OPS, but not the nodes named in
     `exclude`), its ranges calibrated (MinMax) on `inputs`; the onnx.ModelProto."""
     import onnx
-    from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
-    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    try:
+        from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
+        from onnxruntime.quantization.shape_inference import quant_pre_process
+    except ImportError:
+        raise ConfigError(
+            "`quantize` needs onnxruntime, which is not installed; install the deploy extra in its own environment: "
+            "pip install 'imlectl[deploy]' (docs/deploy.md)"
+        ) from None
 
     with tempfile.TemporaryDirectory(prefix="imlectl-quantize-") as folder:
         source, prepared, target = (Path(folder) / name for name in ("fp32.onnx", "prepared.onnx", "int8.onnx"))
