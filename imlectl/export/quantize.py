@@ -8,9 +8,9 @@ and QGemm kernels when it loads the file. ConvTranspose (no integer kernel in OR
 FiLM's affine and Mish stay float32, and so do the graph's inputs and output: the planner
 (imlectl/planners/onnx_runtime.py) runs the file unchanged.
 
-Calibration (MinMax ranges): the conditions (start, goal) of `windows` training windows drawn with `seed`, each
-with a standard-normal latent from the same seed, the inputs a plan feeds the network. The same windows, count
-and seed give the same bytes. The record of what was done is in the model's `metadata_props` under
+Calibration (MinMax ranges): the conditions (start, goal) of `calibration_windows` training windows drawn with
+`seed`, each with a standard-normal latent from the same seed, the inputs a plan feeds the network. The same
+windows, count and seed give the same bytes. The record of what was done is in the model's `metadata_props` under
 QUANTIZATION_KEY, beside the float32 export's `imlectl` one. docs/deploy.md has the measurements.
 """
 
@@ -40,12 +40,12 @@ _CALIBRATION_BATCH: Final = 32  # rows per calibration run
 
 @dataclass(frozen=True)
 class Quantization:
-    """How `export_onnx` quantizes: `dtype` (QUANTIZATIONS), calibrated on `windows` windows of the windows
-    artifact `calibration` (the run's training data), drawn with `seed`; ConfigError for a bad setting."""
+    """How `export_onnx` quantizes: `dtype` (QUANTIZATIONS), calibrated on `calibration_windows` windows of the
+    windows artifact `calibration` (the run's training data), drawn with `seed`; ConfigError for a bad setting."""
 
     dtype: str
     calibration: Path | None
-    windows: int = DEFAULT_CALIBRATION_WINDOWS
+    calibration_windows: int = DEFAULT_CALIBRATION_WINDOWS
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -53,8 +53,8 @@ class Quantization:
             raise ConfigError(f"unknown `quantize` {self.dtype!r}; known: {', '.join(QUANTIZATIONS)}")
         if self.calibration is None:
             raise ConfigError(f"`quantize` {self.dtype} needs `calibration`, the run's training windows")
-        if self.windows <= 0:
-            raise ConfigError(f"`calibration_windows` must be > 0, got {self.windows}")
+        if self.calibration_windows <= 0:
+            raise ConfigError(f"`calibration_windows` must be > 0, got {self.calibration_windows}")
 
 
 def quantization_options(
@@ -69,7 +69,9 @@ def quantization_options(
     return Quantization(dtype, calibration, DEFAULT_CALIBRATION_WINDOWS if windows is None else windows, seed)
 
 
-def calibration_inputs(windows: WindowSet, info: CheckpointInfo, latent_dim: int, count: int, seed: int) -> dict:
+def calibration_inputs(
+    windows: WindowSet, info: CheckpointInfo, latent_dim: int, count: int, seed: int
+) -> dict[str, np.ndarray]:
     """{INPUT_LATENTS: (N, latent_dim, H), INPUT_CONDITION: (N, C)}: the normalised (start, goal) of N = min(count,
     windows) windows drawn without replacement, and N standard-normal latents, all from `seed`."""
     if windows.env != info.env:
@@ -96,7 +98,7 @@ def quantize_model(model: bytes, info: CheckpointInfo, latent_dim: int, quantiza
     """The int8 QDQ model of the float32 export `model`, calibrated as `quantization` says, with its record."""
     assert quantization.calibration is not None  # Quantization checks it
     windows = load_windows(quantization.calibration)
-    inputs = calibration_inputs(windows, info, latent_dim, quantization.windows, quantization.seed)
+    inputs = calibration_inputs(windows, info, latent_dim, quantization.calibration_windows, quantization.seed)
     proto = quantize_int8(model, inputs)
     record = {
         "dtype": quantization.dtype,
