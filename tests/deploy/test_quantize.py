@@ -126,8 +126,15 @@ def medium_windows(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_bad_quantization_options_are_one_error_line(
-    capsys: pytest.CaptureFixture, tiny_run: Path, umaze_windows: Path, medium_windows: Path, tmp_path: Path
+    capsys: pytest.CaptureFixture,
+    tiny_run: Path,
+    umaze_raw: Path,
+    umaze_windows: Path,
+    medium_windows: Path,
+    tmp_path: Path,
 ) -> None:
+    from imlectl.datasets.windows import prepare_d4rl_windows
+
     out = tmp_path / "q.onnx"
     export = ["export", "onnx", "--checkpoint", str(tiny_run), "--out", str(out)]
     refused(capsys, "--quantize int8 needs --calibration", *export, "--quantize", "int8")
@@ -144,5 +151,12 @@ def test_bad_quantization_options_are_one_error_line(
         "--calibration holds maze2d-medium-v1 windows, the checkpoint was trained on maze2d-umaze-v1",
         *export,
         *("--quantize", "int8", "--calibration", str(medium_windows)),
+    )
+    short = prepare_d4rl_windows(umaze_raw, tmp_path / "h16", horizon=16, stride=16)
+    refused(
+        capsys,
+        "--calibration windows have horizon 16 and conditions of 8, the checkpoint 32 and 8",
+        *export,
+        *("--quantize", "int8", "--calibration", str(short)),
     )
     assert not out.exists()
