@@ -219,8 +219,10 @@ def _episodes_config(
     protocol: dict[str, Any],
 ) -> dict[str, Any]:
     """The config an episodes evaluation records: the planner and its checkpoint, the task's `protocol`
-    settings, K, the runtime and the threads (an ONNX planner's own)."""
-    threads = built.threads if planner_spec(planner).onnx else torch.get_num_threads()
+    settings, K, the runtime and the threads (an ONNX planner's own; an int8 file's dtype and quantization record)."""
+    onnx = planner_spec(planner).onnx
+    threads = built.threads if onnx else torch.get_num_threads()
+    quantization = built.quantization if onnx else None  # an int8 file's record (imlectl/export/quantize.py)
     return {
         "task": task,
         "planner": planner_spec(planner).name,  # an alias (cfm-nav) records the planner it names
@@ -229,6 +231,7 @@ def _episodes_config(
         **protocol,
         "num_candidates": built.num_candidates,
         **runtime.record(),
+        **({"dtype": quantization["dtype"], "quantization": quantization} if quantization else {}),
         "threads": threads,
         "workers": workers,
     }

@@ -29,10 +29,9 @@ from imlectl.artifacts import input_record
 from imlectl.datasets.windows import WindowSet, load_windows
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.planners.onnx_runtime import INPUT_CONDITION, INPUT_LATENTS
+from imlectl.planners.onnx_runtime import INPUT_CONDITION, INPUT_LATENTS, QUANTIZATION_KEY
 
 QUANTIZATIONS: Final = ("int8",)  # `export onnx --quantize`
-QUANTIZATION_KEY: Final = "imlectl.quantization"  # metadata_props key of the quantization record
 DEFAULT_CALIBRATION_WINDOWS: Final = 256
 QUANTIZED_OPS: Final = ("Conv", "Gemm")  # the convolutions and the FiLM / condition linears; not ConvTranspose
 _CALIBRATION_BATCH: Final = 32  # rows per calibration run
@@ -152,12 +151,6 @@ def quantize_int8(model: bytes, inputs: dict[str, np.ndarray], exclude: Sequence
             calibrate_method=CalibrationMethod.MinMax,
         )
         return onnx.load(target)
-
-
-def quantization_record(metadata: dict[str, str]) -> dict[str, Any] | None:
-    """The quantization record of a model's custom metadata map (ONNX Runtime's), or None for a float32 one."""
-    text = metadata.get(QUANTIZATION_KEY)
-    return None if text is None else json.loads(text)
 
 
 class _Batches:

@@ -21,10 +21,16 @@ from imlectl.errors import ConfigError
 from imlectl.models.unet import LayoutNetwork
 
 PRECISIONS: Final[dict[str, torch.dtype]] = {"fp32": torch.float32, "bf16": torch.bfloat16, "mixed": torch.float32}
+INT8: Final = "int8"  # not a torch precision: the ONNX planner's quantized graph (imlectl/export/quantize.py)
 
 
 def check_precision(precision: str, layout: str) -> None:
     """ConfigError for an unknown precision, or "mixed" outside the time-major layout."""
+    if precision == INT8:
+        raise ConfigError(
+            "`runtime.dtype` int8 is an ONNX file's: export it with `quantize` int8 and run the .onnx file as "
+            "`checkpoint` with `planner` imle-onnx (docs/deploy.md)"
+        )
     if precision not in PRECISIONS:
         raise ConfigError(f"unknown dtype {precision!r}; known: {', '.join(PRECISIONS)}")
     if precision == "mixed" and layout != "time-major":

@@ -41,6 +41,7 @@ if TYPE_CHECKING:
 
 METADATA_KEY: Final = "imlectl"  # metadata_props key of the JSON below
 METADATA_SCHEMA_VERSION: Final = 1
+QUANTIZATION_KEY: Final = "imlectl.quantization"  # metadata_props key of an int8 file's record (export/quantize.py)
 INPUT_LATENTS: Final = "z"  # (N, latent_dim, H) standard-normal latents
 INPUT_CONDITION: Final = "cond"  # (N, condition_dim) normalised (start, goal)
 OUTPUT_TRAJECTORY: Final = "trajectory"  # (N, H, D) normalised trajectories
@@ -178,6 +179,12 @@ def session_info(session: onnxruntime.InferenceSession, where: str) -> ExportedM
     return info
 
 
+def quantization_record(metadata: dict[str, str]) -> dict[str, Any] | None:
+    """The quantization record of a model's custom metadata map (ONNX Runtime's), or None for a float32 one."""
+    text = metadata.get(QUANTIZATION_KEY)
+    return None if text is None else json.loads(text)
+
+
 def read_onnx_info(path: Path) -> ExportedModelInfo:
     """The metadata of an exported .onnx file (loads it into ONNX Runtime to read it)."""
     return session_info(create_session(path), str(path))
@@ -202,6 +209,7 @@ class OnnxIMLEPlanner:
         where = "<in-memory model>" if isinstance(model, bytes) else str(model)
         self.session = create_session(model, threads=threads, providers=providers)
         self.info = session_info(self.session, where)
+        self.quantization = quantization_record(self.session.get_modelmeta().custom_metadata_map)  # None: float32
         if self.info.family != "imle":
             raise ConfigError(f"{where}: a {self.info.family} model; planner {self.name!r} needs an imle one")
         if num_candidates is not None and num_candidates <= 0:
