@@ -79,7 +79,11 @@ def bench(
     ] = None,
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="navigation: eth-ucy-windows (UCY scenes); --train: the windows to train on."),
+        typer.Option(
+            "--data",
+            help="navigation: eth-ucy-windows (UCY scenes); --dtype int8: the --checkpoint's training windows to "
+            "calibrate on; --train: the windows to train on.",
+        ),
     ] = None,
     planners: Annotated[
         str | None,
@@ -98,7 +102,10 @@ def bench(
     dtype: Annotated[
         str,
         typer.Option(
-            "--dtype", help="Comma-separated: fp32, bf16, mixed (time-major layout only); with --train also auto."
+            "--dtype",
+            help="Comma-separated: fp32, bf16, mixed (time-major layout only), int8 (imle-onnx: the --checkpoint "
+            "quantized in memory as `export onnx --quantize int8`, calibrated on 256 --data windows drawn with "
+            "--seed); with --train also auto.",
         ),
     ] = "fp32",
     graph: Annotated[
@@ -224,6 +231,8 @@ def bench(
         config = {"mode": "plan", "task": options.task, "repeats": options.repeats, "warmup": warmup}
         config |= {"burst": options.burst, "weights": weights}
         config["device"] = device_description(resolve_device(options.device))
+        if any(case.dtype == "int8" for case in cases):  # bench_planning checked checkpoint and data
+            config["quantization"] = lib.int8_record(options.checkpoint, data, seed)
         write_bench(out, config, summary, rows, plot_title=f"{options.task} planning latency ({weights})")
     _print(summary, out)
 

@@ -63,6 +63,7 @@ FLAGS: Final[dict[str, str]] = {
     "graph": "--graph",
     "layout": "--layout",
     "device": "--device",
+    "dtype": "--dtype",
     # data prepare (D4RL windows and eth-ucy)
     "stride": "--stride",
     "normalizer": "--normalizer",

@@ -9,6 +9,7 @@ ratios to a reference planner from the same run. Without a checkpoint the networ
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -25,7 +26,7 @@ from imlectl.errors import ConfigError
 from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.families import FAMILIES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.precision import check_precision
+from imlectl.models.precision import INT8, check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.models.runtime import Runtime
 from imlectl.planners.base import PlanContext, Planner
@@ -40,7 +41,7 @@ BENCH_TASKS = ("maze2d", NAVIGATION, "loco")  # `imlectl bench --task` (the CLI 
 class BenchCase:
     planner: str
     batch: int  # candidates per plan (K)
-    dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py)
+    dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py) | "int8" (ONNX planners: _int8_planner)
     graph: str = "frozen"  # how an IMLE planner runs its network: "frozen" or "eager" (others: always eager)
     layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
 
@@ -56,13 +57,19 @@ def bench_cases(
 
     Planners without a frozen graph get one graph case, labelled "eager"; planners without a torch network
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
-    layout: its cases in other layouts are left out (a ConfigError if that leaves none). A planner alias
-    (`cfm-nav`) gets the cases of the planner it names (`cfm`).
+    layout: its cases in other layouts are left out (a ConfigError if that leaves none); likewise dtype "int8"
+    runs only for the ONNX planners (imle-onnx). A planner alias (`cfm-nav`) gets the cases of the planner it
+    names (`cfm`).
     """
     for layout in layouts:
         check_layout(layout)
     if "mixed" in dtypes and "time-major" not in layouts:
         check_precision("mixed", layouts[0])
+    if INT8 in dtypes and not any(planner_spec(p).onnx for p in planners):
+        onnx = ", ".join(p for p in planners_for(MAZE2D) if planner_spec(p).onnx)
+        raise ConfigError(
+            f"bench `dtype` int8 is the quantized ONNX graph of `planners` {onnx}; not of {', '.join(planners)}"
+        )
     cases = []
     for planner in planners:
         spec = planner_spec(planner)
@@ -74,7 +81,7 @@ def bench_cases(
             for d in dtypes
             for g in own_graphs
             for lay in own_layouts
-            if d != "mixed" or lay == "time-major"
+            if (d != "mixed" or lay == "time-major") and (d != INT8 or spec.onnx)
         ]
     return cases
 
@@ -113,7 +120,11 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
     return build_model(info).eval(), info
 
 
-def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str) -> Planner:
+def _bench_planner(
+    task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str, data: Path | None
+) -> Planner:
+    if case.dtype == INT8:
+        return _int8_planner(case, checkpoint, data, seed)
     spec = planner_spec(case.planner)
     runtime = Runtime(case.dtype, case.graph if spec.frozen_graph else "frozen", case.layout, device)
     if task == "loco":
@@ -126,6 +137,38 @@ def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: in
         raise ConfigError(f"bench `task` navigation `planners` {case.planner} needs `checkpoint` (a navigation run)")
     model, info = load_model(checkpoint) if checkpoint else _random_weight_model(task, case.planner, seed)
     return wrap_model(case.planner, model, info, case.batch, runtime)
+
+
+def _int8_planner(case: BenchCase, checkpoint: Path | None, data: Path | None, seed: int) -> Planner:
+    """The ONNX planner of `case` on the int8 generator of `checkpoint`, calibrated on `data`."""
+    from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
+
+    assert checkpoint is not None and data is not None  # bench_planning checks them
+    model = int8_generator(checkpoint, data, seed)
+    return OnnxIMLEPlanner(model, num_candidates=case.batch, threads=torch.get_num_threads())
+
+
+@functools.cache
+def int8_generator(checkpoint: Path, data: Path, seed: int) -> bytes:
+    """The int8 ONNX model of run `checkpoint`, quantized in memory as `export onnx --quantize int8 --calibration
+    data --seed seed` writes it (DEFAULT_CALIBRATION_WINDOWS windows); once per process, for every K."""
+    from imlectl.artifacts import input_record
+    from imlectl.export.onnx import onnx_model_bytes
+    from imlectl.export.quantize import DEFAULT_CALIBRATION_WINDOWS, Quantization, quantize_model
+
+    model, info = load_model(checkpoint)
+    content = onnx_model_bytes(model, info, source=input_record(checkpoint))
+    quantization = Quantization(INT8, data, DEFAULT_CALIBRATION_WINDOWS, seed)
+    return quantize_model(content, info, model.latent_dim, quantization)
+
+
+def int8_record(checkpoint: Path, data: Path, seed: int) -> dict[str, Any]:
+    """The quantization record (imlectl/export/quantize.py) of the int8 cases' generator, calibration included."""
+    from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
+
+    record = OnnxIMLEPlanner(int8_generator(checkpoint, data, seed)).quantization
+    assert record is not None  # quantize_model writes it
+    return record
 
 
 def nav_contexts(windows: Path, count: int, radius: float = 0.5) -> list[PlanContext]:
@@ -177,6 +220,8 @@ def bench_planning(
     the eth-ucy-windows artifact `data` with a 0.5 m safety radius; imle and imle-mppi need a navigation
     checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
+    dtype "int8" (maze2d, imle-onnx): the generator of `checkpoint` quantized in memory, calibrated on the
+    training windows `data` (`int8_generator`).
     """
     if task not in BENCH_TASKS:
         raise ConfigError(f"unknown bench `task` {task!r}; known: {', '.join(BENCH_TASKS)}")
@@ -184,10 +229,15 @@ def bench_planning(
         raise ConfigError(f"`repeats` and `burst` must be > 0 and `warmup` >= 0, got {repeats}, {burst} and {warmup}")
     if task == NAVIGATION and data is None:
         raise ConfigError("bench `task` navigation needs `data` (an eth-ucy-windows artifact)")
+    if any(case.dtype == INT8 for case in cases) and (task != "maze2d" or checkpoint is None or data is None):
+        raise ConfigError(
+            "bench `dtype` int8 quantizes `checkpoint`, a trained maze2d run, calibrated on `data`, its training "
+            f"windows (task {task}, checkpoint {checkpoint}, data {data})"
+        )
     for case in cases:
         if task != "loco":
             planner_spec(case.planner)
-    planners = {case: _bench_planner(task, case, checkpoint, seed, device) for case in cases}
+    planners = {case: _bench_planner(task, case, checkpoint, seed, device, data) for case in cases}
     contexts = bench_contexts(task, repeats, seed, data)
     rows: dict[str, list] = {k: [] for k in (*_CASE_COLUMNS, "repeat", "generate_ms")}
     rows |= {"refine_ms": []}
@@ -217,7 +267,8 @@ def bench_planning(
 
 
 def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, Any]]:
-    """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype.
+    """Median / p95 per case, each median's ratio to the reference planner's at the same batch and dtype, and to
+    its own case's in float32 (`ratio_to_fp32`, NaN where fp32 was not timed).
 
     An IMLE planner's row refers to the reference with the same graph; any other planner's (always eager) to the
     reference with the first graph timed (`frozen`, the default: what a user runs). Likewise for the layout:
@@ -257,11 +308,13 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
         layout = s["layout"] if s["layout"] in ref_layouts else first_layout
         ref = by_key.get((reference, s["batch"], s["dtype"], graph, layout))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
+        fp32 = by_key.get((s["planner"], s["batch"], "fp32", s["graph"], s["layout"]))
+        s["ratio_to_fp32"] = float(s["median_ms"] / fp32) if fp32 else float("nan")
     return summary
 
 
 PRECISION_PROBLEMS = 4  # problems the relative error of a low-precision case is measured on
-PRECISION_PLANNERS = ("imle", "imle-mppi")  # planners whose bench rows get it (one forward pass per plan)
+PRECISION_PLANNERS = ("imle", "imle-mppi", "imle-onnx")  # planners whose bench rows get it (one forward pass each)
 
 
 def add_precision_errors(
@@ -283,8 +336,8 @@ def precision_error(task: str, case: BenchCase, checkpoint: Path | None, seed: i
     x is the candidates (Maze2D, locomotion: the generator's trajectories), for navigation their controls:
     the generator's output there, whose positions are integrated in world metres and would hide the error.
     """
-    low = _bench_planner(task, case, checkpoint, seed, "cpu")
-    reference = _bench_planner(task, replace(case, dtype="fp32"), checkpoint, seed, "cpu")
+    low = _bench_planner(task, case, checkpoint, seed, "cpu", data)
+    reference = _bench_planner(task, replace(case, dtype="fp32"), checkpoint, seed, "cpu", data)
     generated = slice(2, 4) if task == NAVIGATION else slice(None)  # navigation candidates: [position, control]
     errors = []
     for index, ctx in enumerate(bench_contexts(task, PRECISION_PROBLEMS, seed, data)):

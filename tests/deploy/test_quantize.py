@@ -56,8 +56,7 @@ def _contexts(batch: int):
 def test_the_int8_file_holds_qdq_nodes_int8_weights_and_its_record(exports: dict[str, Path]) -> None:
     import onnx
 
-    from imlectl.export.quantize import QUANTIZATION_KEY, quantization_record
-    from imlectl.planners.onnx_runtime import create_session, read_onnx_info
+    from imlectl.planners.onnx_runtime import QUANTIZATION_KEY, create_session, quantization_record, read_onnx_info
 
     proto = onnx.load(exports["int8"])
     ops = {node.op_type for node in proto.graph.node}
@@ -103,8 +102,7 @@ def test_export_cli_quantizes(tiny_run: Path, umaze_windows: Path, tmp_path: Pat
     from typer.testing import CliRunner
 
     from imlectl.cli import app
-    from imlectl.export.quantize import quantization_record
-    from imlectl.planners.onnx_runtime import create_session
+    from imlectl.planners.onnx_runtime import create_session, quantization_record
 
     out = tmp_path / "cli.onnx"
     args = ["export", "onnx", "--checkpoint", str(tiny_run), "--out", str(out), "--quantize", "int8"]
@@ -160,3 +158,80 @@ def test_bad_quantization_options_are_one_error_line(
         *("--quantize", "int8", "--calibration", str(short)),
     )
     assert not out.exists()
+
+
+def test_bench_times_imle_onnx_in_fp32_and_int8_and_records_the_calibration(
+    tiny_run: Path, umaze_windows: Path, tmp_path: Path
+) -> None:
+    from imlectl.artifacts import read_manifest, read_table
+    from imlectl.cli import main
+    from imlectl.export.quantize import DEFAULT_CALIBRATION_WINDOWS
+
+    args = ["bench", "--checkpoint", str(tiny_run), "--data", str(umaze_windows), "--planners", "imle,imle-onnx"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(
+            [
+                *args,
+                "--dtype",
+                "fp32,int8",
+                "--batch",
+                "1,4",
+                "--repeats",
+                "2",
+                "--warmup",
+                "1",
+                "--out",
+                str(tmp_path / "b"),
+            ]
+        )
+    assert exit_info.value.code in (0, None)
+    summary = read_table(tmp_path / "b" / "summary.parquet").to_pydict()
+    cases = list(zip(summary["planner"], summary["batch"], summary["dtype"], strict=True))
+    assert sorted(cases) == sorted(
+        [("imle", k, "fp32") for k in (1, 4)] + [("imle-onnx", k, d) for k in (1, 4) for d in ("fp32", "int8")]
+    )  # no int8 case for the torch planner
+    int8 = [i for i, case in enumerate(cases) if case[2] == "int8"]
+    assert all(summary["ratio_to_fp32"][i] > 0 for i in int8)
+    assert all(0 < summary["rel_error_vs_fp32"][i] < INT8_REL_TOLERANCE for i in int8)
+    assert all(summary["ratio_to_fp32"][i] == 1.0 for i, case in enumerate(cases) if case[2] == "fp32")
+    record = read_manifest(tmp_path / "b", "benchmark").config["quantization"]
+    assert (record["dtype"], record["format"]) == ("int8", "QDQ")
+    calibration = record["calibration"]
+    assert (calibration["windows"], calibration["seed"]) == (DEFAULT_CALIBRATION_WINDOWS, 0)
+    assert calibration["source"]["path"] == str(umaze_windows)
+
+
+def test_eval_of_an_int8_file_records_int8_and_its_quantization(exports: dict[str, Path], tmp_path: Path) -> None:
+    from imlectl.cli import main
+    from imlectl.evaluation.results import read_evaluation
+
+    args = ["eval", "--planner", "imle-onnx", "--task", "maze2d-umaze", "--checkpoint", str(exports["int8"])]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*args, "--episodes", "1", "--out", str(tmp_path / "ev")])
+    assert exit_info.value.code in (0, None)
+    config = read_evaluation(tmp_path / "ev").config
+    assert config["dtype"] == "int8" and config["quantization"]["calibration"]["windows"] == CALIBRATION_WINDOWS
+
+
+def test_bad_int8_bench_and_eval_options_are_one_error_line(
+    capsys: pytest.CaptureFixture, tiny_run: Path, tmp_path: Path
+) -> None:
+    bench = ["bench", "--checkpoint", str(tiny_run), "--dtype", "fp32,int8", "--out", str(tmp_path / "b")]
+    refused(capsys, "--dtype int8 is the quantized ONNX graph of --planners imle-onnx; not of imle", *bench)
+    refused(
+        capsys,
+        "--dtype int8 quantizes --checkpoint, a trained maze2d run, calibrated on --data",
+        *bench,
+        *("--planners", "imle-onnx"),
+    )
+    ev = ["eval", "--planner", "imle-onnx", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run)]
+    refused(
+        capsys,
+        "--dtype int8 is an ONNX file's: export it with --quantize int8",
+        *ev,
+        "--dtype",
+        "int8",
+        "--out",
+        str(tmp_path / "ev"),
+    )
+    assert not (tmp_path / "b").exists() and not (tmp_path / "ev").exists()
