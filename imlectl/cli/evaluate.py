@@ -149,7 +149,8 @@ def evaluate(
         str,
         typer.Option(
             "--dtype",
-            help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major).",
+            help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major). int8: --checkpoint an "
+            "`export onnx --quantize int8` file with --planner imle-onnx.",
             rich_help_panel=RUNTIME,
         ),
     ] = "fp32",
