@@ -63,6 +63,7 @@ FLAGS: Final[dict[str, str]] = {
     "graph": "--graph",
     "layout": "--layout",
     "device": "--device",
+    "dtype": "--dtype",
     # data prepare (D4RL windows and eth-ucy)
     "stride": "--stride",
     "normalizer": "--normalizer",
@@ -92,6 +93,9 @@ FLAGS: Final[dict[str, str]] = {
     "weights": "--weights",
     # export onnx
     "opset": "--opset",
+    "quantize": "--quantize",
+    "calibration": "--calibration",
+    "calibration_windows": "--calibration-windows",
     # sweep run
     "imlectl": "--imlectl",
     "cpus": "--cpus",

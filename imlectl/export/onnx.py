@@ -24,7 +24,7 @@ from __future__ import annotations
 import io
 import warnings
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import torch
 
@@ -33,6 +33,8 @@ from imlectl.artifacts import atomic_file, input_record
 from imlectl.control.nav_cost_config import NavCostConfig
 from imlectl.errors import ConfigError
 from imlectl.export.onnx_nav import NAV_OPSET, export_nav_plan, nav_plan_bytes
+from imlectl.export.quantize import Quantization, quantize_model
+from imlectl.export.requirements import check_exportable, onnx_module
 from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
@@ -62,11 +64,13 @@ def export_onnx(
     num_candidates: int | None = None,
     opset: int | None = None,
     planner: str | None = None,
+    quantization: Quantization | None = None,
 ) -> Path:
     """Write the EMA generator of imle run `run_dir` to `out` (.onnx), atomically; returns `out`.
 
-    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`). A navigation
-    run's whole `planner` plan (imle, the default, or imle-mppi) is exported instead, with K fixed
+    `num_candidates` is the default K stored for planners (default: the run's `plan.num_candidates`);
+    `quantization`: int8 instead of float32 (imlectl/export/quantize.py). A navigation run's whole `planner`
+    plan (imle, the default, or imle-mppi) is exported instead, in float32 with K fixed
     (imlectl/export/onnx_nav.py); its opset is NAV_OPSET.
     """
     out = Path(out)
@@ -78,12 +82,16 @@ def export_onnx(
     if info.navigation is not None:
         if opset not in (None, NAV_OPSET):
             raise ConfigError(f"`opset`: a navigation plan is exported at opset {NAV_OPSET}, got {opset}")
+        if quantization is not None:
+            raise ConfigError("`quantize`: a navigation plan is exported in float32 only")
         return export_nav_plan(run_dir, out, planner or "imle", num_candidates)
     if planner not in (None, "imle"):
         raise ConfigError(f"`planner` {planner}: a {info.env} run exports its imle generator only")
     model, info = load_model(run_dir)
     content = onnx_model_bytes(model, info, num_candidates, opset, source=input_record(run_dir))
-    with atomic_file(out, ".onnx", [run_dir]) as tmp:
+    if quantization is not None:
+        content = quantize_model(content, info, model.latent_dim, quantization)
+    with atomic_file(out, ".onnx", [run_dir, *([quantization.calibration] if quantization else [])]) as tmp:
         tmp.write_bytes(content)
     return out
 
@@ -97,16 +105,11 @@ def onnx_model_bytes(
     source: dict[str, str] | None = None,
 ) -> bytes:
     """The serialised ONNX model of a float32 IMLE generator, with its imlectl metadata."""
-    onnx = _onnx()
+    onnx = onnx_module()
     opset = DEFAULT_OPSET if opset is None else opset
     if not MIN_OPSET <= opset <= MAX_OPSET:
         raise ConfigError(f"`opset` must be in [{MIN_OPSET}, {MAX_OPSET}], got {opset}")
-    if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
-    if not isinstance(model, IMLEGenerator):
-        raise ConfigError(f"ONNX export supports imle generators only, got {type(model).__name__}")
-    if any(p.dtype != torch.float32 for p in model.parameters()):
-        raise ConfigError("ONNX export needs float32 weights (`runtime.dtype` fp32)")
+    check_exportable(model, num_candidates)
     metadata = ExportedModelInfo(
         family=info.family,
         env=info.env,
@@ -173,14 +176,3 @@ def _trace(model: IMLEGenerator, opset: int) -> bytes:
             do_constant_folding=True,
         )
     return buffer.getvalue()
-
-
-def _onnx() -> Any:
-    try:
-        import onnx
-    except ImportError:
-        raise ConfigError(
-            "onnx is not installed; install the deploy extra in its own environment: "
-            "pip install 'imlectl[deploy]' (docs/deploy.md)"
-        ) from None
-    return onnx

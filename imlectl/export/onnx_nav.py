@@ -39,6 +39,7 @@ from imlectl.artifacts import atomic_file, input_record
 from imlectl.control.nav_cost import NavScene, nav_cost_terms
 from imlectl.control.nav_cost_config import NavCostConfig
 from imlectl.errors import ConfigError
+from imlectl.export.requirements import check_exportable, onnx_module
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
@@ -183,16 +184,11 @@ def nav_plan_bytes(
     `num_candidates` K (default: the run's `plan.num_candidates`); `cost` (default: NavCostConfig()); `mppi`
     for imle-mppi (default: its proposal settings, imlectl/planners/imle_nav.py `proposal_mppi`).
     """
-    onnx = _onnx()
+    onnx = onnx_module(dynamo=True)
     layout, cond_norm = navigation_facts(info)
     if planner not in PLANNERS:
         raise ConfigError(f"`planner` {planner} cannot be exported; a navigation run exports {' or '.join(PLANNERS)}")
-    if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
-    if not isinstance(model, IMLEGenerator):
-        raise ConfigError(f"ONNX export supports imle generators only, got {type(model).__name__}")
-    if any(p.dtype != torch.float32 for p in model.parameters()):
-        raise ConfigError("ONNX export needs float32 weights (`runtime.dtype` fp32)")
+    check_exportable(model, num_candidates)
     k = num_candidates or info.run.plan.num_candidates
     cost = cost or NavCostConfig()
     mppi = (mppi or proposal_mppi()) if planner == "imle-mppi" else None
@@ -291,15 +287,3 @@ def _quiet(names: tuple[str, ...]) -> Iterator[None]:
     finally:
         for logger, level in zip(loggers, levels, strict=True):
             logger.setLevel(level)
-
-
-def _onnx() -> Any:
-    try:
-        import onnx
-        import onnxscript  # noqa: F401 (the torch.export-based exporter's)
-    except ImportError:
-        raise ConfigError(
-            "onnx and onnxscript are not installed; install the deploy extra in its own environment: "
-            "pip install 'imlectl[deploy]' (docs/deploy.md)"
-        ) from None
-    return onnx

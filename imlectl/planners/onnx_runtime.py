@@ -20,7 +20,7 @@ Deviations from `IMLEPlanner`, and why:
   numpy with the same formula and epsilon, because that module imports torch.
 - Latent, condition and output buffers are allocated once per batch shape and bound to the session
   (ONNX Runtime I/O binding), so a real-time loop at a fixed batch allocates only the returned plan.
-- Float32 only: the exported graph is float32.
+- Float32 inputs and outputs, the exported graph's; an int8 export (imlectl/export/quantize.py) has the same.
 - Its own `plan` skeleton, not the torch planners' core (imlectl/planners/generator.py `GeneratorPlanner`):
   that module imports torch.
 """
@@ -47,6 +47,7 @@ METADATA_SCHEMA_VERSION: Final = 1
 ONNX_PLANNER_NAME: Final = "imle-onnx"  # the planner of every exported file, chosen by its metadata's `graph`
 GENERATOR_GRAPH: Final = "generator"  # `graph` of the Maze2D generator's file (this module); files without one
 NAV_PLAN_GRAPH: Final = "navigation-plan"  # `graph` of a navigation run's whole plan (imlectl/planners/onnx_nav.py)
+QUANTIZATION_KEY: Final = "imlectl.quantization"  # metadata_props key of an int8 file's record (export/quantize.py)
 INPUT_LATENTS: Final = "z"  # (N, latent_dim, H) standard-normal latents
 INPUT_CONDITION: Final = "cond"  # (N, condition_dim) normalised (start, goal)
 OUTPUT_TRAJECTORY: Final = "trajectory"  # (N, H, D) normalised trajectories
@@ -232,6 +233,12 @@ def session_info(session: onnxruntime.InferenceSession, where: str) -> ExportedM
     return info
 
 
+def quantization_record(metadata: dict[str, str]) -> dict[str, Any] | None:
+    """The quantization record of a model's custom metadata map (ONNX Runtime's), or None for a float32 one."""
+    text = metadata.get(QUANTIZATION_KEY)
+    return None if text is None else json.loads(text)
+
+
 def read_onnx_info(path: Path) -> ExportedModelInfo:
     """The metadata of an exported .onnx file (loads it into ONNX Runtime to read it)."""
     return session_info(create_session(path), str(path))
@@ -256,6 +263,7 @@ class OnnxIMLEPlanner:
         where = "<in-memory model>" if isinstance(model, bytes) else str(model)
         self.session = create_session(model, threads=threads, providers=providers)
         self.info = session_info(self.session, where)
+        self.quantization = quantization_record(self.session.get_modelmeta().custom_metadata_map)  # None: float32
         if self.info.family != "imle":
             raise ConfigError(f"{where}: a {self.info.family} model; planner {self.name!r} needs an imle one")
         if num_candidates is not None and num_candidates <= 0:

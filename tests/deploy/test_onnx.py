@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from cli_helpers import one_error_line
 
 from imlectl.planners.base import PlanContext
 
@@ -174,39 +175,27 @@ def test_export_cli_writes_the_file(tiny_run: Path, tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["cli.onnx"]  # no temporary left behind
 
 
-def _one_error_line(capsys: pytest.CaptureFixture, *args: str) -> str:
-    from imlectl.cli import main
-
-    with pytest.raises(SystemExit) as exit_info:
-        main(list(args))
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert exit_info.value.code == 2 and "Traceback" not in err and len(lines) == 1, err
-    assert lines[0].startswith("error: ")
-    return lines[0]
-
-
 def test_export_of_a_bad_checkpoint_is_one_error_line(capsys, tmp_path: Path) -> None:
     out = tmp_path / "x.onnx"
-    line = _one_error_line(capsys, "export", "onnx", "--checkpoint", str(tmp_path / "nope"), "--out", str(out))
+    line = one_error_line(capsys, "export", "onnx", "--checkpoint", str(tmp_path / "nope"), "--out", str(out))
     assert "nope: no such artifact folder" in line
     assert not out.exists()
 
 
 def test_bad_onnx_inputs_are_one_error_line(capsys, tiny_run: Path, exported: Path, tmp_path: Path) -> None:
-    assert "--out must be a .onnx file" in _one_error_line(
+    assert "--out must be a .onnx file" in one_error_line(
         capsys, "export", "onnx", "--checkpoint", str(tiny_run), "--out", str(tmp_path / "x.bin")
     )
     junk = tmp_path / "junk.onnx"
     junk.write_bytes(b"not a model")
     ev = ["eval", "--task", "maze2d-umaze", "--out", str(tmp_path / "ev")]
-    assert "junk.onnx: not a loadable ONNX model" in _one_error_line(
+    assert "junk.onnx: not a loadable ONNX model" in one_error_line(
         capsys, *ev, "--planner", "imle-onnx", "--checkpoint", str(junk)
     )
-    assert "runs with --planner imle-onnx" in _one_error_line(
+    assert "runs with --planner imle-onnx" in one_error_line(
         capsys, *ev, "--planner", "imle", "--checkpoint", str(exported)
     )
-    assert "--dtype bf16 is not supported" in _one_error_line(
+    assert "--dtype bf16 is not supported" in one_error_line(
         capsys, *ev, "--planner", "imle-onnx", "--checkpoint", str(exported), "--dtype", "bf16"
     )
 

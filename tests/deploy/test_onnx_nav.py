@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from cli_helpers import one_error_line
 from nav_helpers import random_nav_run
 
 from imlectl.planners.base import Plan
@@ -208,17 +209,6 @@ main(sys.argv[1:])
     assert "stopped: 2 plans" in output and "torch loaded: False" in output
 
 
-def _one_error_line(capsys: pytest.CaptureFixture, *args: str) -> str:
-    from imlectl.cli import main
-
-    with pytest.raises(SystemExit) as exit_info:
-        main(list(args))
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert exit_info.value.code == 2 and "Traceback" not in err and len(lines) == 1, err
-    return lines[0]
-
-
 @pytest.fixture(scope="module")
 def maze_onnx(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A Maze2D generator's .onnx (random weights)."""
@@ -245,22 +235,22 @@ def test_bad_inputs_are_one_error_line(
 
     plan = str(exported["imle"])
     serve = ["serve", "--bind", "tcp://127.0.0.1:*"]
-    assert "a Maze2D generator (maze2d-umaze-v1); a navigation planner needs the exported plan" in _one_error_line(
+    assert "a Maze2D generator (maze2d-umaze-v1); a navigation planner needs the exported plan" in one_error_line(
         capsys, *serve, "--planner", "imle-onnx", "--checkpoint", str(maze_onnx)
     )
-    assert "the checkpoint plans H 20 at dt 0.4 s; leave --horizon and --dt unset" in _one_error_line(
+    assert "the checkpoint plans H 20 at dt 0.4 s; leave --horizon and --dt unset" in one_error_line(
         capsys, *serve, "--planner", "imle-onnx", "--checkpoint", plan, "--horizon", "30"
     )
-    assert f"--candidates {K} is fixed in {plan}'s graph" in _one_error_line(
+    assert f"--candidates {K} is fixed in {plan}'s graph" in one_error_line(
         capsys, *serve, "--planner", "imle-onnx", "--checkpoint", plan, "--candidates", "5"
     )
-    assert "--cost is fixed" in _one_error_line(
+    assert "--cost is fixed" in one_error_line(
         capsys, *serve, "--planner", "imle-onnx", "--checkpoint", plan, "--cost", "goal_weight=1"
     )
-    assert "runs with --planner imle-onnx" in _one_error_line(capsys, *serve, "--planner", "imle", "--checkpoint", plan)
+    assert "runs with --planner imle-onnx" in one_error_line(capsys, *serve, "--planner", "imle", "--checkpoint", plan)
     export = ["export", "onnx", "--checkpoint", str(nav_run), "--out", str(tmp_path / "x.onnx")]
-    assert "--opset: a navigation plan is exported at opset 18" in _one_error_line(capsys, *export, "--opset", "17")
-    assert "--planner mppi cannot be exported" in _one_error_line(capsys, *export, "--planner", "mppi")
+    assert "--opset: a navigation plan is exported at opset 18" in one_error_line(capsys, *export, "--opset", "17")
+    assert "--planner mppi cannot be exported" in one_error_line(capsys, *export, "--planner", "mppi")
     assert not (tmp_path / "x.onnx").exists()
     with pytest.raises(ConfigError, match="trained for H 20 at dt 0.4 s; the scenes have H 30"):
         OnnxNavPlanner(plan).plan(_context(1, horizon=30))
