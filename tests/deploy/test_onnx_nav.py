@@ -251,6 +251,8 @@ def test_bad_inputs_are_one_error_line(
     export = ["export", "onnx", "--checkpoint", str(nav_run), "--out", str(tmp_path / "x.onnx")]
     assert "--opset: a navigation plan is exported at opset 18" in one_error_line(capsys, *export, "--opset", "17")
     assert "--planner mppi cannot be exported" in one_error_line(capsys, *export, "--planner", "mppi")
+    quantized = ("--quantize", "int8", "--calibration", str(tmp_path))
+    assert "--quantize: a navigation plan is exported in float32 only" in one_error_line(capsys, *export, *quantized)
     assert not (tmp_path / "x.onnx").exists()
     with pytest.raises(ConfigError, match="trained for H 20 at dt 0.4 s; the scenes have H 30"):
         OnnxNavPlanner(plan).plan(_context(1, horizon=30))
