@@ -7,7 +7,8 @@
 # Usage: bash pipelines/locomotion.sh [WORKDIR]
 #   (env: ENV=hopper|walker2d|halfcheetah, POLICY=medium|expert|medium-expert, DATA_STEPS=1000000, STEPS,
 #    EPISODES=10, DIFFUSER_EPISODES=2, MAX_STEPS=1000, THREADS=2, IMLECTL_DATA=data (the policies' folder),
-#    SET="key=value ..." preset overrides for every training, e.g. a smaller network)
+#    SET="key=value ..." preset overrides for every training, e.g. a smaller network,
+#    GRAPH= the IMLE networks' --graph, eager or compiled (default: the fastest here, imlectl/models/fastest.py))
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work=${1:-runs/locomotion}
@@ -20,6 +21,8 @@ max_steps=${MAX_STEPS:-1000}
 threads=${THREADS:-2}
 sets=()
 for setting in ${SET:-}; do sets+=(--set "$setting"); done
+graph=()
+[ -z "${GRAPH:-}" ] || graph=(--graph "$GRAPH")
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate  # created by pipelines/test.sh
 name="$work/$env-$policy"
 horizon=32
@@ -36,7 +39,7 @@ imlectl train --model value --preset "diffuser-loco-$env" --data "$name-w" --out
 imlectl train --model diffusion --preset "diffuser-loco-$env" --data "$name-w" --out "$name-diffuser" \
   --steps "$steps" --seed 0 --threads "$threads" --resume "${sets[@]}"
 imlectl eval --task "$env" --planner imle --checkpoint "$name-imle" --value "$name-value" --episodes "$episodes" \
-  --max-steps "$max_steps" --seed 0 --threads "$threads" --out "$name-eval-imle"
+  --max-steps "$max_steps" --seed 0 --threads "$threads" "${graph[@]}" --out "$name-eval-imle"
 # Diffuser plans 40 network passes per step (20 denoising steps, 2 value gradients each): fewer episodes
 imlectl eval --task "$env" --planner diffuser --checkpoint "$name-diffuser" --value "$name-value" \
   --episodes "${DIFFUSER_EPISODES:-2}" --max-steps "$max_steps" --seed 0 --threads "$threads" \

@@ -5,8 +5,8 @@
 # process. Both print their rate, latency p50 / p99 and misses; WORKDIR gets replay.json and the evaluation.
 # Usage: bash pipelines/serve-bench.sh CHECKPOINT WINDOWS [WORKDIR]
 #   (env: PLANNER=imle-mppi, CANDIDATES=8, RATE=50, REQUESTS=10000, THREADS=1 (the server's and the closed
-#    loop's torch threads), PORT=5599, FAST=1 (0: the default frozen channels-first network instead of the
-#    compiled time-major one))
+#    loop's torch threads), PORT=5599, FAST=1 (0: the eager channels-first network, nothing compiled, instead
+#    of the compiled time-major one))
 set -euo pipefail
 cd "$(dirname "$0")/.."
 checkpoint=${1:?usage: serve-bench.sh CHECKPOINT WINDOWS [WORKDIR]}
@@ -20,7 +20,7 @@ threads=${THREADS:-1}
 address="tcp://127.0.0.1:${PORT:-5599}"
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate
 speed=()
-[ "${FAST:-1}" = 1 ] && speed=(--layout time-major --graph compiled)
+if [ "${FAST:-1}" = 1 ]; then speed=(--layout time-major --graph compiled); else speed=(--graph eager); fi
 mkdir -p "$work"
 # the scenes the requests span: each scene is H dt seconds of requests at RATE (H 20, dt 0.4 s: 8 s)
 scenes=$(python -c "import math; print(max(1, math.ceil($requests / round(8.0 * $rate))))")

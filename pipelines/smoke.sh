@@ -14,7 +14,8 @@ cmp "$work/raw/data.hdf5" "$work/raw-again/data.hdf5"
 imlectl data prepare d4rl --in "$work/raw" --horizon 128 --out "$work/windows"
 imlectl train --preset maze2d-umaze --data "$work/windows" --out "$work/run" --steps 10 --seed 0 \
   --threads "$threads" --set train.checkpoint_every=5 --set train.log_every=5
-imlectl eval --planner imle --task maze2d-umaze --checkpoint "$work/run" --episodes 5 --seed 0 \
+# eager: compiling the network (the default where a C++ compiler is found) would outlast these 5 episodes
+imlectl eval --planner imle --task maze2d-umaze --checkpoint "$work/run" --episodes 5 --seed 0 --graph eager \
   --threads "$threads" --out "$work/eval"
 imlectl report --in "$work/eval" --in "$work/run" --out "$work/report"
 test -s "$work/report/report.md"

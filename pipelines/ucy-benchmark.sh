@@ -7,7 +7,7 @@
 # CI runs it on tiny sizes (tests/test_pipelines.py).
 # Usage: bash pipelines/ucy-benchmark.sh [WORKDIR]
 #   (env: STEPS, THREADS=2, IMLECTL_DATA=data, TRAIN=eth,hotel, TEST=univ,zara1,zara2, AUGMENT=4,
-#    SCENES=500 evaluation scenes, RADII="0.5 0.7", FAST=1 (0: skip the compiled IMLE settings),
+#    SCENES=500 evaluation scenes, RADII="0.5 0.7", FAST=1 (0: the IMLE networks eager, nothing compiled),
 #    SET="key=value ..." preset overrides for every training, e.g. a smaller network)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -44,9 +44,10 @@ checkpoint() {  # the run a planner plans with (none for straight and mppi)
 # mixed (bf16 wide layers) only where the CPU has bfloat16 kernels; on an AVX2-only CPU it is slower than fp32
 fast_dtype=$(python -c "from imlectl.cpu_features import has_bf16_kernels; print('mixed' if has_bf16_kernels() else 'fp32')")
 speed() {  # the IMLE planners' fastest settings (docs/navigation.md "Speed settings"; same metrics as fp32)
-  [ "${FAST:-1}" = 1 ] || return 0
   case $1 in
-    imle | imle-mppi) echo "--layout time-major --graph compiled --dtype $fast_dtype" ;;
+    imle | imle-mppi)
+      if [ "${FAST:-1}" = 1 ]; then echo "--layout time-major --graph compiled --dtype $fast_dtype"; else
+        echo "--graph eager"; fi ;;
   esac
 }
 evals=()

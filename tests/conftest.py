@@ -53,6 +53,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items.sort(key=lambda item: item.path not in slow_modules)  # whole modules (their fixtures), order kept
 
 
+@pytest.fixture(autouse=True)
+def _eager_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`eval`, `bench` and `serve` without --graph run the default rule of imlectl/models/fastest.py, which
+    compiles the network (20-80 s a shape) where a C++ compiler is found: tests not about the graph run it
+    eagerly, the rule seeing no compiler. Tests of the compiled graph ask for it (`--graph compiled`); tests of
+    the rule set the compiler it sees themselves."""
+    from imlectl.models import fastest
+
+    monkeypatch.setattr(fastest, "cpp_compiler", lambda: None)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _hash_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Keep the sha256 cache of artifact reads (imlectl/artifacts/hash_cache.py) out of the user's cache folder."""

@@ -38,6 +38,7 @@ def _run(script: str, *args: Path, **knobs: str) -> str:
 def test_locomotion_pipeline(project_data: Path, tmp_path: Path) -> None:
     knobs = {"ENV": "hopper", "POLICY": "expert", "DATA_STEPS": "2000", "STEPS": "10", "EPISODES": "1"}
     knobs |= {"DIFFUSER_EPISODES": "1", "MAX_STEPS": "3", "THREADS": "1", "IMLECTL_DATA": str(project_data)}
+    knobs |= {"GRAPH": "eager"}  # three plans: compiling the network would take longer
     knobs |= {"SET": f"{TINY_SET} value.base_dim=8 value.dim_mults=[1,2]"}
     _run("locomotion.sh", tmp_path, **knobs)
     name = tmp_path / "hopper-expert"

@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
+from imlectl.cli.options import FASTEST, Overrides, Seed, Threads, configure_compute, slow_bf16_warnings
 from imlectl.errors import ConfigError
 
 
@@ -38,8 +38,8 @@ class PlanBench:
     task: str = "maze2d"
     planners: str = "imle"
     candidates: str = "1,8,64"
-    graph: str = "frozen"
-    layout: str = "channels-first"
+    graph: str | None = None  # None: the default rule's (imlectl/models/fastest.py)
+    layout: str | None = None
     device: str = "cpu"
     reference: str | None = None
     checkpoint: Path | None = None
@@ -105,8 +105,8 @@ def bench(
         str | None,
         typer.Option(
             "--graph",
-            help="Comma-separated, for the IMLE planners: frozen (TorchScript), eager, compiled (inductor).",
-            show_default="frozen",
+            help="Comma-separated, for the IMLE planners: eager, compiled (inductor; needs a C++ compiler).",
+            show_default=FASTEST,
             rich_help_panel=PLANNING,
         ),
     ] = None,
@@ -115,7 +115,7 @@ def bench(
         typer.Option(
             "--layout",
             help="Comma-separated network memory layouts: channels-first, channels-last, time-major.",
-            show_default="channels-first",
+            show_default=FASTEST,
             rich_help_panel=PLANNING,
         ),
     ] = None,
@@ -209,9 +209,8 @@ def bench(
         from imlectl.evaluation import bench as lib
 
         names = _split(options.planners)
-        cases = lib.bench_cases(
-            names, _split(options.candidates, int), dtypes, _split(options.graph), _split(options.layout)
-        )
+        graphs, layouts = (_split(value) if value else None for value in (options.graph, options.layout))
+        cases = lib.bench_cases(names, _split(options.candidates, int), dtypes, graphs, layouts, options.device)
         warnings = slow_bf16_warnings(*dtypes) if options.device == "cpu" else []
         with progress_bar(f"timing {len(cases)} case(s) on {options.task}", options.repeats, warnings) as advance:
             rows = lib.bench_planning(
@@ -223,6 +222,7 @@ def bench(
         weights = f"checkpoint {options.checkpoint}" if options.checkpoint else "random weights"
         config = {"mode": "plan", "task": options.task, "repeats": options.repeats, "warmup": warmup}
         config |= {"burst": options.burst, "weights": weights}
+        config["chosen_by"] = sorted({case.chosen_by for case in cases})  # who chose the graphs and layouts
         config["device"] = device_description(resolve_device(options.device))
         write_bench(out, config, summary, rows, plot_title=f"{options.task} planning latency ({weights})")
     _print(summary, out)

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Seed, Threads, configure_compute, slow_bf16_warnings
+from imlectl.cli.options import FASTEST, Seed, Threads, configure_compute, runtime_note, slow_bf16_warnings
 
 if TYPE_CHECKING:
     from imlectl.evaluation.summaries import EpisodeSummary, NavigationSummary
@@ -154,19 +154,23 @@ def evaluate(
         ),
     ] = "fp32",
     graph: Annotated[
-        str,
+        str | None,
         typer.Option(
-            "--graph", help="imle, imle-mppi: the network as frozen, eager or compiled graph.", rich_help_panel=RUNTIME
+            "--graph",
+            help="imle, imle-mppi: the network eager or compiled (torch.compile, needs a C++ compiler).",
+            show_default=FASTEST,
+            rich_help_panel=RUNTIME,
         ),
-    ] = "frozen",
+    ] = None,
     layout: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--layout",
             help="Network memory layout: channels-first, channels-last or time-major.",
+            show_default=FASTEST,
             rich_help_panel=RUNTIME,
         ),
-    ] = "channels-first",
+    ] = None,
     device: Annotated[
         str,
         typer.Option(
@@ -191,7 +195,8 @@ def evaluate(
     navigation metrics. Each domain takes its own options (grouped below); one of another domain is refused."""
     from imlectl.evaluation.options import Common, task_options
     from imlectl.evaluation.summaries import Maze2DSummary, NavigationSummary
-    from imlectl.models.runtime import Runtime
+    from imlectl.models.fastest import choose_runtime
+    from imlectl.planners.registry import planner_spec
 
     given = {
         "candidates": candidates, "episodes": episodes, "multi_task": multi_task, "value": value,
@@ -202,8 +207,12 @@ def evaluate(
     options = task_options(task, given)  # refuses an option of another domain, before any work
     configure_compute(threads)
     _share_cores(threads, workers)
-    runtime = Runtime(dtype, graph, layout, device)  # validated once, for every task
+    # validated once, for every task; the settings not given are the fastest for this machine's planner
+    spec = planner_spec(planner)
+    runtime = choose_runtime(dtype, graph, layout, device, spec.compiled_graph)
     common = Common(task, planner, checkpoint, seed, out, runtime, workers)
+    if spec.compiled_graph:  # a compiled graph's first plans wait 20-80 s for it: say why
+        console.print(runtime_note(runtime), highlight=False)
     warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
     with progress_bar(f"evaluating {planner} on {task}", options.progress_total, warnings) as advance:
         summary = options.evaluate(common, advance)

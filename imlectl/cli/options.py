@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from imlectl.models.runtime import Runtime
+
+FASTEST = "the fastest here"  # what --graph and --layout default to (imlectl/models/fastest.py)
 
 
 def check_seed(seed: int) -> int:
@@ -49,3 +54,8 @@ def slow_bf16_warnings(*precisions: str) -> list[str]:
     from imlectl.cpu_features import slow_bf16_warning
 
     return [message for precision in dict.fromkeys(precisions) if (message := slow_bf16_warning(precision))]
+
+
+def runtime_note(runtime: Runtime) -> str:
+    """One console line: how the planner's network runs, and who chose that (the flags or the default rule)."""
+    return f"network: {runtime.dtype}, {runtime.graph}, {runtime.layout} on {runtime.device} ({runtime.chosen_by})"

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from imlectl.cli.console import console, progress_bar
-from imlectl.cli.options import Seed, Threads, configure_compute
+from imlectl.cli.options import FASTEST, Seed, Threads, configure_compute, runtime_note
 
 if TYPE_CHECKING:
     from imlectl.client import PlanClient
@@ -94,12 +94,20 @@ def serve(
     ] = None,
     dtype: Annotated[str, typer.Option("--dtype", help="fp32, bf16 or mixed.", rich_help_panel=RUNTIME)] = "fp32",
     graph: Annotated[
-        str, typer.Option("--graph", help="frozen, eager or compiled.", rich_help_panel=RUNTIME)
-    ] = "frozen",
+        str | None,
+        typer.Option(
+            "--graph", help="eager or compiled (needs a C++ compiler).", show_default=FASTEST, rich_help_panel=RUNTIME
+        ),
+    ] = None,
     layout: Annotated[
-        str,
-        typer.Option("--layout", help="channels-first, channels-last or time-major.", rich_help_panel=RUNTIME),
-    ] = "channels-first",
+        str | None,
+        typer.Option(
+            "--layout",
+            help="channels-first, channels-last or time-major.",
+            show_default=FASTEST,
+            rich_help_panel=RUNTIME,
+        ),
+    ] = None,
     device: Annotated[str, typer.Option("--device", help="cpu or cuda.", rich_help_panel=RUNTIME)] = "cpu",
     seed: Seed = 0,
     threads: Threads = 0,
@@ -114,11 +122,12 @@ def serve(
     if replay is not None:
         _replay(replay, connect, rate, requests, scenes, timeout, wait, out)
         return
-    from imlectl.models.runtime import Runtime
+    from imlectl.models.fastest import choose_runtime
+    from imlectl.planners.registry import planner_spec
     from imlectl.serve.server import ServeConfig
 
     config = ServeConfig(bind, rate, max_request_bytes, metrics_every)  # both validated before the planner loads
-    runtime = Runtime(dtype, graph, layout, device)
+    runtime = choose_runtime(dtype, graph, layout, device, planner_spec(planner).compiled_graph)
     configure_compute(threads)
     _serve(
         planner, checkpoint, candidates, radius, horizon, dt, tuple(cost or ()), tuple(mppi or ()), runtime, config,
@@ -149,9 +158,12 @@ def _serve(
     from imlectl.serve.server import PlanServer
     from imlectl.serve.session import open_session
 
-    if NAVIGATION not in planner_spec(planner_name).domains:
+    spec = planner_spec(planner_name)
+    if NAVIGATION not in spec.domains:
         known = ", ".join(planners_for(NAVIGATION))
         raise ConfigError(f"--planner {planner_name} does not plan navigation; serve takes {known}")
+    if spec.compiled_graph:  # the server compiles before it binds: say why it takes a while
+        console.print(runtime_note(runtime), highlight=False)
     torch.manual_seed(seed)
     built = build_planner(planner_name, checkpoint, candidates, runtime, cost=cost_config(list(cost)), mppi=mppi)
     assert isinstance(built, NavigationPlanner)  # every NAVIGATION planner is one (planners/registry.py)

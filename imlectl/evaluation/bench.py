@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from itertools import product
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +26,10 @@ from imlectl.errors import ConfigError
 from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
 from imlectl.families import FAMILIES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
+from imlectl.models.fastest import chosen_settings
 from imlectl.models.precision import check_precision
 from imlectl.models.registry import build_model, load_model
-from imlectl.models.runtime import Runtime
+from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 from imlectl.planners.base import PlanContext, Planner
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for, wrap_model
 
@@ -41,42 +43,41 @@ class BenchCase:
     planner: str
     batch: int  # candidates per plan (K)
     dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py)
-    graph: str = "frozen"  # how an IMLE planner runs its network: "frozen" or "eager" (others: always eager)
+    graph: str = "eager"  # how an IMLE planner runs its network: "eager" or "compiled" (others: always eager)
     layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
+    chosen_by: str = FLAGS_CHOSE  # who chose graph and layout (Runtime.chosen_by); not a case column
 
 
 def bench_cases(
     planners: list[str],
     batches: list[int],
     dtypes: list[str],
-    graphs: list[str],
-    layouts: list[str] | tuple[str, ...] = ("channels-first",),
+    graphs: list[str] | None = None,
+    layouts: list[str] | None = None,
+    device: str = "cpu",
 ) -> list[BenchCase]:
-    """Every planner x batch x dtype x graph x layout.
+    """Every planner x batch x dtype x graph x layout; graphs or layouts None: the default rule's for the planner
+    on `device` (imlectl/models/fastest.py), each graph given in its fastest layout.
 
-    Planners without a frozen graph get one graph case, labelled "eager"; planners without a torch network
+    Planners without a compiled graph get one graph case, labelled "eager"; planners without a torch network
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
     layout: its cases in other layouts are left out (a ConfigError if that leaves none). A planner alias
     (`cfm-nav`) gets the cases of the planner it names (`cfm`).
     """
-    for layout in layouts:
+    for layout in layouts or ():
         check_layout(layout)
-    if "mixed" in dtypes and "time-major" not in layouts:
+    if "mixed" in dtypes and layouts and "time-major" not in layouts:
         check_precision("mixed", layouts[0])
-    cases = []
+    cases: dict[tuple, BenchCase] = {}
     for planner in planners:
         spec = planner_spec(planner)
-        own_graphs = graphs if spec.frozen_graph else ["eager"]
-        own_layouts = layouts if spec.torch_network else ["channels-first"]
-        cases += [
-            BenchCase(spec.name, b, d, g, lay)
-            for b in batches
-            for d in dtypes
-            for g in own_graphs
-            for lay in own_layouts
-            if d != "mixed" or lay == "time-major"
-        ]
-    return cases
+        for b, d, g, lay in product(batches, dtypes, graphs or [None], layouts or [None]):
+            graph, layout, chosen_by = chosen_settings(d, g, lay, device, spec.compiled_graph)
+            graph = graph if spec.compiled_graph else "eager"
+            layout = layout if spec.torch_network else "channels-first"
+            if d != "mixed" or layout == "time-major":
+                cases.setdefault((spec.name, b, d, graph, layout), BenchCase(spec.name, b, d, graph, layout, chosen_by))
+    return list(cases.values())
 
 
 def random_weight_preset(task: str, planner: str) -> tuple[str, str] | None:
@@ -115,7 +116,7 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 
 def _bench_planner(task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str) -> Planner:
     spec = planner_spec(case.planner)
-    runtime = Runtime(case.dtype, case.graph if spec.frozen_graph else "frozen", case.layout, device)
+    runtime = Runtime(case.dtype, case.graph, case.layout, device, case.chosen_by)
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench `task` loco times random weights (latency needs no training); drop `checkpoint`")
@@ -220,8 +221,8 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     """Median / p95 per case, and each median's ratio to the reference planner's at the same batch and dtype.
 
     An IMLE planner's row refers to the reference with the same graph; any other planner's (always eager) to the
-    reference with the first graph timed (`frozen`, the default: what a user runs). Likewise for the layout:
-    the reference's row with the same layout, or else the first layout it was timed in.
+    reference with the first graph timed (without --graph the default rule's: what a user runs). Likewise for
+    the layout: the reference's row with the same layout, or else the first layout it was timed in.
     """
     reference = canonical_planner(reference)  # the rows name a planner alias's planner
     keys = sorted(set(zip(*(rows[c] for c in _CASE_COLUMNS), strict=True)))
@@ -253,7 +254,7 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
     first_graph, first_layout = timed[0] if timed else (None, None)
     ref_layouts = {lay for _, lay in timed}
     for s in summary:
-        graph = s["graph"] if planner_spec(s["planner"]).frozen_graph else first_graph
+        graph = s["graph"] if planner_spec(s["planner"]).compiled_graph else first_graph
         layout = s["layout"] if s["layout"] in ref_layouts else first_layout
         ref = by_key.get((reference, s["batch"], s["dtype"], graph, layout))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
@@ -272,7 +273,7 @@ def add_precision_errors(
         if row["dtype"] == "fp32" or row["planner"] not in PRECISION_PLANNERS:
             row["rel_error_vs_fp32"] = 0.0 if row["dtype"] == "fp32" else float("nan")
             continue
-        case = BenchCase(row["planner"], row["batch"], row["dtype"], "frozen", row["layout"])
+        case = BenchCase(row["planner"], row["batch"], row["dtype"], "eager", row["layout"])
         row["rel_error_vs_fp32"] = precision_error(task, case, checkpoint, seed, data)
 
 

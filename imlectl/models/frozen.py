@@ -1,18 +1,19 @@
-"""A network's inference forward as a frozen TorchScript graph or an inductor-compiled one, per input signature.
+"""A network's inference forward, eager or compiled by inductor with its weights frozen in, per input signature.
 
 At the sizes a real-time planner runs (one Maze2D plan, 64 navigation proposals) the eager U-Net spends
-most of its time in Python module calls and op dispatch, not arithmetic. `FrozenForward` (`graph="frozen"`):
-`torch.jit.trace` records the forward once per input signature (shapes and dtypes) and `torch.jit.freeze`
-inlines the weights as constants; the frozen graph runs the same ops without the Python between them
-(docs/benchmarks.md: about 1.7x at batch 1). `torch.jit.optimize_for_inference` was no faster than `freeze`.
-TorchScript is deprecated upstream (torch 2.13 warns); its warnings are silenced here.
+much of its time in Python module calls and op dispatch, not arithmetic. `CompiledForward`
+(`graph="compiled"`): `torch.compile` with the weights frozen in as constants, one graph per input signature,
+the GroupNorm / FiLM / Mish chains fused into generated C++ loops and the kernels called from a C++ wrapper.
+With the time-major layout it is the fastest setting at every batch size measured (docs/benchmarks.md), costs
+20-80 s of compilation per signature on first use, and needs a C++ compiler; where one is found it is what
+`eval`, `bench` and `serve` run by default (imlectl/models/fastest.py).
 
-`CompiledForward` (`graph="compiled"`): `torch.compile` with the weights frozen in as constants, one graph
-per input signature, the GroupNorm / FiLM / Mish chains fused into generated C++ loops and the kernels called
-from a C++ wrapper. With the time-major layout it is the fastest setting at every batch size measured
-(docs/benchmarks.md), costs 20-60 s of compilation per signature on first use, and needs a C++ compiler.
+The frozen TorchScript graph (`graph="frozen"`, torch.jit.trace + torch.jit.freeze) is retired: torch 2.13
+deprecates torch.jit, and neither of its torch.export successors is worth a graph choice of its own here
+(docs/benchmarks.md, "Without TorchScript"). A C++ process loads an AOTInductor package of the generator
+instead (imlectl/export/aoti.py).
 
-Either way the graph is built from the weights as they are then, for fixed networks (planners wrap trained
+The compiled graph is built from the weights as they are then, for fixed networks (planners wrap trained
 ones): weights it transforms (permuted, cast, packed) are copies made once, the rest are shared, so build a
 new forward after changing the module's weights.
 """
@@ -22,7 +23,6 @@ from __future__ import annotations
 import os
 import shutil
 import types
-import warnings
 from collections.abc import Callable
 from typing import Final
 
@@ -31,23 +31,29 @@ from torch import nn
 
 from imlectl.errors import ConfigError
 
-Signature = tuple[tuple[tuple[int, ...], torch.dtype], ...]
-GRAPHS = ("frozen", "eager", "compiled")  # how a planner runs its network (network_forward)
+GRAPHS: Final = ("eager", "compiled")  # how a planner runs its network (network_forward)
+RETIRED_GRAPHS: Final = {"frozen": "the TorchScript graph, retired with torch.jit (torch 2.13 deprecates it)"}
 # inductor's settings for a network's inference graph: weights folded in as constants, and the calls between
 # the generated kernels made from C++ instead of a Python wrapper (docs/benchmarks.md: -0.2 ms at Maze2D K 1,
 # -0.9 ms a locomotion plan, for about 20 % more compilation)
 COMPILE_OPTIONS: Final = {"freezing": True, "cpp_wrapper": True}
 
 
+def check_graph(graph: str) -> None:
+    """ConfigError for a graph that is not one of GRAPHS, saying what to use for a retired one."""
+    if graph in RETIRED_GRAPHS:
+        raise ConfigError(
+            f"`runtime.graph` {graph} ({RETIRED_GRAPHS[graph]}) is gone; use compiled (needs a C++ compiler) or "
+            "eager, or leave it unset for the fastest setting on this machine"
+        )
+    if graph not in GRAPHS:
+        raise ConfigError(f"unknown `runtime.graph` {graph!r}; known: {', '.join(GRAPHS)}")
+
+
 def network_forward(module: nn.Module, graph: str) -> Callable[..., torch.Tensor]:
-    """`module`'s inference forward as a frozen TorchScript graph, the eager module, or compiled by inductor."""
-    if graph == "frozen":
-        return FrozenForward(module)
-    if graph == "compiled":
-        return CompiledForward(module)
-    if graph == "eager":
-        return module.eval()
-    raise ConfigError(f"unknown graph {graph!r}; known: {', '.join(GRAPHS)}")
+    """`module`'s inference forward: the eager module, or compiled by inductor (CompiledForward)."""
+    check_graph(graph)
+    return CompiledForward(module) if graph == "compiled" else module.eval()
 
 
 def cpp_compiler() -> str | None:
@@ -127,25 +133,3 @@ def _own_code(module: nn.Module) -> Callable[..., torch.Tensor]:
 
     code = forward.__code__.replace(co_name=f"compiled_forward_{id(module):x}")
     return types.FunctionType(code, forward.__globals__, code.co_name, forward.__defaults__, forward.__closure__)
-
-
-class FrozenForward:
-    """Calls `module(*inputs)` through a frozen graph traced for the inputs' shapes and dtypes."""
-
-    def __init__(self, module: nn.Module):
-        self.module = module.eval()
-        self._graphs: dict[Signature, torch.jit.ScriptModule] = {}
-
-    def __call__(self, *inputs: torch.Tensor) -> torch.Tensor:
-        key = tuple((tuple(t.shape), t.dtype) for t in inputs)
-        graph = self._graphs.get(key)
-        if graph is None:
-            graph = self._graphs[key] = _freeze(self.module, inputs)
-        return graph(*inputs)
-
-
-def _freeze(module: nn.Module, inputs: tuple[torch.Tensor, ...]) -> torch.jit.ScriptModule:
-    with warnings.catch_warnings(), torch.no_grad():
-        warnings.filterwarnings("ignore", category=DeprecationWarning)
-        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
-        return torch.jit.freeze(torch.jit.trace(module, inputs, check_trace=False).eval())

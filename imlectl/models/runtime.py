@@ -1,6 +1,7 @@
 """How a planner's network runs: precision, graph, memory layout and device, validated once.
 
-`imlectl eval` and `imlectl bench` build one `Runtime` from their flags; the planners are built with it
+`imlectl eval`, `imlectl bench` and `imlectl serve` build one `Runtime` from their flags, the settings no flag
+gives chosen by the rule of imlectl/models/fastest.py; the planners are built with it
 (imlectl/planners/registry.py, imlectl/planners/locomotion.py) and every evaluation records it.
 """
 
@@ -14,8 +15,10 @@ import torch
 from imlectl.config import check_layout
 from imlectl.devices import DEVICES, device_description, resolve_device
 from imlectl.errors import ConfigError
-from imlectl.models.frozen import GRAPHS
+from imlectl.models.frozen import check_graph
 from imlectl.models.precision import check_precision
+
+FLAGS_CHOSE: Final = "flags"  # Runtime.chosen_by of settings given, not chosen by the default rule
 
 
 @dataclass(frozen=True)
@@ -23,14 +26,14 @@ class Runtime:
     """A network's runtime settings; ConfigError at construction for an unknown or inconsistent one."""
 
     dtype: str = "fp32"  # fp32, bf16 or mixed (imlectl/models/precision.py; mixed needs time-major)
-    graph: str = "frozen"  # frozen, eager or compiled (imlectl/models/frozen.py)
+    graph: str = "eager"  # eager or compiled (imlectl/models/frozen.py)
     layout: str = "channels-first"  # channels-first, channels-last or time-major (imlectl/models/unet.py)
     device: str = "cpu"  # cpu or cuda (imlectl/devices.py)
+    chosen_by: str = FLAGS_CHOSE  # who chose graph and layout: the flags (or caller), or "default rule: ..." and why
 
     def __post_init__(self) -> None:
         check_layout(self.layout)
-        if self.graph not in GRAPHS:
-            raise ConfigError(f"unknown graph {self.graph!r}; known: {', '.join(GRAPHS)}")
+        check_graph(self.graph)
         check_precision(self.dtype, self.layout)
         if self.device not in DEVICES:  # whether CUDA is usable is asked where the network moves (torch_device)
             raise ConfigError(f"unknown `runtime.device` {self.device!r}; known: {', '.join(DEVICES)}")
@@ -41,13 +44,14 @@ class Runtime:
         return resolve_device(self.device)
 
     def record(self) -> dict[str, str]:
-        """What an evaluation's config records: the four settings, the device as imlectl/devices.py describes it."""
+        """What an evaluation's config records: the settings, the device as imlectl/devices.py describes it."""
         return {
             "dtype": self.dtype,
             "graph": self.graph,
             "layout": self.layout,
             "device": device_description(self.torch_device),
+            "chosen_by": self.chosen_by,
         }
 
 
-DEFAULT_RUNTIME: Final = Runtime()  # float32, frozen graph, channels-first, on the CPU
+DEFAULT_RUNTIME: Final = Runtime()  # float32, eager, channels-first, on the CPU: what library callers get

@@ -2,10 +2,10 @@
 
 Paper: imle_gmpc.tex section IV-D. For goal-conditioned Maze2D the condition is (start, goal) and the
 cost of a candidate is how far its first and last observations are from the start and the goal; with one
-candidate (the paper's Maze2D setting) selection is trivial. The network runs as a frozen graph
-(imlectl/models/frozen.py; `graph` "eager" runs the module itself, "compiled" torch.compile's graph).
-The skeleton (timings, the cheapest candidate) is the core's (imlectl/planners/generator.py); this module is
-its hooks.
+candidate (the paper's Maze2D setting) selection is trivial. The network runs as the eager module or, with
+`graph` "compiled", as torch.compile's graph with its weights frozen in (imlectl/models/frozen.py). The
+skeleton (timings, the cheapest candidate) is the core's (imlectl/planners/generator.py); this module is its
+hooks.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class IMLEPlanner(GeneratorPlanner[PlanContext]):
 
     name = "imle"
 
-    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, graph: str = "frozen"):
+    def __init__(self, model: IMLEGenerator, info: CheckpointInfo, num_candidates: int, graph: str = "eager"):
         super().__init__(model, info, num_candidates, graph)
         self._obs_norm = info.normalizer.sliced(0, info.observation_dim)
         self._normalizer = info.normalizer

@@ -90,7 +90,7 @@ class NavIMLEPlanner(GeneratorPlanner[NavPlanContext], NavigationPlanner):
         info: CheckpointInfo,
         num_candidates: int,
         cost: NavCostConfig | None = None,
-        graph: str = "frozen",
+        graph: str = "eager",
     ):
         super().__init__(model, info, num_candidates, graph)  # the network's forward: imlectl/models/frozen.py
         # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
@@ -147,7 +147,7 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         num_candidates: int,
         cost: NavCostConfig | None = None,
         mppi: MPPIConfig | None = None,
-        graph: str = "frozen",
+        graph: str = "eager",
     ):
         super().__init__(model, info, num_candidates, cost, graph)
         self.mppi: MPPIConfig = mppi or proposal_mppi()

@@ -75,7 +75,7 @@ class LocomotionIMLEPlanner(_ValueRanked):
         value: ValueFunction,
         info: CheckpointInfo,
         num_candidates: int,
-        graph: str = "frozen",
+        graph: str = "eager",
     ):
         super().__init__(model, value, info, num_candidates, graph)
         self._value = network_forward(value, graph)

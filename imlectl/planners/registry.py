@@ -51,7 +51,7 @@ def _imle_planner(
     model: nn.Module,
     info: CheckpointInfo,
     num_candidates: int,
-    graph: str = "frozen",
+    graph: str = "eager",
     cost: NavCostConfig | None = None,
 ) -> Planner:
     """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
@@ -79,11 +79,11 @@ class PlannerSpec:
 
     name: str
     families: tuple[str, ...]  # checkpoint families it plans with; () for planners that need no checkpoint
-    # factory(model, info, num_candidates[, graph=][, cost=][, mppi=]): graph where frozen_graph, cost for
+    # factory(model, info, num_candidates[, graph=][, cost=][, mppi=]): graph where compiled_graph, cost for
     # navigation planners, mppi (an MPPIConfig) where `mppi` is set
     factory: Callable[..., Planner]
     domains: tuple[str, ...]  # the problems it plans: MAZE2D and / or NAVIGATION
-    frozen_graph: bool = False  # its network runs as a frozen or compiled graph unless built with graph "eager"
+    compiled_graph: bool = False  # its network can run as a compiled graph (graph "compiled"), else eagerly
     device: bool = False  # its network can run on another device (imlectl/devices.py)
     onnx: bool = False  # it also loads an exported .onnx file (float32, channels-first)
     mppi: Callable[[], MPPIConfig] | None = None  # its default MPPI settings, where it refines with MPPI
@@ -110,11 +110,11 @@ def _checkpoint_free(factory: Callable[..., Planner]) -> Callable[..., Planner]:
 PLANNERS: dict[str, PlannerSpec] = {
     spec.name: spec
     for spec in (
-        PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), frozen_graph=True, device=True),
+        PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), compiled_graph=True, device=True),
         PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner, (MAZE2D,)),
         PlannerSpec("cfm", ("cfm",), _cfm_planner, (MAZE2D, NAVIGATION)),
         PlannerSpec(
-            "imle-mppi", ("imle",), IMLEMPPIPlanner, (NAVIGATION,), frozen_graph=True, device=True, mppi=proposal_mppi
+            "imle-mppi", ("imle",), IMLEMPPIPlanner, (NAVIGATION,), compiled_graph=True, device=True, mppi=proposal_mppi
         ),
         PlannerSpec("cobl", ("diffusion",), CoBLPlanner, (NAVIGATION,)),
         PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
@@ -188,12 +188,12 @@ def build_planner(
     `runtime` says how the network runs (imlectl/models/runtime.py): dtype "bf16" casts its weights to bfloat16
     (fast on CPUs with AMX), and planners cast their inputs to the weights' dtype and their outputs back to
     float32; "mixed" keeps float32 and multiplies the wide convolutions in bfloat16 (time-major layout only).
-    Graph "eager" runs the network of a `frozen_graph` planner as the eager module (others always do); the layout
-    is the network's memory layout (imlectl/models/unet.py); device "cuda" runs the network of a `device`
-    planner on the GPU. A `.onnx` checkpoint (from `imlectl export onnx`) goes to an ONNX planner as it is,
-    without torch. Planners that need no checkpoint (straight, mppi) take `checkpoint` None and ignore a given one.
-    A navigation planner is built complete with `cost` (None: the default weights) and `mppi`, `name=value`
-    changes to its default MPPI settings (PlannerSpec.mppi).
+    Graph "compiled" runs the network of a `compiled_graph` planner through torch.compile (others run eagerly
+    whatever it says); the layout is the network's memory layout (imlectl/models/unet.py); device "cuda" runs
+    the network of a `device` planner on the GPU. A `.onnx` checkpoint (from `imlectl export onnx`) goes to an
+    ONNX planner as it is, without torch. Planners that need no checkpoint (straight, mppi) take `checkpoint`
+    None and ignore a given one. A navigation planner is built complete with `cost` (None: the default weights)
+    and `mppi`, `name=value` changes to its default MPPI settings (PlannerSpec.mppi).
     """
     spec = planner_spec(name)
     if not spec.needs_checkpoint:
@@ -239,7 +239,7 @@ def wrap_model(
 
 def _options(spec: PlannerSpec, runtime: Runtime, cost: NavCostConfig | None, mppi: Sequence[str]) -> dict[str, Any]:
     """The factory's keyword arguments besides the network: graph, navigation cost, MPPI settings."""
-    options: dict[str, Any] = {"graph": runtime.graph} if spec.frozen_graph else {}
+    options: dict[str, Any] = {"graph": runtime.graph} if spec.compiled_graph else {}
     if cost is not None:
         if NAVIGATION not in spec.domains:
             raise ConfigError(f"`cost` weighs navigation plans; `planner` {spec.name} plans Maze2D")

@@ -133,10 +133,10 @@ def bench_latency_rows(path: Path) -> list[LatencyRow]:
     table = [{**s, "planner": canonical_planner(s["planner"])} for s in table]  # an alias: its planner
     for s in table:
         batch = int(s["batch"])
-        frozen_too = any(r.get("graph") == "frozen" for r in table if r["planner"] == s["planner"])
-        eager = s.get("graph") == "eager" and frozen_too
+        graphs = {r.get("graph", "eager") for r in table if r["planner"] == s["planner"]}
+        graph = s.get("graph", "eager")  # named where the planner was timed in several (eager, compiled)
         layout = s.get("layout", "channels-first")
-        suffix = (" · eager" if eager else "") + (f" · {layout}" if layout != "channels-first" else "")
+        suffix = (f" · {graph}" if len(graphs) > 1 else "") + (f" · {layout}" if layout != "channels-first" else "")
         rows.append(
             LatencyRow(
                 row_label(s["planner"], task, batch, s["dtype"]) + suffix,

@@ -6,6 +6,7 @@ import torch
 
 from imlectl.artifacts import read_manifest, read_table
 from imlectl.cli import main
+from imlectl.cpu_features import instruction_set
 from imlectl.errors import ConfigError
 from imlectl.evaluation.bench import (
     BenchCase,
@@ -14,6 +15,7 @@ from imlectl.evaluation.bench import (
     precision_error,
     summarize_planning,
 )
+from imlectl.models import fastest
 
 
 def test_planning_bench_interleaves_cases_and_ratios_refer_to_the_reference(tiny_run: Path) -> None:
@@ -44,24 +46,40 @@ def test_burst_plans_each_case_in_a_row_and_times_the_last(tiny_run: Path, monke
 
 
 def test_bench_cases_time_both_graphs_of_the_imle_planners_only() -> None:
-    cases = bench_cases(["imle", "diffuser"], [1], ["fp32"], ["frozen", "eager"])
-    assert [(c.planner, c.graph) for c in cases] == [("imle", "frozen"), ("imle", "eager"), ("diffuser", "eager")]
+    cases = bench_cases(["imle", "diffuser"], [1], ["fp32"], ["compiled", "eager"], ["channels-first"])
+    assert [(c.planner, c.graph) for c in cases] == [("imle", "compiled"), ("imle", "eager"), ("diffuser", "eager")]
     rows = {
         "planner": ["imle", "imle", "diffuser"] * 2,
         "batch": [1] * 6,
         "dtype": ["fp32"] * 6,
-        "graph": ["frozen", "eager", "eager"] * 2,
+        "graph": ["compiled", "eager", "eager"] * 2,
         "layout": ["channels-first"] * 6,
         "wall_ms": [2.0, 4.0, 100.0, 2.0, 4.0, 100.0],
     }
     rows |= {k: [0.0] * 6 for k in ("generate_ms", "refine_ms", "select_ms")}
     ratios = {(s["planner"], s["graph"]): s["ratio_to_imle"] for s in summarize_planning(rows, "imle")}
     # each IMLE graph against itself; a planner without graphs against the reference's first (default) one
-    assert ratios == {("imle", "frozen"): 1.0, ("imle", "eager"): 1.0, ("diffuser", "eager"): 50.0}
+    assert ratios == {("imle", "compiled"): 1.0, ("imle", "eager"): 1.0, ("diffuser", "eager"): 50.0}
+
+
+def test_bench_cases_without_graph_or_layout_take_the_default_rule(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fastest, "cpp_compiler", lambda: "g++")
+    cases = bench_cases(["imle", "diffuser", "mppi"], [1], ["fp32"])
+    assert [(c.planner, c.graph, c.layout) for c in cases] == [
+        ("imle", "compiled", "time-major"),  # the fastest measured where a C++ compiler is found
+        ("diffuser", "eager", "channels-first"),  # no graph choice: as it always ran
+        ("mppi", "eager", "channels-first"),
+    ]
+    assert all(c.chosen_by.startswith("default rule") for c in cases)
+    given = bench_cases(["imle"], [1], ["fp32"], ["eager"])  # a graph given: the layout follows it
+    assert [(c.graph, c.layout) for c in given] == [("eager", "channels-first")]
+    assert given[0].chosen_by == "default rule: layout channels-first; C++ compiler g++ (" + instruction_set() + ")"
+    flagged = bench_cases(["imle"], [1], ["fp32"], ["compiled"], ["channels-last"])
+    assert [(c.graph, c.layout, c.chosen_by) for c in flagged] == [("compiled", "channels-last", "flags")]
 
 
 def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> None:
-    cases = bench_cases(["imle", "mppi"], [8], ["fp32"], ["frozen"], ["channels-first", "channels-last"])
+    cases = bench_cases(["imle", "mppi"], [8], ["fp32"], ["eager"], ["channels-first", "channels-last"])
     assert [(c.planner, c.layout) for c in cases] == [
         ("imle", "channels-first"),
         ("imle", "channels-last"),
@@ -71,7 +89,7 @@ def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> N
         "planner": ["imle", "imle", "mppi"],
         "batch": [8] * 3,
         "dtype": ["fp32"] * 3,
-        "graph": ["frozen", "frozen", "eager"],
+        "graph": ["eager", "eager", "eager"],
         "layout": ["channels-first", "channels-last", "channels-first"],
         "wall_ms": [4.0, 2.0, 8.0],
     }
@@ -79,7 +97,7 @@ def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> N
     ratios = {(s["planner"], s["layout"]): s["ratio_to_imle"] for s in summarize_planning(rows, "imle")}
     assert ratios == {("imle", "channels-first"): 1.0, ("imle", "channels-last"): 1.0, ("mppi", "channels-first"): 2.0}
     with pytest.raises(ConfigError, match="unknown layout 'nhwc'"):
-        bench_cases(["imle"], [1], ["fp32"], ["frozen"], ["nhwc"])
+        bench_cases(["imle"], [1], ["fp32"], ["eager"], ["nhwc"])
 
 
 @pytest.mark.bf16

@@ -76,7 +76,7 @@ def test_standard_error() -> None:
 
 def test_layout_and_graph_are_recorded_and_keep_the_scores(tiny_run: Path, tmp_path: Path) -> None:
     runs = {}
-    for layout, graph in (("channels-first", "frozen"), ("channels-last", "eager")):
+    for layout, graph in (("channels-first", "eager"), ("channels-last", "eager")):
         out = tmp_path / layout
         evaluate(
             task="maze2d-umaze", planner="imle", checkpoint=tiny_run, episodes=2, seed=0, out=out,
@@ -123,6 +123,9 @@ def test_eval_and_report_give_the_score_by_start_cell(tiny_run: Path, tmp_path: 
     result = CliRunner().invoke(app, [*args, "--episodes", "6", "--seed", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     ev = read_evaluation(out)
+    # no speed flag: the default rule chose, and said so (tests/conftest.py shows it no C++ compiler)
+    assert ev.config["chosen_by"].startswith("default rule: graph eager, layout channels-first; no C++ compiler")
+    assert "network: fp32, eager, channels-first on cpu (default rule" in result.output
     cells = read_table(out / START_CELLS_FILE).to_pylist()
     starts = np.stack([ev.episodes.column("start_x").to_numpy(), ev.episodes.column("start_y").to_numpy()], 1)
     expected = {tuple(cell) for cell in position_cells(starts).tolist()}

@@ -7,7 +7,6 @@ from torch import nn
 from imlectl.config import UNetConfig, resolve_preset
 from imlectl.errors import ConfigError
 from imlectl.models.attention import LinearAttentionBlock
-from imlectl.models.frozen import FrozenForward
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.unet import set_layout
 
@@ -49,15 +48,13 @@ def test_linear_attention_mixes_information_across_time() -> None:
     assert not torch.allclose(block(moved)[:, :, 0], block(x)[:, :, 0], atol=1e-4)  # the first step sees it
 
 
-def test_channels_last_and_the_frozen_graph_give_the_channels_first_output() -> None:
+def test_channels_last_gives_the_channels_first_output() -> None:
     model = _randomised(IMLEGenerator(CONFIG, horizon=4, transition_dim=23, condition_dim=17)).eval()
     z, cond = torch.randn(5, 3, 4), torch.randn(5, 17)
     with torch.no_grad():
         expected = model(z, cond)
         set_layout(model, "channels-last")
         assert torch.allclose(model(z, cond), expected, atol=1e-4)
-        set_layout(model, "channels-first")
-        assert torch.allclose(FrozenForward(model)(z, cond), expected, atol=1e-5)
 
 
 def test_the_time_major_layout_refuses_attention_in_one_line() -> None:

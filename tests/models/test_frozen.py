@@ -1,4 +1,4 @@
-"""The frozen inference graph computes what the eager network computes, for every shape it meets."""
+"""The compiled inference graph computes what the eager network computes, for every shape it meets."""
 
 from __future__ import annotations
 
@@ -10,35 +10,12 @@ import torch
 
 from imlectl.config import UNetConfig
 from imlectl.errors import ConfigError
-from imlectl.models.frozen import CompiledForward, FrozenForward, cpp_compiler
+from imlectl.models.frozen import CompiledForward, cpp_compiler
 from imlectl.models.imle import IMLEGenerator
-from imlectl.models.registry import load_model
 from imlectl.models.runtime import Runtime
 from imlectl.models.unet import set_layout
 from imlectl.planners.base import PlanContext
 from imlectl.planners.registry import build_planner
-
-
-def test_frozen_forward_matches_eager_and_traces_once_per_shape(tiny_run: Path) -> None:
-    model, info = load_model(tiny_run)
-    frozen = FrozenForward(model)
-    for batch in (1, 5, 1):
-        z = torch.randn(batch, model.latent_dim, model.horizon)
-        cond = torch.rand(batch, info.condition_dim) * 2 - 1
-        with torch.inference_mode():
-            torch.testing.assert_close(frozen(z, cond), model(z, cond), atol=1e-5, rtol=1e-5)
-    assert len(frozen._graphs) == 2
-
-
-@pytest.mark.parametrize("dtype", ["fp32", pytest.param("bf16", marks=pytest.mark.bf16)])
-def test_frozen_and_eager_planners_give_the_same_plan(tiny_run: Path, dtype: str) -> None:
-    ctx = PlanContext(np.array([[1.0, 1.0, 0.0, 0.0]], np.float32), np.array([[3.0, 1.0, 0.0, 0.0]], np.float32))
-    plans = [
-        build_planner("imle", tiny_run, 4, Runtime(dtype, graph)).plan(ctx, generator=torch.Generator().manual_seed(3))
-        for graph in ("frozen", "eager")
-    ]
-    tolerance = 1e-5 if dtype == "fp32" else 2e-2
-    np.testing.assert_allclose(plans[0].candidates, plans[1].candidates, atol=tolerance)
 
 
 @pytest.mark.slow
@@ -87,5 +64,10 @@ def test_compiled_graph_without_a_compiler_is_one_clear_error(tiny_run: Path, mo
 
 
 def test_unknown_graph_is_one_clear_error() -> None:
-    with pytest.raises(ConfigError, match="unknown graph 'jit'"):
+    with pytest.raises(ConfigError, match="unknown `runtime.graph` 'jit'; known: eager, compiled"):
         Runtime(graph="jit")
+
+
+def test_the_retired_torchscript_graph_says_what_to_use() -> None:
+    with pytest.raises(ConfigError, match="`runtime.graph` frozen .*TorchScript.* is gone; use compiled .* or eager"):
+        Runtime(graph="frozen")

@@ -82,4 +82,4 @@ def test_bench_runs_mixed_only_in_the_time_major_layout() -> None:
         ("mixed", "time-major"),
     ]
     with pytest.raises(ConfigError, match="`runtime.layout` time-major"):
-        bench_cases(["imle"], [64], ["mixed"], ["frozen"], ["channels-first"])
+        bench_cases(["imle"], [64], ["mixed"], ["eager"], ["channels-first"])

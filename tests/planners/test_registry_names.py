@@ -29,7 +29,7 @@ def test_eval_takes_the_alias_on_either_domain() -> None:
 
 
 def test_bench_names_the_planner_an_alias_names() -> None:
-    cases = bench_cases(["cfm-nav"], [1, 2], ["fp32"], ["frozen"])
+    cases = bench_cases(["cfm-nav"], [1, 2], ["fp32"], ["eager"])
     assert [(c.planner, c.batch, c.graph) for c in cases] == [("cfm", 1, "eager"), ("cfm", 2, "eager")]
     rows = {
         "planner": ["cfm", "cfm"], "batch": [1, 2], "dtype": ["fp32"] * 2, "graph": ["eager"] * 2,
