@@ -9,7 +9,7 @@ import typer
 
 from imlectl.cli.console import console
 
-app = typer.Typer(help="Export trained models (ONNX) and evaluations (MCAP).", no_args_is_help=True)
+app = typer.Typer(help="Export trained models (ONNX, AOTInductor) and evaluations (MCAP).", no_args_is_help=True)
 
 
 @app.command("onnx")
@@ -25,6 +25,26 @@ def onnx(
     from imlectl.export import export_onnx
 
     path = export_onnx(checkpoint, out, num_candidates=candidates, opset=opset)
+    console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
+
+
+@app.command("aoti")
+def aoti(
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="Run folder from `imlectl train` (imle).")],
+    out: Annotated[Path, typer.Option("--out", help="AOTInductor package to write (.pt2).")],
+    candidates: Annotated[
+        int | None,
+        typer.Option("--candidates", help="K, the candidates per call the package runs.", show_default="the run's"),
+    ] = None,
+    layout: Annotated[
+        str, typer.Option("--layout", help="Network memory layout: time-major, channels-first or channels-last.")
+    ] = "time-major",
+) -> None:
+    """Compile the EMA generator into an AOTInductor package a C++ process loads without Python (needs a C++
+    compiler; minutes on 2 cores)."""
+    from imlectl.export.aoti import export_aoti
+
+    path = export_aoti(checkpoint, out, num_candidates=candidates, layout=layout)
     console.print(f"[green]exported[/green] {checkpoint} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
 
 
