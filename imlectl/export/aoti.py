@@ -40,7 +40,7 @@ def export_aoti(run_dir: Path, out: Path, *, num_candidates: int | None = None, 
         raise ConfigError(f"`out` must be a {PACKAGE_SUFFIX} file, got {out}")
     if read_checkpoint_info(run_dir).family != "imle":
         raise ConfigError(f"{run_dir}: not an imle checkpoint; AOTInductor export supports imle generators only")
-    require_cpp_compiler("`export aoti`")
+    require_cpp_compiler("export aoti")
     model, info = load_model(run_dir)
     content = aoti_package_bytes(model, info, num_candidates, layout, source=input_record(run_dir))
     with atomic_file(out, PACKAGE_SUFFIX, [run_dir]) as tmp:
