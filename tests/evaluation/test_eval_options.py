@@ -11,6 +11,7 @@ import typer
 
 from imlectl.cli.evaluate import evaluate
 from imlectl.cli.flags import flag
+from imlectl.cli.options import FASTEST
 from imlectl.errors import ConfigError
 from imlectl.evaluation.options import (
     LocomotionOptions,
@@ -43,9 +44,10 @@ def test_the_help_shows_the_domain_defaults() -> None:
     app = typer.Typer()
     app.command()(evaluate)
     params = typer.main.get_command(app).params
-    shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str)}
+    shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str) and p.show_default != FASTEST}
     defaults = {f.name: f.default for cls in (Maze2DOptions, LocomotionOptions, NavigationOptions) for f in fields(cls)}
     assert len(shown) == 7 and all(str(defaults[name]) == value for name, value in shown.items())
+    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout"}  # the default rule's
     assert all(flag(name) in p.opts for p in params for name in shown if p.name == name)
 
 
@@ -56,6 +58,7 @@ def test_bench_modes_show_their_defaults() -> None:
     app = typer.Typer()
     app.command()(bench)
     params = typer.main.get_command(app).params
-    shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str)}
+    shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str) and p.show_default != FASTEST}
     defaults = {f.name: f.default for cls in BENCH_MODES.values() for f in fields(cls)}
-    assert len(shown) == 11 and all(str(defaults[name]) == value for name, value in shown.items())
+    assert len(shown) == 9 and all(str(defaults[name]) == value for name, value in shown.items())
+    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout"}  # None: the default rule's
