@@ -9,12 +9,12 @@ shifted sums, GroupNorm, FiLM and Mish are elementwise and fuse under torch.comp
 
 A residual block's first convolution and its 1x1 residual convolution read the same rows, so they are one
 GEMM with the weights side by side, and all FiLM layers of a network, which read the same condition, are one
-GEMM with theirs stacked: a compiled or frozen graph stacks the weights once (imlectl/models/frozen.py), which
-at batch 1 saves a third of the GEMM calls.
+GEMM with theirs stacked: the compiled graph stacks the weights once (imlectl/models/frozen.py), which at
+batch 1 saves a third of the GEMM calls.
 
 Where it pays (docs/benchmarks.md): under the compiled graph, with its weights frozen in, at every batch size
-measured, most for wide layers in bfloat16 (the locomotion generator's 512-channel levels); eager or frozen
-the shifted sums are separate ops and it is slower, and in training (the backward of the shifted sums)
+measured, most for wide layers in bfloat16 (the locomotion generator's 512-channel levels); eagerly the shifted
+sums are separate ops and it is slower, and in training (the backward of the shifted sums)
 oneDNN's convolutions are as fast or faster, so this is a run-time layout choice, like channels-last. The
 weights are the same nn.Conv1d / nn.ConvTranspose1d parameters; nothing is saved differently. A forward given
 a `wide_dtype` (the network's `wide_gemm_dtype`, set by precision "mixed", imlectl/models/precision.py) runs the
@@ -133,8 +133,8 @@ def group_norm(norm: nn.GroupNorm, x: torch.Tensor) -> torch.Tensor:
 def films(blocks: list[nn.Module], cond: torch.Tensor) -> list[torch.Tensor]:
     """Every FiLMResidualBlock's FiLM rows from one GEMM: cond (B_c, cond_dim) -> [(B_c, 4 C_out) per block].
 
-    The blocks share their condition, so their FiLM layers are one Linear with the weights stacked; a frozen
-    or compiled graph stacks them once (docs/benchmarks.md: 19 small GEMMs fewer in a Maze2D forward).
+    The blocks share their condition, so their FiLM layers are one Linear with the weights stacked; the
+    compiled graph stacks them once (docs/benchmarks.md: 19 small GEMMs fewer in a Maze2D forward).
     """
     weight = torch.cat([block.film.weight for block in blocks])
     bias = torch.cat([block.film.bias for block in blocks])

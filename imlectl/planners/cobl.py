@@ -116,7 +116,7 @@ class GuidedNavSampling:
         guidance: GuidanceConfig | None = None,
         **kwargs: Any,
     ):
-        # the sampler loop calls the eager network itself; the IMLE base's frozen forward is not used
+        # the sampler loop calls the eager network itself; the IMLE base's network forward is not used
         super().__init__(model, info, num_candidates, *args, graph="eager", **kwargs)  # type: ignore[call-arg]
         self.guidance = guidance or GuidanceConfig()
 
