@@ -32,7 +32,7 @@ from torch import nn
 from imlectl.errors import ConfigError
 
 GRAPHS: Final = ("eager", "compiled")  # how a planner runs its network (network_forward)
-RETIRED_GRAPHS: Final = {"frozen": "the TorchScript graph, retired with torch.jit (torch 2.13 deprecates it)"}
+RETIRED_GRAPHS: Final = {"frozen": "the TorchScript graph; torch 2.13 deprecates torch.jit"}  # what each was
 # inductor's settings for a network's inference graph: weights folded in as constants, and the calls between
 # the generated kernels made from C++ instead of a Python wrapper (docs/benchmarks.md: -0.2 ms at Maze2D K 1,
 # -0.9 ms a locomotion plan, for about 20 % more compilation)
@@ -43,8 +43,8 @@ def check_graph(graph: str) -> None:
     """ConfigError for a graph that is not one of GRAPHS, saying what to use for a retired one."""
     if graph in RETIRED_GRAPHS:
         raise ConfigError(
-            f"`runtime.graph` {graph} ({RETIRED_GRAPHS[graph]}) is gone; use compiled (needs a C++ compiler) or "
-            "eager, or leave it unset for the fastest setting on this machine"
+            f"`runtime.graph` {graph} ({RETIRED_GRAPHS[graph]}) is retired; use compiled (needs a C++ compiler) "
+            "or eager, or leave it unset for the fastest setting on this machine"
         )
     if graph not in GRAPHS:
         raise ConfigError(f"unknown `runtime.graph` {graph!r}; known: {', '.join(GRAPHS)}")

@@ -103,7 +103,7 @@ def test_unknown_layout_and_graph(capsys, tiny_run: Path, tmp_path: Path) -> Non
     args = ["--planner", "imle", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run), "--out", str(tmp_path / "e")]
     _one_error_line(*_run(capsys, "eval", *args, "--layout", "nhwc"), "unknown layout 'nhwc'")
     _one_error_line(*_run(capsys, "eval", *args, "--graph", "jit"), "unknown --graph 'jit'")
-    retired = "--graph frozen (the TorchScript graph, retired with torch.jit (torch 2.13 deprecates it)) is gone"
+    retired = "--graph frozen (the TorchScript graph; torch 2.13 deprecates torch.jit) is retired; use compiled"
     _one_error_line(*_run(capsys, "eval", *args, "--graph", "frozen"), retired)
     assert not (tmp_path / "e").exists()
 

@@ -69,5 +69,5 @@ def test_unknown_graph_is_one_clear_error() -> None:
 
 
 def test_the_retired_torchscript_graph_says_what_to_use() -> None:
-    with pytest.raises(ConfigError, match="`runtime.graph` frozen .*TorchScript.* is gone; use compiled .* or eager"):
+    with pytest.raises(ConfigError, match="`runtime.graph` frozen .*TorchScript.* is retired; use compiled"):
         Runtime(graph="frozen")
