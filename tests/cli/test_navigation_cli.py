@@ -60,8 +60,10 @@ def test_navigation_cli_settings_the_pipeline_leaves_out(
     assert "--rate must be > 0" in _error(capsys, "eval", "--planner", "mppi", *common, "--closed-loop",
                                           "--rate", "0", "--out", str(tmp_path / "x"))  # fmt: skip
     assert "needs --data" in _error(capsys, "eval", "--planner", "mppi", "--task", "ucy", "--out", str(tmp_path / "x"))
+    # mixed in a layout given other than time-major (none given: the default rule gives it time-major)
     assert "--layout time-major" in _error(capsys, "eval", "--planner", "imle", "--checkpoint", str(run), *common,
-                                           "--dtype", "mixed", "--out", str(tmp_path / "x"))  # fmt: skip
+                                           "--dtype", "mixed", "--layout", "channels-first",
+                                           "--out", str(tmp_path / "x"))  # fmt: skip
 
 
 def test_cost_weights_from_the_cli(tmp_path_factory, project_data: Path, tmp_path: Path, capsys) -> None:
