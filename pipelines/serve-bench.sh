@@ -8,8 +8,8 @@
 # torch), its K the file's, and PLANNER, CANDIDATES and FAST do not apply.
 # Usage: bash pipelines/serve-bench.sh CHECKPOINT WINDOWS [WORKDIR]
 #   (env: PLANNER=imle-mppi, CANDIDATES=8, RATE=50, REQUESTS=10000, THREADS=1 (the server's and the closed
-#    loop's torch or ONNX Runtime threads), PORT=5599, FAST=1 (0: the default frozen channels-first network
-#    instead of the compiled time-major one), DEPLOY_VENV=.venv-deploy)
+#    loop's torch or ONNX Runtime threads), PORT=5599, FAST=1 (0: the eager channels-first network, nothing
+#    compiled, instead of the compiled time-major one), DEPLOY_VENV=.venv-deploy)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 checkpoint=${1:?usage: serve-bench.sh CHECKPOINT WINDOWS [WORKDIR]}
@@ -22,8 +22,7 @@ requests=${REQUESTS:-10000}
 threads=${THREADS:-1}
 address="tcp://127.0.0.1:${PORT:-5599}"
 [ -n "${VIRTUAL_ENV:-}" ] || . .venv/bin/activate
-speed=()
-[ "${FAST:-1}" = 1 ] && speed=(--layout time-major --graph compiled)
+if [ "${FAST:-1}" = 1 ]; then speed=(--layout time-major --graph compiled); else speed=(--graph eager); fi
 planning=imlectl  # the server's and the closed loop's command, and how they pick the planner
 choice=(--planner "$planner" --candidates "$candidates")
 if [[ "$checkpoint" == *.onnx ]]; then
