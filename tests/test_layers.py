@@ -39,12 +39,12 @@ def test_a_layer_imports_nothing_of_the_one_named(layer: str, above: str) -> Non
 def test_the_export_layer_registers_imle_onnx_for_a_process_that_imports_only_the_planners() -> None:
     script = (
         "import sys\n"
-        "from imlectl.planners.registry import MAZE2D, planner_spec, planners_for\n"
+        "from imlectl.planners.registry import MAZE2D, NAVIGATION, planner_spec, planners_for\n"
         "assert 'imlectl.export.onnx' not in sys.modules\n"
         "spec = planner_spec('imle-onnx')\n"
         "from imlectl.export.onnx import ONNX_PLANNER, onnx_planner_from_model\n"
         "assert spec is ONNX_PLANNER and spec.factory is onnx_planner_from_model\n"
-        "assert spec.onnx and spec.families == ('imle',) and spec.domains == (MAZE2D,)\n"
+        "assert spec.onnx and spec.families == ('imle',) and spec.domains == (MAZE2D, NAVIGATION)\n"
         "print(','.join(planners_for(MAZE2D)))\n"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False, timeout=300)

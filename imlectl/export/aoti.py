@@ -19,15 +19,15 @@ from typing import Final
 
 import torch
 
-from imlectl import __version__
 from imlectl.artifacts import atomic_file, input_record
 from imlectl.errors import ConfigError
+from imlectl.export.requirements import check_exportable, generator_facts
 from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
 from imlectl.models.frozen import COMPILE_OPTIONS, require_cpp_compiler
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
 from imlectl.models.unet import set_layout
-from imlectl.planners.onnx_runtime import METADATA_KEY, ExportedModelInfo
+from imlectl.planners.onnx_runtime import METADATA_KEY
 
 PACKAGE_SUFFIX: Final = ".pt2"
 
@@ -58,27 +58,8 @@ def aoti_package_bytes(
 ) -> bytes:
     """The AOTInductor package of a float32 IMLE generator for K `num_candidates`, with its imlectl metadata
     (`model` is left in `layout`)."""
-    if num_candidates is not None and num_candidates <= 0:
-        raise ConfigError(f"`num_candidates` must be > 0, got {num_candidates}")
-    if not isinstance(model, IMLEGenerator):
-        raise ConfigError(f"AOTInductor export supports imle generators only, got {type(model).__name__}")
-    if any(p.dtype != torch.float32 for p in model.parameters()):
-        raise ConfigError("AOTInductor export needs float32 weights (`runtime.dtype` fp32)")
-    metadata = ExportedModelInfo(
-        family=info.family,
-        env=info.env,
-        observation_dim=info.observation_dim,
-        transition_dim=info.transition_dim,
-        condition_dim=info.condition_dim,
-        latent_dim=model.latent_dim,
-        horizon=model.horizon,
-        normalizer_low=info.normalizer.low,
-        normalizer_high=info.normalizer.high,
-        step=info.step,
-        num_candidates=num_candidates or info.run.plan.num_candidates,
-        imlectl_version=__version__,
-        source=source or {},
-    )
+    check_exportable(model, num_candidates)
+    metadata = generator_facts(model, info, num_candidates, source)
     model = model.eval().requires_grad_(False)
     set_layout(model, layout)
     k = metadata.num_candidates

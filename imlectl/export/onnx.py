@@ -34,7 +34,7 @@ from imlectl.control.nav_cost_config import NavCostConfig
 from imlectl.errors import ConfigError
 from imlectl.export.onnx_nav import NAV_OPSET, export_nav_plan, nav_plan_bytes
 from imlectl.export.quantize import Quantization, quantize_model
-from imlectl.export.requirements import check_exportable, onnx_module
+from imlectl.export.requirements import check_exportable, generator_facts, onnx_module
 from imlectl.models.checkpoint import CheckpointInfo, read_checkpoint_info
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.registry import load_model
@@ -46,7 +46,6 @@ from imlectl.planners.onnx_runtime import (
     METADATA_KEY,
     ONNX_PLANNER_NAME,
     OUTPUT_TRAJECTORY,
-    ExportedModelInfo,
     OnnxIMLEPlanner,
 )
 from imlectl.planners.registry import MAZE2D, NAVIGATION, PlannerSpec, register_planner
@@ -110,21 +109,7 @@ def onnx_model_bytes(
     if not MIN_OPSET <= opset <= MAX_OPSET:
         raise ConfigError(f"`opset` must be in [{MIN_OPSET}, {MAX_OPSET}], got {opset}")
     check_exportable(model, num_candidates)
-    metadata = ExportedModelInfo(
-        family=info.family,
-        env=info.env,
-        observation_dim=info.observation_dim,
-        transition_dim=info.transition_dim,
-        condition_dim=info.condition_dim,
-        latent_dim=model.latent_dim,
-        horizon=model.horizon,
-        normalizer_low=info.normalizer.low,
-        normalizer_high=info.normalizer.high,
-        step=info.step,
-        num_candidates=num_candidates or info.run.plan.num_candidates,
-        imlectl_version=__version__,
-        source=source or {},
-    )
+    metadata = generator_facts(model, info, num_candidates, source)
     proto = onnx.load_from_string(_trace(model.eval(), opset))
     proto.producer_name, proto.producer_version = "imlectl", __version__
     proto.doc_string = "IMLE generator f(z (N, latent_dim, H), cond (N, C)) -> normalised trajectories (N, H, D)"

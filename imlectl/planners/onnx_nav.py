@@ -134,7 +134,7 @@ class ExportedPlanInfo:
                 source=dict(record.get("source", {})),
             )
         except (KeyError, TypeError, ValueError, ConfigError) as exc:
-            raise ArtifactError(f"{where}: malformed imlectl ONNX metadata ({exc!r})") from None
+            raise ArtifactError(f"{where}: malformed imlectl metadata ({exc!r})") from None
 
 
 class OnnxNavPlanner(NavigationPlanner):

@@ -122,24 +122,28 @@ class ExportedModelInfo:
                 source=dict(record.get("source", {})),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise ArtifactError(f"{where}: malformed imlectl ONNX metadata ({exc!r})") from None
+            raise ArtifactError(f"{where}: malformed imlectl metadata ({exc!r})") from None
 
 
 def graph_metadata(session: onnxruntime.InferenceSession, where: str) -> dict[str, Any]:
-    """The imlectl metadata record of a session's model (its schema version checked); its `graph` says which
-    graph it is (GENERATOR_GRAPH, also for files written before `graph` was, or NAV_PLAN_GRAPH)."""
+    """The imlectl metadata record of a session's model (`metadata_record`)."""
     text = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
     if text is None:
         raise ArtifactError(f"{where}: no imlectl metadata; export it with `imlectl export onnx`")
+    return metadata_record(text, where)
+
+
+def metadata_record(text: str, where: str) -> dict[str, Any]:
+    """An exported file's imlectl metadata JSON as a record, its schema version checked; its `graph` says which
+    graph it is (GENERATOR_GRAPH, also for files written before `graph` was, or NAV_PLAN_GRAPH). The
+    AOTInductor package (imlectl/export/aoti.py) holds the same JSON."""
     try:
         record = json.loads(text)
         version = int(record["schema_version"])
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise ArtifactError(f"{where}: malformed imlectl ONNX metadata ({exc!r})") from None
+        raise ArtifactError(f"{where}: malformed imlectl metadata ({exc!r})") from None
     if version != METADATA_SCHEMA_VERSION:
-        raise ArtifactError(
-            f"{where}: imlectl ONNX metadata schema {version}, this imlectl reads {METADATA_SCHEMA_VERSION}"
-        )
+        raise ArtifactError(f"{where}: imlectl metadata schema {version}, this imlectl reads {METADATA_SCHEMA_VERSION}")
     return record | {"graph": record.get("graph", GENERATOR_GRAPH)}
 
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from imlectl.cli import app, main
 from imlectl.models.frozen import cpp_compiler
 from imlectl.models.registry import load_model
-from imlectl.planners.onnx_runtime import METADATA_KEY, ExportedModelInfo
+from imlectl.planners.onnx_runtime import METADATA_KEY, ExportedModelInfo, metadata_record
 
 CANDIDATES = 4
 needs_compiler = pytest.mark.skipif(cpp_compiler() is None, reason="AOTInductor needs a C++ compiler")
@@ -42,7 +42,9 @@ def _inputs(tiny_run: Path) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor
 def test_the_package_runs_the_eager_generator_in_python(package: Path, tiny_run: Path) -> None:
     loaded = torch._inductor.aoti_load_package(str(package))
     model, z, cond = _inputs(tiny_run)
-    info = ExportedModelInfo.from_json(loaded.get_metadata()[METADATA_KEY], str(package))
+    info = ExportedModelInfo.from_record(
+        metadata_record(loaded.get_metadata()[METADATA_KEY], str(package)), str(package)
+    )
     assert (info.num_candidates, info.horizon, info.latent_dim) == (CANDIDATES, model.horizon, model.latent_dim)
     with torch.inference_mode():
         torch.testing.assert_close(loaded(z, cond), model(z, cond), atol=1e-5, rtol=1e-4)
