@@ -100,14 +100,15 @@ def bench(
         ),
     ] = None,
     dtype: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--dtype",
             help="Comma-separated: fp32, bf16, mixed (time-major layout only), int8 (imle-onnx: the --checkpoint "
             "quantized in memory as `export onnx --quantize int8`, calibrated on 256 --data windows drawn with "
-            "--seed); with --train also auto.",
+            "--seed); with --train also auto (default there: fp32).",
+            show_default=FASTEST,
         ),
-    ] = "fp32",
+    ] = None,
     graph: Annotated[
         str | None,
         typer.Option(
@@ -197,8 +198,8 @@ def bench(
     options = given_options(mode, BENCH_MODES, given, "bench --train" if train else "bench", TRAIN_HINTS)
     configure_compute(threads)
     check_output(out, BENCH_KIND, [path for path in (checkpoint, data) if path])
-    dtypes = _split(dtype)
     if isinstance(options, TrainBench):
+        dtypes = _split(dtype or "fp32")
         from imlectl.training.bench import bench_training
 
         warnings = slow_bf16_warnings(*dtypes)
@@ -217,8 +218,11 @@ def bench(
 
         names = _split(options.planners)
         graphs, layouts = (_split(value) if value else None for value in (options.graph, options.layout))
-        cases = lib.bench_cases(names, _split(options.candidates, int), dtypes, graphs, layouts, options.device)
-        warnings = slow_bf16_warnings(*dtypes) if options.device == "cpu" else []
+        dtypes = _split(dtype) if dtype else [None]  # None: the default rule's for each planner
+        cases = lib.bench_cases(
+            names, _split(options.candidates, int), dtypes, graphs, layouts, options.device, options.task
+        )
+        warnings = slow_bf16_warnings(*{case.dtype for case in cases}) if options.device == "cpu" else []
         with progress_bar(f"timing {len(cases)} case(s) on {options.task}", options.repeats, warnings) as advance:
             rows = lib.bench_planning(
                 options.task, cases, checkpoint=options.checkpoint, repeats=options.repeats, warmup=warmup, seed=seed,

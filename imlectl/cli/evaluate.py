@@ -146,14 +146,15 @@ def evaluate(
         ),
     ] = None,
     dtype: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--dtype",
             help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major). int8: --checkpoint an "
             "`export onnx --quantize int8` file with --planner imle-onnx.",
+            show_default=FASTEST,
             rich_help_panel=RUNTIME,
         ),
-    ] = "fp32",
+    ] = None,
     graph: Annotated[
         str | None,
         typer.Option(
@@ -194,6 +195,7 @@ def evaluate(
 ) -> None:
     """Run the task's protocol: Maze2D (also by start cell) or locomotion normalised scores (mean ± s.e.) or UCY
     navigation metrics. Each domain takes its own options (grouped below); one of another domain is refused."""
+    from imlectl.evaluation.kinds import task_problem
     from imlectl.evaluation.options import Common, task_options
     from imlectl.evaluation.summaries import Maze2DSummary, NavigationSummary
     from imlectl.models.fastest import choose_runtime
@@ -210,11 +212,11 @@ def evaluate(
     _share_cores(threads, workers)
     # validated once, for every task; the settings not given are the fastest for this machine's planner
     spec = planner_spec(planner)
-    runtime = choose_runtime(dtype, graph, layout, device, spec.compiled_graph)
+    runtime = choose_runtime(dtype, graph, layout, device, spec.compiled_graph, task_problem(task))
     common = Common(task, planner, checkpoint, seed, out, runtime, workers)
     if spec.compiled_graph:  # a compiled graph's first plans wait 20-80 s for it: say why
         console.print(runtime_note(runtime), highlight=False)
-    warnings = slow_bf16_warnings(dtype) if device == "cpu" else []
+    warnings = slow_bf16_warnings(runtime.dtype) if device == "cpu" else []
     with progress_bar(f"evaluating {planner} on {task}", options.progress_total, warnings) as advance:
         summary = options.evaluate(common, advance)
     if isinstance(summary, NavigationSummary):

@@ -9,7 +9,7 @@ import typer
 if TYPE_CHECKING:
     from imlectl.models.runtime import Runtime
 
-FASTEST = "the fastest here"  # what --graph and --layout default to (imlectl/models/fastest.py)
+FASTEST = "the fastest here"  # what --dtype, --graph and --layout default to (imlectl/models/fastest.py)
 
 
 def check_seed(seed: int) -> int:

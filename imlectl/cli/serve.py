@@ -104,7 +104,10 @@ def serve(
     out: Annotated[
         Path | None, typer.Option("--out", help="JSON file for the replay's summary.", rich_help_panel=REPLAY)
     ] = None,
-    dtype: Annotated[str, typer.Option("--dtype", help="fp32, bf16 or mixed.", rich_help_panel=RUNTIME)] = "fp32",
+    dtype: Annotated[
+        str | None,
+        typer.Option("--dtype", help="fp32, bf16 or mixed.", show_default=FASTEST, rich_help_panel=RUNTIME),
+    ] = None,
     graph: Annotated[
         str | None,
         typer.Option(
@@ -141,14 +144,14 @@ def serve(
     weights, settings = cost_config(list(cost or ())), tuple(mppi or ())
     if checkpoint is not None and checkpoint.suffix == ".onnx":  # without torch (docs/deploy.md)
         configure_compute(threads, torch_threads=False)
-        onnx_runtime = (dtype, layout or "channels-first", device)
+        onnx_runtime = (dtype or "fp32", layout or "channels-first", device)
         built = _onnx_planner(planner, checkpoint, candidates, onnx_runtime, weights, settings, threads)
     else:
         from imlectl.models.fastest import choose_runtime
-        from imlectl.planners.registry import planner_spec
+        from imlectl.planners.registry import NAVIGATION, planner_spec
 
         # validated before the planner loads; unset settings by the default rule
-        runtime = choose_runtime(dtype, graph, layout, device, planner_spec(planner).compiled_graph)
+        runtime = choose_runtime(dtype, graph, layout, device, planner_spec(planner).compiled_graph, NAVIGATION)
         configure_compute(threads)
         built = _torch_planner(planner, checkpoint, candidates, runtime, weights, settings, seed)
     _serve(built, planner, radius, horizon, dt, config, foxglove_port if foxglove else None, seed)

@@ -37,6 +37,7 @@ from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner
 _MAZE2D_DIMS = (4, 2)  # observation, action
 _CASE_COLUMNS = ("planner", "batch", "dtype", "graph", "layout")  # what tells benchmark cases apart
 BENCH_TASKS = ("maze2d", NAVIGATION, "loco")  # `imlectl bench --task` (the CLI also takes `nav` for navigation)
+BENCH_PROBLEMS = dict(zip(BENCH_TASKS, ("maze2d", NAVIGATION, "locomotion"), strict=True))  # fastest.PROBLEMS
 
 
 @dataclass(frozen=True)
@@ -46,19 +47,21 @@ class BenchCase:
     dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py) | "int8" (ONNX planners: _int8_planner)
     graph: str = "eager"  # how an IMLE planner runs its network: "eager" or "compiled" (others: always eager)
     layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
-    chosen_by: str = FLAGS_CHOSE  # who chose graph and layout (Runtime.chosen_by); not a case column
+    chosen_by: str = FLAGS_CHOSE  # who chose dtype, graph and layout (Runtime.chosen_by); not a case column
 
 
 def bench_cases(
     planners: list[str],
     batches: list[int],
-    dtypes: list[str],
+    dtypes: list[str | None],
     graphs: list[str] | None = None,
     layouts: list[str] | None = None,
     device: str = "cpu",
+    task: str = "maze2d",
 ) -> list[BenchCase]:
-    """Every planner x batch x dtype x graph x layout; graphs or layouts None: the default rule's for the planner
-    on `device` (imlectl/models/fastest.py), each graph given in its fastest layout.
+    """Every planner x batch x dtype x graph x layout; graphs or layouts None, or a dtype None: the default rule's
+    for the planner on `device` and bench `task`'s problem (imlectl/models/fastest.py), each graph given in its
+    fastest layout.
 
     Planners without a compiled graph get one graph case, labelled "eager"; planners without a torch network
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
@@ -75,11 +78,12 @@ def bench_cases(
         raise ConfigError(
             f"bench `dtype` int8 is the quantized ONNX graph of `planners` {onnx}; not of {', '.join(planners)}"
         )
+    problem = BENCH_PROBLEMS[task]
     cases: dict[tuple, BenchCase] = {}
     for planner in planners:
         spec = planner_spec(planner)
-        for b, d, g, lay in product(batches, dtypes, graphs or [None], layouts or [None]):
-            graph, layout, chosen_by = chosen_settings(d, g, lay, device, spec.compiled_graph)
+        for b, given, g, lay in product(batches, dtypes, graphs or [None], layouts or [None]):
+            d, graph, layout, chosen_by = chosen_settings(given, g, lay, device, spec.compiled_graph, problem)
             graph = graph if spec.compiled_graph else "eager"
             layout = layout if spec.torch_network else "channels-first"
             if (d != "mixed" or layout == "time-major") and (d != INT8 or spec.onnx):

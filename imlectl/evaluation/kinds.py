@@ -17,6 +17,15 @@ NAVIGATION_TASK: Final[str] = "ucy"
 LOCOMOTION_TASKS: Final[tuple[str, ...]] = ("hopper", "walker2d", "halfcheetah")  # D4RL locomotion, gymnasium -v4
 TASKS: Final[tuple[str, ...]] = (*MAZE2D_TASKS, NAVIGATION_TASK, *LOCOMOTION_TASKS)  # `imlectl eval --task`
 
+
+def task_problem(task: str) -> str:
+    """The planning problem of eval `task` whose fastest dtype the default rule picks (imlectl/models/fastest.py
+    PROBLEMS): maze2d, locomotion or navigation."""
+    if task in MAZE2D_TASKS:
+        return "maze2d"
+    return "locomotion" if task in LOCOMOTION_TASKS else "navigation"
+
+
 MAZE2D_EVALUATION_KIND: Final[str] = "maze2d-evaluation"
 MAZE2D_EVALUATION_SCHEMA_VERSION: Final[int] = 1
 LOCOMOTION_EVALUATION_KIND: Final[str] = "locomotion-evaluation"

@@ -1,25 +1,36 @@
-"""The graph and layout a planner's network runs in when no flag says: the fastest measured for this machine.
+"""The graph, layout and dtype a planner's network runs in when no flag says: the fastest measured for this machine.
 
-`eval`, `bench` and `serve` leave `--graph` and `--layout` unset by default and ask `choose_runtime`. The rule
-(docs/benchmarks.md, "Planning latency"): where torch.compile finds a C++ compiler, the compiled graph in the
+`eval`, `bench` and `serve` leave `--graph`, `--layout` and `--dtype` unset by default and ask `choose_runtime`.
+The rule (docs/benchmarks.md, "Planning latency"): where torch.compile finds a C++ compiler, the compiled graph in the
 time-major layout is the fastest setting at every batch measured (Maze2D K 1 to locomotion K 64, on AVX2 and
 AMX CPUs alike), at 20-80 s of compilation per input signature on first use; without a compiler, the eager
 network in the channels-first layout, the fastest torch-only setting (docs/benchmarks.md, "Without
 TorchScript"). Networks on a GPU, and planners whose network has no graph choice (Diffuser, CFM, CoBL, the
 ONNX planner), run eagerly and channels-first, as those planners always have. A flag given overrides its half
 of the rule; the other half follows it (`--graph eager` alone runs channels-first, `--graph compiled` alone
-time-major). The runtime records which settings the rule chose and why (`Runtime.chosen_by`).
+time-major). The precision, where `--dtype` is not given, is float32 except on a CPU with bfloat16 kernels
+(oneDNN's, on AMX) running the compiled graph, where it is what was measured fastest there for the problem
+(`BF16_CPU_DTYPE`, docs/benchmarks.md "Planning latency" and "Mixed precision and the compiled cost"):
+navigation `mixed` (IMLE-MPPI K 64 6.59 against 7.96 ms), locomotion `bf16` (the 512-channel levels' GEMMs),
+Maze2D float32 (at K 1 neither pays). On a CPU without the kernels bf16 runs on reference loops, 10-90x
+slower (docs/benchmarks.md, "A CPU without bfloat16 kernels"). int8 is never chosen: it needs calibration
+windows and moves the output by about 4 %. The runtime records which settings the rule chose and why
+(`Runtime.chosen_by`).
 """
 
 from __future__ import annotations
 
 from typing import Final
 
-from imlectl.cpu_features import instruction_set
+from imlectl.cpu_features import has_bf16_kernels, instruction_set
+from imlectl.errors import ConfigError
 from imlectl.models.frozen import check_graph, cpp_compiler
 from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 
 FAST_LAYOUT: Final = {"compiled": "time-major", "eager": "channels-first"}  # each graph's fastest layout
+# problem -> the dtype measured fastest for its compiled network on a CPU with bfloat16 kernels (module docstring)
+BF16_CPU_DTYPE: Final = {"maze2d": "fp32", "navigation": "mixed", "locomotion": "bf16"}
+PROBLEMS: Final = tuple(BF16_CPU_DTYPE)  # what `problem` names: the planning problems of eval, bench and serve
 
 
 def fastest_graph(has_graph: bool, device: str) -> tuple[str, str]:
@@ -34,28 +45,54 @@ def fastest_graph(has_graph: bool, device: str) -> tuple[str, str]:
     return "compiled", f"C++ compiler {compiler} ({instruction_set()})"
 
 
-def chosen_settings(
-    dtype: str, graph: str | None, layout: str | None, device: str, has_graph: bool
-) -> tuple[str, str, str]:
-    """(graph, layout, chosen_by) of the flags given (None: not given), the rest chosen by the rule.
+def fastest_dtype(problem: str, graph: str, layout: str, device: str, has_graph: bool) -> tuple[str, str]:
+    """(dtype, why) of the rule for a network run as `graph` / `layout` on `device` (module docstring)."""
+    if problem not in BF16_CPU_DTYPE:
+        raise ConfigError(f"unknown planning `problem` {problem!r}; known: {', '.join(PROBLEMS)}")
+    if not has_graph or device != "cpu" or graph != "compiled":
+        return "fp32", "float32 outside the compiled graph on the CPU"
+    if not has_bf16_kernels():
+        return "fp32", "no bfloat16 kernels"
+    dtype = BF16_CPU_DTYPE[problem]
+    if dtype == "mixed" and layout != "time-major":
+        return "fp32", "mixed runs in the time-major layout only"
+    return dtype, f"bfloat16 kernels, the fastest measured for {problem}"
 
-    `has_graph`: whether the planner's network can run as a compiled graph (PlannerSpec.compiled_graph).
-    dtype "mixed" needs the time-major layout, so the rule gives it that one whatever the graph.
+
+def chosen_settings(
+    dtype: str | None, graph: str | None, layout: str | None, device: str, has_graph: bool, problem: str
+) -> tuple[str, str, str, str]:
+    """(dtype, graph, layout, chosen_by) of the flags given (None: not given), the rest chosen by the rule.
+
+    `has_graph`: whether the planner's network can run as a compiled graph (PlannerSpec.compiled_graph);
+    `problem`: one of PROBLEMS, whose measured-fastest dtype the rule picks. dtype "mixed" needs the time-major
+    layout, so the rule gives it that one whatever the graph.
     """
     if graph is not None:
         check_graph(graph)
-        if layout is not None:
-            return graph, layout, FLAGS_CHOSE
-    best, why = fastest_graph(has_graph, device)
-    chosen = [f"graph {best}"] if graph is None else []
-    graph = best if graph is None else graph
-    if layout is None:  # a network without a graph choice runs eagerly, whatever the graph says
-        layout = "time-major" if dtype == "mixed" else FAST_LAYOUT[graph if has_graph else "eager"]
-        chosen.append(f"layout {layout}")
-    return graph, layout, f"default rule: {', '.join(chosen)}; {why}"
+    chosen: list[str] = []
+    reasons: list[str] = []
+    if graph is None or layout is None:
+        best, why = fastest_graph(has_graph, device)
+        if graph is None:
+            graph = best
+            chosen.append(f"graph {best}")
+        if layout is None:  # a network without a graph choice runs eagerly, whatever the graph says
+            layout = "time-major" if dtype == "mixed" else FAST_LAYOUT[graph if has_graph else "eager"]
+            chosen.append(f"layout {layout}")
+        reasons.append(why)
+    if dtype is None:
+        dtype, why = fastest_dtype(problem, graph, layout, device, has_graph)
+        chosen.append(f"dtype {dtype}")
+        reasons.append(why)
+    if not chosen:
+        return dtype, graph, layout, FLAGS_CHOSE
+    return dtype, graph, layout, f"default rule: {', '.join(chosen)}; {'; '.join(reasons)}"
 
 
-def choose_runtime(dtype: str, graph: str | None, layout: str | None, device: str, has_graph: bool) -> Runtime:
+def choose_runtime(
+    dtype: str | None, graph: str | None, layout: str | None, device: str, has_graph: bool, problem: str
+) -> Runtime:
     """The Runtime of `chosen_settings`; ConfigError as Runtime's for settings that do not go together."""
-    graph, layout, chosen_by = chosen_settings(dtype, graph, layout, device, has_graph)
+    dtype, graph, layout, chosen_by = chosen_settings(dtype, graph, layout, device, has_graph, problem)
     return Runtime(dtype, graph, layout, device, chosen_by)

@@ -29,7 +29,7 @@ class Runtime:
     graph: str = "eager"  # eager or compiled (imlectl/models/frozen.py)
     layout: str = "channels-first"  # channels-first, channels-last or time-major (imlectl/models/unet.py)
     device: str = "cpu"  # cpu or cuda (imlectl/devices.py)
-    chosen_by: str = FLAGS_CHOSE  # who chose graph and layout: the flags (or caller), or "default rule: ..." and why
+    chosen_by: str = FLAGS_CHOSE  # who chose dtype, graph, layout: the flags (or caller), or "default rule: ..." & why
 
     def __post_init__(self) -> None:
         check_layout(self.layout)

@@ -78,6 +78,20 @@ def test_bench_cases_without_graph_or_layout_take_the_default_rule(monkeypatch: 
     assert [(c.graph, c.layout, c.chosen_by) for c in flagged] == [("compiled", "channels-last", "flags")]
 
 
+def test_bench_cases_without_a_dtype_take_the_rules_per_problem(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fastest, "cpp_compiler", lambda: "g++")
+    monkeypatch.setattr(fastest, "has_bf16_kernels", lambda: True)  # an AMX CPU: bf16 pays where measured
+    navigation = bench_cases(["imle-mppi", "cfm"], [64], [None], task="navigation")
+    assert [(c.planner, c.dtype, c.layout) for c in navigation] == [
+        ("imle-mppi", "mixed", "time-major"),
+        ("cfm", "fp32", "channels-first"),  # no compiled graph: float32, as it always ran
+    ]
+    assert [c.dtype for c in bench_cases(["imle"], [64], [None], task="loco")] == ["bf16"]
+    assert [c.dtype for c in bench_cases(["imle"], [1], [None], task="maze2d")] == ["fp32"]
+    monkeypatch.setattr(fastest, "has_bf16_kernels", lambda: False)
+    assert [c.dtype for c in bench_cases(["imle"], [64], [None], task="loco")] == ["fp32"]
+
+
 def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> None:
     cases = bench_cases(["imle", "mppi"], [8], ["fp32"], ["eager"], ["channels-first", "channels-last"])
     assert [(c.planner, c.layout) for c in cases] == [

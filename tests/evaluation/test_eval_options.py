@@ -47,7 +47,7 @@ def test_the_help_shows_the_domain_defaults() -> None:
     shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str) and p.show_default != FASTEST}
     defaults = {f.name: f.default for cls in (Maze2DOptions, LocomotionOptions, NavigationOptions) for f in fields(cls)}
     assert len(shown) == 7 and all(str(defaults[name]) == value for name, value in shown.items())
-    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout"}  # the default rule's
+    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout", "dtype"}  # the rule's
     assert all(flag(name) in p.opts for p in params for name in shown if p.name == name)
 
 
@@ -61,4 +61,4 @@ def test_bench_modes_show_their_defaults() -> None:
     shown = {p.name: p.show_default for p in params if isinstance(p.show_default, str) and p.show_default != FASTEST}
     defaults = {f.name: f.default for cls in BENCH_MODES.values() for f in fields(cls)}
     assert len(shown) == 9 and all(str(defaults[name]) == value for name, value in shown.items())
-    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout"}  # None: the default rule's
+    assert {p.name for p in params if p.show_default == FASTEST} == {"graph", "layout", "dtype"}  # None: the rule's

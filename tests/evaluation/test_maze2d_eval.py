@@ -124,7 +124,8 @@ def test_eval_and_report_give_the_score_by_start_cell(tiny_run: Path, tmp_path: 
     assert result.exit_code == 0, result.output
     ev = read_evaluation(out)
     # no speed flag: the default rule chose, and said so (tests/conftest.py shows it no C++ compiler)
-    assert ev.config["chosen_by"].startswith("default rule: graph eager, layout channels-first; no C++ compiler")
+    rule = "default rule: graph eager, layout channels-first, dtype fp32; no C++ compiler"
+    assert ev.config["chosen_by"].startswith(rule)
     assert "network: fp32, eager, channels-first on cpu (default rule" in result.output
     cells = read_table(out / START_CELLS_FILE).to_pylist()
     starts = np.stack([ev.episodes.column("start_x").to_numpy(), ev.episodes.column("start_y").to_numpy()], 1)
