@@ -105,7 +105,8 @@ def bench(
             "--dtype",
             help="Comma-separated: fp32, bf16, mixed (time-major layout only), int8 (imle-onnx: the --checkpoint "
             "quantized in memory as `export onnx --quantize int8`, calibrated on 256 --data windows drawn with "
-            "--seed); with --train also auto.",
+            "--seed; loco imle: its generator and value on ONNX Runtime's int8 graphs, calibrated on hopper "
+            "states); with --train also auto.",
         ),
     ] = "fp32",
     graph: Annotated[
@@ -217,7 +218,8 @@ def bench(
 
         names = _split(options.planners)
         graphs, layouts = (_split(value) if value else None for value in (options.graph, options.layout))
-        cases = lib.bench_cases(names, _split(options.candidates, int), dtypes, graphs, layouts, options.device)
+        batches = _split(options.candidates, int)
+        cases = lib.bench_cases(names, batches, dtypes, graphs, layouts, options.device, options.task)
         warnings = slow_bf16_warnings(*dtypes) if options.device == "cpu" else []
         with progress_bar(f"timing {len(cases)} case(s) on {options.task}", options.repeats, warnings) as advance:
             rows = lib.bench_planning(
@@ -232,7 +234,7 @@ def bench(
         config["chosen_by"] = sorted({case.chosen_by for case in cases})  # who chose the graphs and layouts
         config["device"] = device_description(resolve_device(options.device))
         if any(case.dtype == "int8" for case in cases):  # bench_planning checked checkpoint and data
-            config["quantization"] = lib.int8_record(options.checkpoint, data, seed)
+            config["quantization"] = lib.int8_record(options.task, options.checkpoint, data, seed)
         write_bench(out, config, summary, rows, plot_title=f"{options.task} planning latency ({weights})")
     _print(summary, out)
 

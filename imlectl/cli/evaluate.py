@@ -66,6 +66,14 @@ def evaluate(
             "--max-steps", help="Env steps per episode (D4RL: 1000).", show_default="1000", rich_help_panel=LOCOMOTION
         ),
     ] = None,
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            "--calibration",
+            help="--dtype int8: the --checkpoint's training windows, 256 drawn with --seed to calibrate on.",
+            rich_help_panel=LOCOMOTION,
+        ),
+    ] = None,
     data: Annotated[
         Path | None, typer.Option("--data", help="eth-ucy-windows artifact.", rich_help_panel=NAVIGATION)
     ] = None,
@@ -149,8 +157,9 @@ def evaluate(
         str,
         typer.Option(
             "--dtype",
-            help="Network precision: fp32, bf16, or mixed (bf16 wide layers; time-major). int8: --checkpoint an "
-            "`export onnx --quantize int8` file with --planner imle-onnx.",
+            help="Network precision: fp32, bf16, mixed (bf16 wide layers; time-major), or int8: locomotion imle's "
+            "generator and value on ONNX Runtime's int8 graphs (--calibration). An `export onnx --quantize int8` "
+            "file runs int8 as it is (--planner imle-onnx, Maze2D; --dtype left fp32).",
             rich_help_panel=RUNTIME,
         ),
     ] = "fp32",
@@ -201,7 +210,8 @@ def evaluate(
 
     given = {
         "candidates": candidates, "episodes": episodes, "multi_task": multi_task, "value": value,
-        "max_steps": max_steps, "data": data, "scenes": scenes, "radius": radius, "protocol": protocol,
+        "max_steps": max_steps, "calibration": calibration, "data": data, "scenes": scenes, "radius": radius,
+        "protocol": protocol,
         "closed_loop": closed_loop, "rate": rate, "cost": tuple(cost or ()), "mppi": tuple(mppi or ()),
         "pedestrians": pedestrians, "observe": observe, "start": start,
     }  # fmt: skip

@@ -24,7 +24,7 @@ from imlectl.config import check_layout, resolve_preset
 from imlectl.datasets.normalization import LimitsNormalizer
 from imlectl.envs.maze2d import Maze2DEnv
 from imlectl.errors import ConfigError
-from imlectl.evaluation.bench_loco import hopper_contexts, loco_planner
+from imlectl.evaluation.bench_loco import hopper_contexts, hopper_int8_networks, loco_planner
 from imlectl.families import FAMILIES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.fastest import chosen_settings
@@ -32,6 +32,7 @@ from imlectl.models.precision import INT8, check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 from imlectl.planners.base import PlanContext, Planner
+from imlectl.planners.locomotion import INT8_PLANNERS
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for, wrap_model
 
 _MAZE2D_DIMS = (4, 2)  # observation, action
@@ -43,7 +44,7 @@ BENCH_TASKS = ("maze2d", NAVIGATION, "loco")  # `imlectl bench --task` (the CLI 
 class BenchCase:
     planner: str
     batch: int  # candidates per plan (K)
-    dtype: str  # "fp32" | "bf16" | "mixed" (imlectl/models/precision.py) | "int8" (ONNX planners: _int8_planner)
+    dtype: str  # "fp32" | "bf16" | "mixed" | "int8" (imlectl/models/precision.py; int8: `int8_planners`)
     graph: str = "eager"  # how an IMLE planner runs its network: "eager" or "compiled" (others: always eager)
     layout: str = "channels-first"  # the network's memory layout (imlectl/models/unet.py)
     chosen_by: str = FLAGS_CHOSE  # who chose graph and layout (Runtime.chosen_by); not a case column
@@ -56,6 +57,7 @@ def bench_cases(
     graphs: list[str] | None = None,
     layouts: list[str] | None = None,
     device: str = "cpu",
+    task: str = "maze2d",
 ) -> list[BenchCase]:
     """Every planner x batch x dtype x graph x layout; graphs or layouts None: the default rule's for the planner
     on `device` (imlectl/models/fastest.py), each graph given in its fastest layout.
@@ -63,17 +65,18 @@ def bench_cases(
     Planners without a compiled graph get one graph case, labelled "eager"; planners without a torch network
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
     layout: its cases in other layouts are left out (a ConfigError if that leaves none); likewise dtype "int8"
-    runs only for the ONNX planners (imle-onnx). A planner alias (`cfm-nav`) gets the cases of the planner it
-    names (`cfm`).
+    runs only for the `int8_planners` of `task`, eager and channels-first. A planner alias (`cfm-nav`) gets the
+    cases of the planner it names (`cfm`).
     """
     for layout in layouts or ():
         check_layout(layout)
     if "mixed" in dtypes and layouts and "time-major" not in layouts:
         check_precision("mixed", layouts[0])
-    if INT8 in dtypes and not any(planner_spec(p).onnx for p in planners):
-        onnx = ", ".join(p for p in planners_for(MAZE2D) if planner_spec(p).onnx)
+    int8 = int8_planners(task)
+    if INT8 in dtypes and not any(planner_spec(p).name in int8 for p in planners):
         raise ConfigError(
-            f"bench `dtype` int8 is the quantized ONNX graph of `planners` {onnx}; not of {', '.join(planners)}"
+            f"bench `dtype` int8 runs the int8 networks of `planners` {', '.join(int8)} on `task` {task}; not of "
+            f"{', '.join(planners)}"
         )
     cases: dict[tuple, BenchCase] = {}
     for planner in planners:
@@ -82,9 +85,20 @@ def bench_cases(
             graph, layout, chosen_by = chosen_settings(d, g, lay, device, spec.compiled_graph)
             graph = graph if spec.compiled_graph else "eager"
             layout = layout if spec.torch_network else "channels-first"
-            if (d != "mixed" or layout == "time-major") and (d != INT8 or spec.onnx):
+            runs_int8 = spec.name in int8 and (graph, layout) == ("eager", "channels-first")
+            if (d != "mixed" or layout == "time-major") and (d != INT8 or runs_int8):
                 cases.setdefault((spec.name, b, d, graph, layout), BenchCase(spec.name, b, d, graph, layout, chosen_by))
+    if INT8 in dtypes and not any(case.dtype == INT8 for case in cases.values()):
+        raise ConfigError("bench `dtype` int8 runs on ONNX Runtime: `graph` eager and `layout` channels-first only")
     return list(cases.values())
+
+
+def int8_planners(task: str) -> tuple[str, ...]:
+    """The planners with int8 cases on bench `task`: the locomotion imle planner's networks (loco), or the
+    quantized generator of the ONNX planner (imle-onnx; maze2d)."""
+    if task == "loco":
+        return INT8_PLANNERS
+    return tuple(p for p in planners_for(MAZE2D) if planner_spec(p).onnx)
 
 
 def random_weight_preset(task: str, planner: str) -> tuple[str, str] | None:
@@ -124,14 +138,14 @@ def _random_weight_model(task: str, planner: str, seed: int) -> tuple[torch.nn.M
 def _bench_planner(
     task: str, case: BenchCase, checkpoint: Path | None, seed: int, device: str, data: Path | None
 ) -> Planner:
-    if case.dtype == INT8:
-        return _int8_planner(case, checkpoint, data, seed)
-    spec = planner_spec(case.planner)
     runtime = Runtime(case.dtype, case.graph, case.layout, device, case.chosen_by)
     if task == "loco":
         if checkpoint is not None:
             raise ConfigError("bench `task` loco times random weights (latency needs no training); drop `checkpoint`")
         return loco_planner(case.planner, case.batch, runtime, seed)
+    if case.dtype == INT8:
+        return _int8_planner(case, checkpoint, data, seed)
+    spec = planner_spec(case.planner)
     if not spec.needs_checkpoint:
         return build_planner(case.planner, None, case.batch, runtime)
     if task == NAVIGATION and checkpoint is None:
@@ -155,7 +169,8 @@ def int8_generator(checkpoint: Path, data: Path, seed: int) -> bytes:
     data --seed seed` writes it (DEFAULT_CALIBRATION_WINDOWS windows); once per process, for every K."""
     from imlectl.artifacts import input_record
     from imlectl.export.onnx import onnx_model_bytes
-    from imlectl.export.quantize import DEFAULT_CALIBRATION_WINDOWS, Quantization, quantize_model
+    from imlectl.export.quantize import Quantization, quantize_model
+    from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS
 
     model, info = load_model(checkpoint)
     content = onnx_model_bytes(model, info, source=input_record(checkpoint))
@@ -163,10 +178,14 @@ def int8_generator(checkpoint: Path, data: Path, seed: int) -> bytes:
     return quantize_model(content, info, model.latent_dim, quantization)
 
 
-def int8_record(checkpoint: Path, data: Path, seed: int) -> dict[str, Any]:
-    """The quantization record (imlectl/export/quantize.py) of the int8 cases' generator, calibration included."""
+def int8_record(task: str, checkpoint: Path | None, data: Path | None, seed: int) -> dict[str, Any]:
+    """The quantization record (imlectl/export/quantize.py) of the int8 cases' networks, calibration included:
+    the locomotion imle planner's generator and value function (loco), or the ONNX planner's generator."""
     from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
+    if task == "loco":
+        return hopper_int8_networks(seed)[3].record()
+    assert checkpoint is not None and data is not None  # bench_planning checks them
     record = OnnxIMLEPlanner(int8_generator(checkpoint, data, seed)).quantization
     assert record is not None  # quantize_model writes it
     return record
@@ -222,7 +241,8 @@ def bench_planning(
     checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
     dtype "int8" (maze2d, imle-onnx): the generator of `checkpoint` quantized in memory, calibrated on the
-    training windows `data` (`int8_generator`).
+    training windows `data` (`int8_generator`); (loco, imle): the generator and value function on their int8
+    graphs, calibrated on hopper states (imlectl/evaluation/bench_loco.py).
     """
     if task not in BENCH_TASKS:
         raise ConfigError(f"unknown bench `task` {task!r}; known: {', '.join(BENCH_TASKS)}")
@@ -230,10 +250,11 @@ def bench_planning(
         raise ConfigError(f"`repeats` and `burst` must be > 0 and `warmup` >= 0, got {repeats}, {burst} and {warmup}")
     if task == NAVIGATION and data is None:
         raise ConfigError("bench `task` navigation needs `data` (an eth-ucy-windows artifact)")
-    if any(case.dtype == INT8 for case in cases) and (task != "maze2d" or checkpoint is None or data is None):
+    needs_run = task != "loco" and (task != "maze2d" or checkpoint is None or data is None)
+    if any(case.dtype == INT8 for case in cases) and needs_run:
         raise ConfigError(
             "bench `dtype` int8 quantizes `checkpoint`, a trained maze2d run, calibrated on `data`, its training "
-            f"windows (task {task}, checkpoint {checkpoint}, data {data})"
+            f"windows, or on `task` loco the random-weight networks (task {task}, checkpoint {checkpoint}, data {data})"
         )
     for case in cases:
         if task != "loco":

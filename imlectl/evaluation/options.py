@@ -59,12 +59,14 @@ class Maze2DOptions:
 
 @dataclass(frozen=True)
 class LocomotionOptions:
-    """D4RL locomotion: score-ranked MPC episodes in MuJoCo, the candidates ranked by a value run."""
+    """D4RL locomotion: score-ranked MPC episodes in MuJoCo, the candidates ranked by a value run; with dtype int8
+    the networks calibrated on `calibration`, the generator's training windows."""
 
     value: Path | None = None
     episodes: int = 50
     max_steps: int = 1000
     candidates: int | None = None
+    calibration: Path | None = None
 
     @property
     def progress_total(self) -> int:

@@ -161,9 +161,13 @@ def evaluate_locomotion_task(
     common: Common, options: LocomotionOptions, progress: Callable[[int], None] | None = None
 ) -> LocomotionSummary:
     """Score-ranked MPC on a D4RL locomotion task (imlectl/evaluation/locomotion.py); writes the
-    `locomotion-evaluation` artifact to `common.out` and returns its summary. Workers: as in `_run_episodes`."""
+    `locomotion-evaluation` artifact to `common.out` and returns its summary. Workers: as in `_run_episodes`.
+
+    dtype int8: the imle planner's networks on their int8 graphs, calibrated on DEFAULT_CALIBRATION_WINDOWS windows
+    of `options.calibration` drawn with the seed (imlectl/planners/int8.py); the config records their quantization.
+    """
     from imlectl.evaluation.locomotion import evaluate_locomotion, write_locomotion_evaluation
-    from imlectl.planners.locomotion import load_locomotion_planner
+    from imlectl.planners.locomotion import LocomotionIMLEPlanner, check_locomotion_runtime, load_locomotion_planner
 
     task, planner, checkpoint, value = common.task, common.planner, common.checkpoint, options.value
     if checkpoint is None:
@@ -171,22 +175,29 @@ def evaluate_locomotion_task(
     if value is None:
         raise ConfigError(f"`task` {task} needs `value` (a run from `imlectl train --model value`)")
     episodes, max_steps, seed, workers = options.episodes, options.max_steps, common.seed, common.workers
+    calibration = options.calibration
     check_task_and_planner(task, planner, episodes)
     check_workers(workers)
     if max_steps <= 0:
         raise ConfigError(f"`max_steps` must be > 0, got {max_steps}")
-    check_output(common.out, LOCOMOTION_EVALUATION_KIND, [checkpoint, value])
+    check_locomotion_runtime(planner, common.runtime, calibration is not None)
+    inputs = [checkpoint, value, *([calibration] if calibration else [])]
+    check_output(common.out, LOCOMOTION_EVALUATION_KIND, inputs)
     info = read_checkpoint_info(checkpoint)
     if info.env.split("-")[0] != task:
         raise ConfigError(f"{checkpoint}: trained on {info.env}; `task` {task} needs a {task} checkpoint")
-    build = partial(load_locomotion_planner, planner, checkpoint, value, options.candidates, common.runtime)
+    build = partial(
+        load_locomotion_planner, planner, checkpoint, value, options.candidates, common.runtime, calibration, seed
+    )
     run = partial(evaluate_locomotion, env_family=task, max_steps=max_steps)
     built, results = _run_episodes(build, run, episodes, seed, workers, progress)
     config = _episodes_config(
         task, planner, checkpoint, info.step, built, common.runtime, workers,
         {"dataset": info.env, "value": str(value), "episodes": episodes, "max_steps": max_steps, "seed": seed},
     )  # fmt: skip
-    return write_locomotion_evaluation(common.out, results, config, [input_record(checkpoint), input_record(value)])
+    if isinstance(built, LocomotionIMLEPlanner) and built.quantization is not None:  # its int8 networks' records
+        config |= {"calibration": str(calibration), "quantization": built.quantization}
+    return write_locomotion_evaluation(common.out, results, config, [input_record(path) for path in inputs])
 
 
 def _run_episodes(

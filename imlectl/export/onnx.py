@@ -144,19 +144,25 @@ ONNX_PLANNER: Final = register_planner(
 def _trace(model: IMLEGenerator, opset: int) -> bytes:
     z = torch.zeros(_TRACE_BATCH, model.latent_dim, model.horizon)
     cond = torch.zeros(_TRACE_BATCH, model.condition_dim)
+    return traced_onnx(model, {INPUT_LATENTS: z, INPUT_CONDITION: cond}, OUTPUT_TRAJECTORY, opset)
+
+
+def traced_onnx(module: torch.nn.Module, inputs: dict[str, torch.Tensor], output: str, opset: int) -> bytes:
+    """The ONNX model of `module(*inputs.values())` traced by torch.onnx's TorchScript exporter: the inputs
+    named by their keys, the output `output`, the first axis of each dynamic (one row per sample)."""
     buffer = io.BytesIO()
     with warnings.catch_warnings(), torch.no_grad():
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
         warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
         warnings.filterwarnings("ignore", message="The feature will be removed.*")
         torch.onnx.export(
-            model,
-            (z, cond),
+            module,
+            tuple(inputs.values()),
             buffer,
             dynamo=False,
-            input_names=[INPUT_LATENTS, INPUT_CONDITION],
-            output_names=[OUTPUT_TRAJECTORY],
-            dynamic_axes={name: {0: "batch"} for name in (INPUT_LATENTS, INPUT_CONDITION, OUTPUT_TRAJECTORY)},
+            input_names=list(inputs),
+            output_names=[output],
+            dynamic_axes={name: {0: "batch"} for name in (*inputs, output)},
             opset_version=opset,
             do_constant_folding=True,
         )

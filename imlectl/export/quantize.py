@@ -1,4 +1,5 @@
-"""int8 generators for the ONNX Runtime planner: `imlectl export onnx --quantize int8 --calibration WINDOWS`.
+"""int8 generators for the ONNX Runtime planner (`imlectl export onnx --quantize int8 --calibration WINDOWS`), and
+the quantization of the torch planners' int8 networks (imlectl/export/int8_network.py).
 
 ONNX Runtime's post-training static quantization (`quant_pre_process`, then `quantize_static`), QDQ format: every
 Conv and Gemm of the float32 export (the convolutions; the FiLM and condition linears) gets int8 weights
@@ -25,14 +26,13 @@ from typing import Any, Final
 
 import numpy as np
 
-from imlectl.artifacts import input_record
-from imlectl.datasets.windows import WindowSet, load_windows
 from imlectl.errors import ConfigError
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.planners.onnx_runtime import INPUT_CONDITION, INPUT_LATENTS, QUANTIZATION_KEY
+from imlectl.models.precision import INT8
+from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS, windows_calibration
+from imlectl.planners.onnx_runtime import QUANTIZATION_KEY
 
-QUANTIZATIONS: Final = ("int8",)  # `export onnx --quantize`
-DEFAULT_CALIBRATION_WINDOWS: Final = 256
+QUANTIZATIONS: Final = (INT8,)  # `export onnx --quantize`
 QUANTIZED_OPS: Final = ("Conv", "Gemm")  # the convolutions and the FiLM / condition linears; not ConvTranspose
 _CALIBRATION_BATCH: Final = 32  # rows per calibration run
 
@@ -68,55 +68,29 @@ def quantization_options(
     return Quantization(dtype, calibration, DEFAULT_CALIBRATION_WINDOWS if windows is None else windows, seed)
 
 
-def calibration_inputs(
-    windows: WindowSet, info: CheckpointInfo, latent_dim: int, count: int, seed: int
-) -> dict[str, np.ndarray]:
-    """{INPUT_LATENTS: (N, latent_dim, H), INPUT_CONDITION: (N, C)}: the normalised (start, goal) of N = min(count,
-    windows) windows drawn without replacement, and N standard-normal latents, all from `seed`."""
-    if windows.env != info.env:
-        raise ConfigError(f"`calibration` holds {windows.env} windows, the checkpoint was trained on {info.env}")
-    if windows.horizon != info.run.task.horizon or windows.condition_dim != info.condition_dim:
-        raise ConfigError(
-            f"`calibration` windows have horizon {windows.horizon} and conditions of {windows.condition_dim}, "
-            f"the checkpoint {info.run.task.horizon} and {info.condition_dim}"
-        )
-    rng = np.random.default_rng(seed)
-    starts = np.sort(rng.choice(windows.starts, min(count, len(windows.starts)), replace=False))
-    obs = windows.observation_dim
-    first = windows.trajectories[starts, :obs]
-    cond = (
-        first
-        if windows.conditioning == "start"
-        else np.concatenate([first, windows.trajectories[starts + windows.horizon - 1, :obs]], 1)
-    )
-    latents = rng.standard_normal((len(starts), latent_dim, windows.horizon), dtype=np.float32)
-    return {INPUT_LATENTS: latents, INPUT_CONDITION: cond.astype(np.float32)}
-
-
 def quantize_model(model: bytes, info: CheckpointInfo, latent_dim: int, quantization: Quantization) -> bytes:
     """The int8 QDQ model of the float32 export `model`, calibrated as `quantization` says, with its record."""
     assert quantization.calibration is not None  # Quantization checks it
-    windows = load_windows(quantization.calibration)
-    inputs = calibration_inputs(windows, info, latent_dim, quantization.calibration_windows, quantization.seed)
-    proto = quantize_int8(model, inputs)
-    record = {
-        "dtype": quantization.dtype,
+    calibration = windows_calibration(
+        quantization.calibration, info, latent_dim, quantization.calibration_windows, quantization.seed
+    )
+    proto = quantize_int8(model, calibration.inputs)
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = QUANTIZATION_KEY, json.dumps(qdq_record(calibration.record), sort_keys=True)
+    return proto.SerializeToString()
+
+
+def qdq_record(calibration: dict[str, Any]) -> dict[str, Any]:
+    """The record of what `quantize_int8` does, with `calibration`, the record of the inputs it was calibrated on."""
+    return {
+        "dtype": INT8,
         "format": "QDQ",
         "tool": "onnxruntime.quantization.quantize_static",
         "ops": list(QUANTIZED_OPS),
         "weights": "int8 in 7 bits (reduce_range), symmetric, per output channel",
         "activations": "uint8, asymmetric, per tensor",
-        "calibration": {
-            "method": "MinMax",
-            "windows": len(inputs[INPUT_CONDITION]),
-            "seed": quantization.seed,
-            "latents": "standard normal",
-            "source": input_record(quantization.calibration),
-        },
+        "calibration": calibration,
     }
-    entry = proto.metadata_props.add()
-    entry.key, entry.value = QUANTIZATION_KEY, json.dumps(record, sort_keys=True)
-    return proto.SerializeToString()
 
 
 def quantize_int8(model: bytes, inputs: dict[str, np.ndarray], exclude: Sequence[str] = ()) -> Any:

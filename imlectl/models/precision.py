@@ -1,4 +1,4 @@
-"""Network precisions of the planners (`--dtype`): fp32, bf16, and mixed.
+"""Network precisions of the planners (`--dtype`): fp32, bf16, mixed, and int8.
 
 - "fp32": float32 weights and activations.
 - "bf16": the weights cast to bfloat16; inputs follow them (AMX makes the products fast on recent Xeons).
@@ -8,6 +8,10 @@
   call; and the narrow layers, GroupNorm and the conditioning carry most of the bf16 rounding error of a
   small network (docs/benchmarks.md: the navigation generator's controls move 0.3 % in "mixed", 2.5 % in
   "bf16"). The products are the time-major layout's (imlectl/models/time_major.py), so "mixed" needs it.
+- "int8": the torch network keeps float32 weights, and its forward runs ONNX Runtime's static QDQ int8 graph of
+  its channels-first export instead (imlectl/planners/int8.py): channels-first, eager (the torch code around
+  the network), on the CPU. The locomotion imle planner's networks run so; an `export onnx --quantize int8`
+  file is the ONNX planner's int8 graph.
 """
 
 from __future__ import annotations
@@ -20,16 +24,23 @@ from torch import nn
 from imlectl.errors import ConfigError
 from imlectl.models.unet import LayoutNetwork
 
-PRECISIONS: Final[dict[str, torch.dtype]] = {"fp32": torch.float32, "bf16": torch.bfloat16, "mixed": torch.float32}
-INT8: Final = "int8"  # not a torch precision: the ONNX planner's quantized graph (imlectl/export/quantize.py)
+INT8: Final = "int8"  # the network's forward on ONNX Runtime's int8 graph (imlectl/planners/int8.py)
+# each precision's torch weight dtype (int8: the torch network's, float32; its int8 weights are the ONNX graph's)
+PRECISIONS: Final[dict[str, torch.dtype]] = {
+    "fp32": torch.float32,
+    "bf16": torch.bfloat16,
+    "mixed": torch.float32,
+    INT8: torch.float32,
+}
 
 
 def check_precision(precision: str, layout: str) -> None:
-    """ConfigError for an unknown precision, or "mixed" outside the time-major layout."""
-    if precision == INT8:
+    """ConfigError for an unknown precision, "mixed" outside the time-major layout, or "int8" outside the
+    channels-first one."""
+    if precision == INT8 and layout != "channels-first":
         raise ConfigError(
-            "`runtime.dtype` int8 is an ONNX file's: export it with `quantize` int8 and run the .onnx file as "
-            "`checkpoint` with `planner` imle-onnx (docs/deploy.md)"
+            f"`runtime.dtype` int8 runs the int8 ONNX graph of the channels-first network; use `runtime.layout` "
+            f"channels-first, not {layout}"
         )
     if precision not in PRECISIONS:
         raise ConfigError(f"unknown dtype {precision!r}; known: {', '.join(PRECISIONS)}")
@@ -38,6 +49,14 @@ def check_precision(precision: str, layout: str) -> None:
             f"`runtime.dtype` mixed runs in the time-major layout's GEMMs; use `runtime.layout` time-major, "
             f"not {layout}"
         )
+
+
+def check_int8_runtime(graph: str, device: str) -> None:
+    """ConfigError for a graph or device the int8 network cannot run with (ONNX Runtime, on the CPU)."""
+    if graph != "eager":
+        raise ConfigError(f"`runtime.dtype` int8 runs the network on ONNX Runtime; `runtime.graph` {graph} is torch's")
+    if device != "cpu":
+        raise ConfigError(f"`runtime.dtype` int8 runs on the CPU; `runtime.device` {device} is not supported")
 
 
 def set_precision(model: nn.Module, precision: str, device: torch.device | str = "cpu") -> nn.Module:

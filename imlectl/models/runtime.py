@@ -16,7 +16,7 @@ from imlectl.config import check_layout
 from imlectl.devices import DEVICES, device_description, resolve_device
 from imlectl.errors import ConfigError
 from imlectl.models.frozen import check_graph
-from imlectl.models.precision import check_precision
+from imlectl.models.precision import INT8, check_int8_runtime, check_precision
 
 FLAGS_CHOSE: Final = "flags"  # Runtime.chosen_by of settings given, not chosen by the default rule
 
@@ -25,7 +25,7 @@ FLAGS_CHOSE: Final = "flags"  # Runtime.chosen_by of settings given, not chosen 
 class Runtime:
     """A network's runtime settings; ConfigError at construction for an unknown or inconsistent one."""
 
-    dtype: str = "fp32"  # fp32, bf16 or mixed (imlectl/models/precision.py; mixed needs time-major)
+    dtype: str = "fp32"  # fp32, bf16, mixed or int8 (imlectl/models/precision.py; mixed time-major, int8 eager)
     graph: str = "eager"  # eager or compiled (imlectl/models/frozen.py)
     layout: str = "channels-first"  # channels-first, channels-last or time-major (imlectl/models/unet.py)
     device: str = "cpu"  # cpu or cuda (imlectl/devices.py)
@@ -37,6 +37,8 @@ class Runtime:
         check_precision(self.dtype, self.layout)
         if self.device not in DEVICES:  # whether CUDA is usable is asked where the network moves (torch_device)
             raise ConfigError(f"unknown `runtime.device` {self.device!r}; known: {', '.join(DEVICES)}")
+        if self.dtype == INT8:
+            check_int8_runtime(self.graph, self.device)
 
     @property
     def torch_device(self) -> torch.device:

@@ -12,14 +12,17 @@ select = scoring and ranking.
 
 The networks are the IMLE generator (imlectl/models/imle.py) or the denoiser (imlectl/models/diffusion.py),
 and the value function (imlectl/models/value.py), trained (`load_locomotion_planner`, for `imlectl eval --task
-hopper`) or with random weights (`imlectl bench --task loco`).
+hopper`) or with random weights (`imlectl bench --task loco`). With `runtime.dtype` int8 the imle planner runs
+both its networks on their int8 graphs (imlectl/planners/int8.py, `Int8Networks`): the generator calibrated on
+the given latents and conditions (a run's training windows, or bench's hopper states), the value on the float32
+generator's outputs for them at step 0, the step it scores at.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Final, NamedTuple
 
 import numpy as np
 import torch
@@ -33,11 +36,22 @@ from imlectl.models.checkpoint import CheckpointInfo
 from imlectl.models.diffusion import Inpainting, TemporalDenoiser, start_inpainting
 from imlectl.models.frozen import network_forward
 from imlectl.models.imle import IMLEGenerator
+from imlectl.models.precision import INT8
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.models.samplers import DDPMSampler, build_diffusion_sampler
 from imlectl.models.value import ValueFunction
 from imlectl.planners.base import PlanContext
 from imlectl.planners.generator import GeneratorPlanner, Sampled
+from imlectl.planners.int8 import (
+    DEFAULT_CALIBRATION_WINDOWS,
+    Calibration,
+    Int8Network,
+    int8_network,
+    windows_calibration,
+)
+
+INT8_PLANNERS: Final = ("imle",)  # the locomotion planners whose networks run int8 (`runtime.dtype` int8)
+VALUE_INPUTS: Final = ("x", "t")  # the value function's forward arguments: trajectories (N, H, D), steps (N,)
 
 
 def _value_costs(values: torch.Tensor, num_candidates: int) -> np.ndarray:
@@ -60,11 +74,36 @@ class _ValueRanked(GeneratorPlanner[PlanContext]):
         return torch.from_numpy(self._obs_norm.normalize(ctx.observation))
 
 
+class Int8Networks(NamedTuple):
+    """The imle planner's networks on their int8 graphs."""
+
+    generator: Int8Network  # (z (N, latent_dim, H), cond (B_c, C)) -> normalised trajectories (N, H, D)
+    value: Int8Network  # (x (N, H, D), t ()) -> values (N,)
+
+    def record(self) -> dict[str, Any]:
+        """What an evaluation or benchmark records: each network's quantization record."""
+        return {"generator": self.generator.record, "value": self.value.record}
+
+
+def int8_networks(model: IMLEGenerator, value: ValueFunction, calibration: Calibration) -> Int8Networks:
+    """`model` and `value` on their int8 graphs: the generator calibrated on `calibration`, the value function on
+    the float32 generator's outputs for it at step 0 (the step it scores candidates at); ConfigError without the
+    deploy extra."""
+    inputs = {name: torch.from_numpy(x) for name, x in calibration.inputs.items()}
+    generator = int8_network(model, inputs, calibration.record)
+    with torch.no_grad():  # not inference_mode: the export traces these tensors
+        trajectories = model(*inputs.values())
+    scored = dict(zip(VALUE_INPUTS, (trajectories, torch.zeros(len(trajectories))), strict=True))
+    outputs = "the float32 generator's outputs for the generator's calibration inputs, at step 0"
+    return Int8Networks(generator, int8_network(value, scored, calibration.record | {"inputs": outputs}))
+
+
 class LocomotionIMLEPlanner(_ValueRanked):
     """Score-ranked IMLE: K candidates from one generator pass, the one of highest value chosen.
 
     The core's hooks (imlectl/planners/generator.py) on normalised candidates (B, K, H, D): the value scores them
-    where they are (on the network's device), `trajectories` unnormalises them.
+    where they are (on the network's device), `trajectories` unnormalises them. With `int8` both networks run on
+    their int8 graphs instead, and `quantization` holds their records (None: the torch networks).
     """
 
     name = "imle"
@@ -76,9 +115,13 @@ class LocomotionIMLEPlanner(_ValueRanked):
         info: CheckpointInfo,
         num_candidates: int,
         graph: str = "eager",
+        int8: Int8Networks | None = None,
     ):
         super().__init__(model, value, info, num_candidates, graph)
         self._value = network_forward(value, graph)
+        self.quantization = None if int8 is None else int8.record()
+        if int8 is not None:
+            self._forward, self._value = int8.generator, int8.value
 
     def sample(self, ctx: PlanContext, generator: torch.Generator | None) -> Sampled:
         """Normalised candidates (B, K, H, D) on the network's device, their computation finished."""
@@ -185,11 +228,14 @@ def load_locomotion_planner(
     value_checkpoint: Path,
     num_candidates: int | None = None,
     runtime: Runtime = DEFAULT_RUNTIME,
+    calibration: Path | None = None,
+    calibration_seed: int = 0,
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
     """Planner `name` around a trained generator (imle) or denoiser (diffuser) and a trained value function.
 
     `runtime` (imlectl/models/runtime.py): device cuda runs the imle planner's networks on the GPU (Diffuser:
-    CPU only).
+    CPU only); dtype int8 runs them on their int8 graphs, calibrated on DEFAULT_CALIBRATION_WINDOWS windows of
+    `calibration` (the generator's training windows) drawn with `calibration_seed`.
 
     Both runs must come from the same windows (the value scores candidates in the generator's normalised
     units); the diffuser's value must share its diffusion schedule. ConfigError names the mismatch.
@@ -198,7 +244,7 @@ def load_locomotion_planner(
 
     if name not in LOCOMOTION_PLANNERS:
         raise ConfigError(f"unknown locomotion `planner` {name!r}; known: {', '.join(LOCOMOTION_PLANNERS)}")
-    check_locomotion_runtime(name, runtime)
+    check_locomotion_runtime(name, runtime, calibration is not None)
     model, info = load_model(checkpoint)
     value, value_info = load_model(value_checkpoint)
     family = _GENERATOR_FAMILIES[name]
@@ -214,27 +260,50 @@ def load_locomotion_planner(
             f"{value_checkpoint}: trained over {value_steps} diffusion steps, the denoiser over {steps}; "
             "train the value with the denoiser's preset"
         )
-    return locomotion_planner(name, model, value, info, num_candidates or info.run.plan.num_candidates, runtime)
+    k = num_candidates or info.run.plan.num_candidates
+    if calibration is None:
+        return locomotion_planner(name, model, value, info, k, runtime)
+    count = DEFAULT_CALIBRATION_WINDOWS
+    inputs = windows_calibration(calibration, info, model.latent_dim, count, calibration_seed)
+    return locomotion_planner(name, model, value, info, k, runtime, inputs)
 
 
-def check_locomotion_runtime(name: str, runtime: Runtime) -> None:
-    """ConfigError for a runtime locomotion planner `name` cannot run with (Diffuser runs on the CPU only)."""
+def check_locomotion_runtime(name: str, runtime: Runtime, calibrated: bool) -> None:
+    """ConfigError for a runtime locomotion planner `name` cannot run with (Diffuser: the CPU only, no int8
+    networks), or for int8 without calibration inputs and calibration inputs without int8 (`calibrated`)."""
     if runtime.device != "cpu" and name != "imle":
         raise ConfigError(
             f"locomotion planner {name!r} runs on the CPU only; `runtime.device` {runtime.device} works for imle"
         )
+    if runtime.dtype == INT8 and name not in INT8_PLANNERS:
+        raise ConfigError(
+            f"locomotion planner {name!r} has no int8 networks; `runtime.dtype` int8 is for {', '.join(INT8_PLANNERS)}"
+        )
+    if runtime.dtype == INT8 and not calibrated:
+        raise ConfigError("`runtime.dtype` int8 needs `calibration`, the generator's training windows")
+    if calibrated and runtime.dtype != INT8:
+        raise ConfigError(f"`calibration` calibrates `runtime.dtype` int8; the networks run {runtime.dtype}")
 
 
 def locomotion_planner(
-    name: str, model: nn.Module, value: nn.Module, info: CheckpointInfo, num_candidates: int, runtime: Runtime
+    name: str,
+    model: nn.Module,
+    value: nn.Module,
+    info: CheckpointInfo,
+    num_candidates: int,
+    runtime: Runtime,
+    calibration: Calibration | None = None,
 ) -> LocomotionIMLEPlanner | LocomotionDiffuserPlanner:
-    """Planner `name` (imle or diffuser) around built networks, cast and laid out as `runtime` says."""
+    """Planner `name` (imle or diffuser) around built networks, cast and laid out as `runtime` says; dtype int8
+    quantizes the imle planner's networks on `calibration` (`int8_networks`)."""
     from imlectl.models.precision import set_precision
     from imlectl.models.unet import set_layout
 
+    check_locomotion_runtime(name, runtime, calibration is not None)
     model, value = (set_precision(net, runtime.dtype, runtime.torch_device) for net in (model, value))
     set_layout(model, runtime.layout)
     set_layout(value, runtime.layout)
     if name == "imle":
-        return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=runtime.graph)
+        int8 = None if calibration is None else int8_networks(model, value, calibration)
+        return LocomotionIMLEPlanner(model, value, info, num_candidates, graph=runtime.graph, int8=int8)
     return LocomotionDiffuserPlanner(model, value, info, num_candidates)

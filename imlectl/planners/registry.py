@@ -31,7 +31,7 @@ from imlectl.devices import resolve_device
 from imlectl.errors import ConfigError
 from imlectl.families import PLANNER_ALIASES, canonical_planner
 from imlectl.models.checkpoint import CheckpointInfo
-from imlectl.models.precision import set_precision
+from imlectl.models.precision import INT8, set_precision
 from imlectl.models.registry import load_model
 from imlectl.models.runtime import DEFAULT_RUNTIME, Runtime
 from imlectl.models.unet import set_layout
@@ -268,6 +268,12 @@ def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
 def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runtime) -> None:
     """ConfigError for a runtime or candidate count that planner `spec` cannot run with."""
     name, device, layout = spec.name, runtime.device, runtime.layout
+    if runtime.dtype == INT8:
+        raise ConfigError(
+            f"planner {name!r} has no int8 networks here: `runtime.dtype` int8 is the locomotion imle planner's "
+            "(`task` hopper, walker2d, halfcheetah; bench `task` loco), or an ONNX file's: export it with `quantize` "
+            "int8 and run the .onnx file as `checkpoint` with `planner` imle-onnx (docs/deploy.md)"
+        )
     resolve_device(device)  # CUDA asked for and not usable: said before what the planner supports
     if device != "cpu" and not spec.device:
         on_device = _names(lambda s: s.device)
