@@ -165,7 +165,7 @@ def test_bench_times_imle_onnx_in_fp32_and_int8_and_records_the_calibration(
 ) -> None:
     from imlectl.artifacts import read_manifest, read_table
     from imlectl.cli import main
-    from imlectl.export.quantize import DEFAULT_CALIBRATION_WINDOWS
+    from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS
 
     args = ["bench", "--checkpoint", str(tiny_run), "--data", str(umaze_windows), "--planners", "imle,imle-onnx"]
     with pytest.raises(SystemExit) as exit_info:
@@ -217,7 +217,7 @@ def test_bad_int8_bench_and_eval_options_are_one_error_line(
     capsys: pytest.CaptureFixture, tiny_run: Path, tmp_path: Path
 ) -> None:
     bench = ["bench", "--checkpoint", str(tiny_run), "--dtype", "fp32,int8", "--out", str(tmp_path / "b")]
-    refused(capsys, "--dtype int8 is the quantized ONNX graph of --planners imle-onnx; not of imle", *bench)
+    refused(capsys, "--dtype int8 runs the int8 networks of --planners imle-onnx on --task maze2d; not of imle", *bench)
     refused(
         capsys,
         "--dtype int8 quantizes --checkpoint, a trained maze2d run, calibrated on --data",
@@ -227,7 +227,8 @@ def test_bad_int8_bench_and_eval_options_are_one_error_line(
     ev = ["eval", "--planner", "imle-onnx", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run)]
     refused(
         capsys,
-        "--dtype int8 is an ONNX file's: export it with --quantize int8",
+        "planner 'imle-onnx' has no int8 networks here: --dtype int8 is the locomotion imle planner's (--task "
+        "hopper, walker2d, halfcheetah; bench --task loco), or an ONNX file's: export it with --quantize int8",
         *ev,
         "--dtype",
         "int8",
