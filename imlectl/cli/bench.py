@@ -81,8 +81,8 @@ def bench(
         Path | None,
         typer.Option(
             "--data",
-            help="navigation: eth-ucy-windows (UCY scenes); --dtype int8: the --checkpoint's training windows to "
-            "calibrate on; --train: the windows to train on.",
+            help="navigation: eth-ucy-windows (UCY scenes); maze2d --dtype int8: the --checkpoint's training windows "
+            "to calibrate on; --train: the windows to train on.",
         ),
     ] = None,
     planners: Annotated[
