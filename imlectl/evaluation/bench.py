@@ -290,7 +290,9 @@ def bench_planning(
 
 def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, Any]]:
     """Median / p95 per case, each median's ratio to the reference planner's at the same batch and dtype, and to
-    its own case's in float32 (`ratio_to_fp32`, NaN where fp32 was not timed).
+    its own case's in float32 (`ratio_to_fp32`): the same planner and batch in float32 with the same graph and
+    layout, or else in the first graph and layout float32 was timed in (an int8 case runs eager and channels-first
+    beside the default rule's compiled time-major float32); NaN where fp32 was not timed.
 
     An IMLE planner's row refers to the reference with the same graph; any other planner's (always eager) to the
     reference with the first graph timed (without --graph the default rule's: what a user runs). Likewise for
@@ -321,6 +323,10 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
             }
         )
     by_key = {tuple(s[c] for c in _CASE_COLUMNS): s["median_ms"] for s in summary}
+    first_fp32: dict[tuple, float] = {}  # (planner, batch) -> the median of the first float32 case timed
+    for planner, batch, dtype, graph, layout in zip(*(rows[c] for c in _CASE_COLUMNS), strict=True):
+        if dtype == "fp32":
+            first_fp32.setdefault((planner, batch), by_key[(planner, batch, dtype, graph, layout)])
     cases = zip(rows["planner"], rows["graph"], rows["layout"], strict=True)
     timed = [(graph, layout) for planner, graph, layout in cases if planner == reference]
     first_graph, first_layout = timed[0] if timed else (None, None)
@@ -330,7 +336,8 @@ def summarize_planning(rows: dict[str, list], reference: str) -> list[dict[str, 
         layout = s["layout"] if s["layout"] in ref_layouts else first_layout
         ref = by_key.get((reference, s["batch"], s["dtype"], graph, layout))
         s[f"ratio_to_{reference}"] = float(s["median_ms"] / ref) if ref else float("nan")
-        fp32 = by_key.get((s["planner"], s["batch"], "fp32", s["graph"], s["layout"]))
+        own = by_key.get((s["planner"], s["batch"], "fp32", s["graph"], s["layout"]))
+        fp32 = own or first_fp32.get((s["planner"], s["batch"]))
         s["ratio_to_fp32"] = float(s["median_ms"] / fp32) if fp32 else float("nan")
     return summary
 

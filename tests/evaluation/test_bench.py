@@ -100,6 +100,34 @@ def test_bench_cases_time_layouts_of_networks_and_ratios_match_the_layout() -> N
         bench_cases(["imle"], [1], ["fp32"], ["eager"], ["nhwc"])
 
 
+def test_int8_cases_run_eager_channels_first_and_their_ratio_refers_to_the_default_fp32(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(fastest, "cpp_compiler", lambda: "g++")
+    cases = bench_cases(["imle", "diffuser"], [64], ["fp32", "int8"], task="loco")
+    assert [(c.planner, c.dtype, c.graph, c.layout) for c in cases] == [
+        ("imle", "fp32", "compiled", "time-major"),  # the default rule's
+        ("imle", "int8", "eager", "channels-first"),  # the int8 networks' (ONNX Runtime, channels-first export)
+        ("diffuser", "fp32", "eager", "channels-first"),  # no int8 networks: no int8 case
+    ]
+    assert cases[1].chosen_by.startswith("default rule: graph eager, layout channels-first; the int8 network")
+    rows = {
+        "planner": ["imle", "imle"] * 2,
+        "batch": [64] * 4,
+        "dtype": ["fp32", "int8"] * 2,
+        "graph": ["compiled", "eager"] * 2,
+        "layout": ["time-major", "channels-first"] * 2,
+        "wall_ms": [150.0, 100.0, 160.0, 100.0],
+    }
+    rows |= {k: [0.0] * 4 for k in ("generate_ms", "refine_ms", "select_ms")}
+    ratios = {s["dtype"]: s["ratio_to_fp32"] for s in summarize_planning(rows, "imle")}
+    assert ratios == {"fp32": 1.0, "int8": pytest.approx(100 / 155)}
+    with pytest.raises(ConfigError, match="int8 runs the int8 networks of `planners` imle on `task` loco; not of diff"):
+        bench_cases(["diffuser"], [64], ["int8"], task="loco")
+    with pytest.raises(ConfigError, match="`graph` eager and `layout` channels-first only"):
+        bench_cases(["imle"], [64], ["int8"], ["compiled"], task="loco")
+
+
 @pytest.mark.bf16
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
     args = ["bench", "--checkpoint", str(tiny_run), "--batch", "2", "--dtype", "fp32,bf16", "--repeats", "3"]

@@ -74,6 +74,23 @@ def test_mixed_outside_the_time_major_layout_is_a_clear_error() -> None:
         check_precision("fp16", "time-major")
 
 
+def test_int8_keeps_the_torch_network_float32_and_runs_eager_channels_first_on_the_cpu() -> None:
+    from imlectl.models.fastest import choose_runtime
+    from imlectl.models.runtime import Runtime
+
+    model = set_precision(_generator(), "int8")  # its int8 form is the ONNX graph (imlectl/planners/int8.py)
+    assert all(p.dtype == torch.float32 for p in model.parameters())
+    runtime = choose_runtime("int8", None, None, "cpu", has_graph=True)
+    assert (runtime.graph, runtime.layout) == ("eager", "channels-first")
+    for settings, refusal in (
+        ({"layout": "time-major"}, "`runtime.dtype` int8 .* use `runtime.layout` channels-first, not time-major"),
+        ({"graph": "compiled"}, "`runtime.dtype` int8 runs the network on ONNX Runtime; `runtime.graph` compiled"),
+        ({"device": "cuda"}, "`runtime.dtype` int8 runs on the CPU; `runtime.device` cuda is not supported"),
+    ):
+        with pytest.raises(ConfigError, match=refusal):
+            Runtime("int8", **settings)
+
+
 def test_bench_runs_mixed_only_in_the_time_major_layout() -> None:
     cases = bench_cases(["imle"], [64], ["fp32", "mixed"], ["compiled"], ["channels-last", "time-major"])
     assert [(c.dtype, c.layout) for c in cases] == [
