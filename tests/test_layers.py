@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 PACKAGE = Path(__file__).resolve().parent.parent / "imlectl"
 
@@ -73,3 +74,19 @@ def test_imle_onnx_from_a_run_exports_through_the_registered_factory(tiny_run: P
         pytest.skip("onnx is installed: tests/deploy/test_onnx.py runs the planner itself")
     with pytest.raises(ConfigError, match="onnx is not installed; install the deploy extra"):
         build_planner("imle-onnx", tiny_run, num_candidates=4)  # the in-memory export asks for onnx
+
+
+def test_an_int8_network_reaches_the_export_layers_quantizer_by_name() -> None:
+    from imlectl.errors import ConfigError
+    from imlectl.planners.int8 import QUANTIZER_OWNER, int8_network
+
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("onnxruntime is installed: tests/deploy/test_int8_locomotion.py runs the int8 networks")
+    inputs = {"x": torch.zeros(4, 3)}
+    with pytest.raises(ConfigError, match="int8 runs on ONNX Runtime: onnx or onnxruntime is not installed"):
+        int8_network(torch.nn.Linear(3, 1), inputs, {"method": "MinMax"})
+    assert QUANTIZER_OWNER in sys.modules  # imported by its name, as the planner registry imports its owners
