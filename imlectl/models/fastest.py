@@ -13,9 +13,10 @@ time-major). The precision, where `--dtype` is not given, is float32 except on a
 (`BF16_CPU_DTYPE`, docs/benchmarks.md "Planning latency" and "Mixed precision and the compiled cost"):
 navigation `mixed` (IMLE-MPPI K 64 6.59 against 7.96 ms), locomotion `bf16` (the 512-channel levels' GEMMs),
 Maze2D float32 (at K 1 neither pays). On a CPU without the kernels bf16 runs on reference loops, 10-90x
-slower (docs/benchmarks.md, "A CPU without bfloat16 kernels"). int8 is never chosen: it needs calibration
-windows and moves the output by about 4 %. The runtime records which settings the rule chose and why
-(`Runtime.chosen_by`).
+slower (docs/benchmarks.md, "A CPU without bfloat16 kernels"). int8 is never chosen (it needs calibration
+windows and moves the output by 4-7 %); given, it runs the channels-first network's int8 graph on ONNX
+Runtime and the torch code around it eagerly (imlectl/models/precision.py), so the rule gives it eager and
+channels-first. The runtime records which settings the rule chose and why (`Runtime.chosen_by`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from typing import Final
 from imlectl.cpu_features import has_bf16_kernels, instruction_set
 from imlectl.errors import ConfigError
 from imlectl.models.frozen import check_graph, cpp_compiler
+from imlectl.models.precision import INT8
 from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 
 FAST_LAYOUT: Final = {"compiled": "time-major", "eager": "channels-first"}  # each graph's fastest layout
@@ -33,8 +35,10 @@ BF16_CPU_DTYPE: Final = {"maze2d": "fp32", "navigation": "mixed", "locomotion": 
 PROBLEMS: Final = tuple(BF16_CPU_DTYPE)  # what `problem` names: the planning problems of eval, bench and serve
 
 
-def fastest_graph(has_graph: bool, device: str) -> tuple[str, str]:
+def fastest_graph(has_graph: bool, device: str, dtype: str = "fp32") -> tuple[str, str]:
     """(graph, why) of the rule: "compiled" on the CPU where a C++ compiler is found, else "eager"."""
+    if dtype == INT8:
+        return "eager", "the int8 network runs on ONNX Runtime"
     if not has_graph:
         return "eager", "this planner's network runs eagerly"
     if device != "cpu":
@@ -66,19 +70,20 @@ def chosen_settings(
 
     `has_graph`: whether the planner's network can run as a compiled graph (PlannerSpec.compiled_graph);
     `problem`: one of PROBLEMS, whose measured-fastest dtype the rule picks. dtype "mixed" needs the time-major
-    layout, so the rule gives it that one whatever the graph.
+    layout, so the rule gives it that one whatever the graph; "int8" the channels-first one.
     """
     if graph is not None:
         check_graph(graph)
     chosen: list[str] = []
     reasons: list[str] = []
     if graph is None or layout is None:
-        best, why = fastest_graph(has_graph, device)
+        best, why = fastest_graph(has_graph, device, dtype or "fp32")
         if graph is None:
             graph = best
             chosen.append(f"graph {best}")
         if layout is None:  # a network without a graph choice runs eagerly, whatever the graph says
-            layout = "time-major" if dtype == "mixed" else FAST_LAYOUT[graph if has_graph else "eager"]
+            fastest = FAST_LAYOUT[graph if has_graph else "eager"]
+            layout = {"mixed": "time-major", INT8: "channels-first"}.get(dtype or "", fastest)
             chosen.append(f"layout {layout}")
         reasons.append(why)
     if dtype is None:
