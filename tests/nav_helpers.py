@@ -102,3 +102,47 @@ def random_nav_run(out: Path) -> Path:
     state = TrainingState(step=0, model=weights, ema=weights, optimizer=optimizer, rng=torch.get_rng_state(), log=[])
     save_checkpoint(out, info, state, [])
     return out
+
+
+def synthetic_windows(out: Path, train: int = 64, test: int = 4) -> Path:
+    """An eth-ucy-windows artifact at `out` of straight walks (seed 0): `train` train and `test` test windows of
+    H 20 at dt 0.4, 2 past steps, 3 neighbour slots (the last one empty); written without trajdata, for tests
+    in environments without it (the deploy extra's)."""
+    import numpy as np
+
+    from imlectl.datasets.eth_ucy.augment import identity_transforms
+    from imlectl.datasets.eth_ucy.config import build_config
+    from imlectl.datasets.eth_ucy.extract import Windows
+    from imlectl.datasets.eth_ucy.prepare import write_windows_artifact
+
+    horizon, past, slots, dt = 20, 2, 3, 0.4
+    config = build_config("nav-h20", history=past, max_neighbours=slots, eval_scenes=test)
+    rng = np.random.default_rng(0)
+    n = train + test
+    steps = np.arange(-past, horizon + 1) * dt  # (T,) seconds from the current step
+    start, velocity = rng.uniform(-4, 4, (n, slots + 1, 1, 2)), rng.uniform(-1.2, 1.2, (n, slots + 1, 1, 2))
+    states = np.concatenate(
+        [start + velocity * steps[:, None], np.broadcast_to(velocity, start.shape[:2] + (len(steps), 2))], -1
+    )
+    states[:, -1] = 0.0  # the empty slot
+    mask = np.ones((n, slots), bool)
+    mask[:, -1] = False
+    windows = Windows(
+        ego_history=states[:, 0, : past + 1],
+        ego_future=states[:, 0, past + 1 :],
+        neighbour_history=states[:, 1:, : past + 1],
+        neighbour_history_mask=np.repeat(mask[..., None], past + 1, -1),
+        neighbour_future=states[:, 1:, past + 1 :],
+        neighbour_future_mask=np.repeat(mask[..., None], horizon, -1),
+        neighbour_mask=mask,
+        scene_set=np.array(["eth"] * train + ["zara1"] * test),
+        scene=np.array(["biwi_eth"] * train + ["crowds_zara01"] * test),
+        agent_id=np.array([str(i) for i in range(n)]),
+        time_step=np.arange(n, dtype=np.int64),
+    )
+    split = np.array(["train"] * train + ["test"] * test)
+    raw = out.parent / "raw"
+    raw.mkdir(parents=True, exist_ok=True)
+    record = {"dataset": "eth-ucy", "preset": "nav-h20", **config.as_dict(), "num_train": train, "num_test": test}
+    write_windows_artifact(out, windows, identity_transforms(n), split, config, record, raw)
+    return out

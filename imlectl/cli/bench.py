@@ -81,8 +81,9 @@ def bench(
         Path | None,
         typer.Option(
             "--data",
-            help="navigation: eth-ucy-windows (UCY scenes); maze2d --dtype int8: the --checkpoint's training windows "
-            "to calibrate on; --train: the windows to train on.",
+            help="navigation: eth-ucy-windows (UCY scenes of its test split; --dtype int8 calibrates on its train "
+            "split); maze2d --dtype int8: the --checkpoint's training windows to calibrate on; --train: the windows "
+            "to train on.",
         ),
     ] = None,
     planners: Annotated[
@@ -105,7 +106,8 @@ def bench(
             "--dtype",
             help="Comma-separated: fp32, bf16, mixed (time-major layout only), int8 (imle-onnx: the --checkpoint "
             "quantized in memory as `export onnx --quantize int8`, calibrated on 256 --data windows drawn with "
-            "--seed; loco imle: its generator and value on ONNX Runtime's int8 graphs, calibrated on hopper "
+            "--seed; navigation imle, imle-mppi: the generator on ONNX Runtime's int8 graph, calibrated likewise; "
+            "loco imle: its generator and value on ONNX Runtime's int8 graphs, calibrated on hopper "
             "states); with --train also auto (default there: fp32).",
             show_default=FASTEST,
         ),

@@ -70,8 +70,9 @@ def evaluate(
         Path | None,
         typer.Option(
             "--calibration",
-            help="--dtype int8: the --checkpoint's training windows, 256 drawn with --seed to calibrate on.",
-            rich_help_panel=LOCOMOTION,
+            help="--dtype int8: the --checkpoint's training windows (ucy: its eth-ucy-windows, the train split), "
+            "256 drawn with --seed to calibrate on.",
+            rich_help_panel=RUNTIME,
         ),
     ] = None,
     data: Annotated[
@@ -158,7 +159,8 @@ def evaluate(
         typer.Option(
             "--dtype",
             help="Network precision: fp32, bf16, mixed (bf16 wide layers; time-major), or int8: locomotion imle's "
-            "generator and value on ONNX Runtime's int8 graphs (--calibration). An `export onnx --quantize int8` "
+            "generator and value, or ucy imle / imle-mppi's generator, on ONNX Runtime's int8 graphs "
+            "(--calibration). An `export onnx --quantize int8` "
             "file runs int8 as it is (--planner imle-onnx, Maze2D; --dtype left fp32).",
             show_default=FASTEST,
             rich_help_panel=RUNTIME,

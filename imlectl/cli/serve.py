@@ -195,6 +195,8 @@ def _torch_planner(
     if NAVIGATION not in spec.domains:
         known = ", ".join(planners_for(NAVIGATION))
         raise ConfigError(f"--planner {planner_name} does not plan navigation; serve takes {known}")
+    if runtime.dtype == "int8":
+        raise ConfigError("serve runs no int8 networks (they need calibration windows); --dtype int8 is eval's")
     if spec.compiled_graph:  # the server compiles before it binds: say why it takes a while
         console.print(runtime_note(runtime), highlight=False)
     torch.manual_seed(seed)

@@ -97,10 +97,13 @@ def bench_cases(
 
 
 def int8_planners(task: str) -> tuple[str, ...]:
-    """The planners with int8 cases on bench `task`: the locomotion imle planner's networks (loco), or the
-    quantized generator of the ONNX planner (imle-onnx; maze2d)."""
+    """The planners with int8 cases on bench `task`: the locomotion imle planner's networks (loco), the
+    navigation generator of the `int8` planners (imle, imle-mppi; navigation), or the quantized generator of the
+    ONNX planner (imle-onnx; maze2d)."""
     if task == "loco":
         return INT8_PLANNERS
+    if task == NAVIGATION:
+        return tuple(p for p in planners_for(NAVIGATION) if planner_spec(p).int8)
     return tuple(p for p in planners_for(MAZE2D) if planner_spec(p).onnx)
 
 
@@ -146,6 +149,8 @@ def _bench_planner(
         if checkpoint is not None:
             raise ConfigError("bench `task` loco times random weights (latency needs no training); drop `checkpoint`")
         return loco_planner(case.planner, case.batch, runtime, seed)
+    if case.dtype == INT8 and task == NAVIGATION:  # calibrated on the train split of `data`, timed on its test split
+        return build_planner(case.planner, checkpoint, case.batch, runtime, calibration=data, calibration_seed=seed)
     if case.dtype == INT8:
         return _int8_planner(case, checkpoint, data, seed)
     spec = planner_spec(case.planner)
@@ -183,12 +188,18 @@ def int8_generator(checkpoint: Path, data: Path, seed: int) -> bytes:
 
 def int8_record(task: str, checkpoint: Path | None, data: Path | None, seed: int) -> dict[str, Any]:
     """The quantization record (imlectl/export/quantize.py) of the int8 cases' networks, calibration included:
-    the locomotion imle planner's generator and value function (loco), or the ONNX planner's generator."""
+    the locomotion imle planner's generator and value function (loco), the navigation generator (navigation), or
+    the ONNX planner's generator."""
+    from imlectl.export.quantize import qdq_record
+    from imlectl.planners.nav_int8 import nav_calibration
     from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
     if task == "loco":
         return hopper_int8_networks(seed)[3].record()
     assert checkpoint is not None and data is not None  # bench_planning checks them
+    if task == NAVIGATION:
+        model, info = load_model(checkpoint)
+        return qdq_record(nav_calibration(data, info, model.latent_dim, seed=seed).record)
     record = OnnxIMLEPlanner(int8_generator(checkpoint, data, seed)).quantization
     assert record is not None  # quantize_model writes it
     return record
@@ -244,7 +255,9 @@ def bench_planning(
     checkpoint.
     loco: Hopper-v5 states, hopper-sized imle / diffuser networks and value function with random weights.
     dtype "int8" (maze2d, imle-onnx): the generator of `checkpoint` quantized in memory, calibrated on the
-    training windows `data` (`int8_generator`); (loco, imle): the generator and value function on their int8
+    training windows `data` (`int8_generator`); (navigation, imle and imle-mppi): the generator's int8 graph,
+    calibrated on the train split of `data`, whose test split holds the timed scenes (imlectl/planners/nav_int8.py);
+    (loco, imle): the generator and value function on their int8
     graphs, calibrated on hopper states (imlectl/evaluation/bench_loco.py).
     """
     if task not in BENCH_TASKS:
@@ -253,11 +266,12 @@ def bench_planning(
         raise ConfigError(f"`repeats` and `burst` must be > 0 and `warmup` >= 0, got {repeats}, {burst} and {warmup}")
     if task == NAVIGATION and data is None:
         raise ConfigError("bench `task` navigation needs `data` (an eth-ucy-windows artifact)")
-    needs_run = task != "loco" and (task != "maze2d" or checkpoint is None or data is None)
+    needs_run = task != "loco" and (checkpoint is None or data is None)
     if any(case.dtype == INT8 for case in cases) and needs_run:
         raise ConfigError(
-            "bench `dtype` int8 quantizes `checkpoint`, a trained maze2d run, calibrated on `data`, its training "
-            f"windows, or on `task` loco the random-weight networks (task {task}, checkpoint {checkpoint}, data {data})"
+            "bench `dtype` int8 quantizes `checkpoint`, a trained maze2d or navigation run, calibrated on `data`, "
+            f"its training windows, or on `task` loco the random-weight networks (task {task}, checkpoint "
+            f"{checkpoint}, data {data})"
         )
     for case in cases:
         if task != "loco":

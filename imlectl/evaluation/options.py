@@ -80,7 +80,8 @@ class LocomotionOptions:
 
 @dataclass(frozen=True)
 class NavigationOptions:
-    """UCY navigation (`--task ucy`): seeded scenes of an eth-ucy-windows artifact, replanned or open loop."""
+    """UCY navigation (`--task ucy`): seeded scenes of an eth-ucy-windows artifact, replanned or open loop; with
+    dtype int8 the generator calibrated on `calibration`, its training windows."""
 
     data: Path | None = None
     scenes: int = 500
@@ -94,6 +95,7 @@ class NavigationOptions:
     pedestrians: str = "present"
     observe: str = "current"
     start: str = "recorded"
+    calibration: Path | None = None
 
     @property
     def progress_total(self) -> int:

@@ -109,7 +109,9 @@ def evaluate_ucy(
     (open-loop or replan; None: replan, or open-loop under the closed loop) and the scene options `pedestrians`,
     `observe`, `start`: imlectl/evaluation/navigation.py. `common.workers` > 1 splits the scenes over that many
     processes, each with this process's torch threads (imlectl/evaluation/workers.py); the results are the
-    same. Not closed loop.
+    same. Not closed loop. Dtype int8 (imle, imle-mppi): the generator on its int8 graph, calibrated on
+    DEFAULT_CALIBRATION_WINDOWS train windows of `options.calibration` drawn with the seed
+    (imlectl/planners/nav_int8.py); the config records its quantization.
     """
     from imlectl.control.nav_cost_config import cost_config
     from imlectl.evaluation.navigation import (
@@ -132,8 +134,11 @@ def evaluate_ucy(
     check_planner_for(NAVIGATION_TASK, planner)
     check_protocol(protocol, options.closed_loop)
     check_workers(workers, options.closed_loop)
-    check_output(common.out, NAVIGATION_EVALUATION_KIND, [data] + ([checkpoint] if checkpoint else []))
+    calibration = options.calibration
+    inputs = [data, *([checkpoint] if checkpoint else []), *([calibration] if calibration else [])]
+    check_output(common.out, NAVIGATION_EVALUATION_KIND, inputs)
     settings = {"cost": cost_config(list(options.cost)), "mppi": options.mppi}  # every navigation planner's cost
+    settings |= {"calibration": calibration, "calibration_seed": seed}
     build = partial(build_planner, planner, checkpoint, options.candidates, common.runtime, **settings)
     scene_options = {"scenes": options.scenes, "radius": options.radius, "seed": seed, "protocol": protocol}
     scene_options |= {"pedestrians": options.pedestrians, "observe": options.observe, "start": options.start}
@@ -153,8 +158,9 @@ def evaluate_ucy(
     if isinstance(built, NavigationPlanner) and built.mppi is not None:  # proposal rule: None for mppi
         results.config["mppi"] = asdict(built.mppi) | {"proposals": built.proposal_rule}
     results.config.update(common.runtime.record())
-    inputs = [input_record(data)] + ([input_record(checkpoint)] if checkpoint else [])
-    return write_navigation_evaluation(common.out, results, inputs)
+    if isinstance(built, NavigationPlanner) and built.quantization is not None:  # its int8 generator's record
+        results.config.update(calibration=str(calibration), quantization=built.quantization)
+    return write_navigation_evaluation(common.out, results, [input_record(path) for path in inputs])
 
 
 def evaluate_locomotion_task(

@@ -12,6 +12,9 @@ mean over every mode can average two ways around a pedestrian into a collision, 
 (a mixture of MPPIs, one per IMLE mode). The other readings are `MPPIConfig.proposals` "joint" (one softmax
 over all samples) and "best" (MPPI from the cheapest proposal; imlectl/planners/mppi.py `refine_proposals`).
 The perturbation std (0.3 m/s) is ours.
+
+With `runtime.dtype` int8 both run the generator's forward on its int8 graph (imlectl/planners/int8.py),
+calibrated on the conditions of training windows (imlectl/planners/nav_int8.py); the cost and MPPI stay torch.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from imlectl.models.frozen import compiled_function
 from imlectl.models.imle import IMLEGenerator
 from imlectl.models.nav_condition import NavLayout, nav_condition
 from imlectl.planners.generator import GeneratorPlanner, Refined, Sampled
+from imlectl.planners.int8 import Int8Network
 from imlectl.planners.mppi import nav_cost_fn, refine_proposals, single_integrator, torch_noise
 from imlectl.planners.mppi_config import MPPIConfig
 from imlectl.planners.nav_base import MAX_SPEED_MPS, NavigationPlanner, NavPlanContext
@@ -81,7 +85,8 @@ class NavIMLEPlanner(GeneratorPlanner[NavPlanContext], NavigationPlanner):
 
     The core's hooks (imlectl/planners/generator.py) on world-frame controls (B, K, H, 2): `sample` draws them,
     `score` is the navigation cost, `trajectories` rolls them out into plan rows [p_{t+1}, u_t]. The guided
-    samplers (imlectl/planners/cobl.py, cfm_nav.py) replace `sample`.
+    samplers (imlectl/planners/cobl.py, cfm_nav.py) replace `sample`. With `int8` the generator's forward runs
+    on its int8 graph, and `quantization` holds its record (None: the torch network).
     """
 
     name = "imle"
@@ -93,8 +98,12 @@ class NavIMLEPlanner(GeneratorPlanner[NavPlanContext], NavigationPlanner):
         num_candidates: int,
         cost: NavCostConfig | None = None,
         graph: str = "eager",
+        int8: Int8Network | None = None,
     ):
         super().__init__(model, info, num_candidates, graph)  # the network's forward: imlectl/models/frozen.py
+        self.quantization = None if int8 is None else int8.record
+        if int8 is not None:
+            self._forward = int8
         # with the compiled graph the cost is compiled too: one fused loop over candidates x pedestrians x steps
         self.compiled = graph == "compiled"  # warm up cold and warm-started (imlectl.evaluation.navigation.warm_up)
         self._cost = compiled_nav_cost() if self.compiled else nav_cost
@@ -142,8 +151,9 @@ class IMLEMPPIPlanner(NavIMLEPlanner):
         cost: NavCostConfig | None = None,
         mppi: MPPIConfig | None = None,
         graph: str = "eager",
+        int8: Int8Network | None = None,
     ):
-        super().__init__(model, info, num_candidates, cost, graph)
+        super().__init__(model, info, num_candidates, cost, graph, int8)
         self.mppi: MPPIConfig = mppi or proposal_mppi()
 
     @property

@@ -71,6 +71,7 @@ class NavigationPlanner(ABC):
     dt_s: float | None = None
     compiled: bool = False  # compiled graphs: the evaluation plans through each one before timing
     mppi: MPPIConfig | None = None  # MPPI's settings, where the planner refines with MPPI
+    quantization: dict[str, Any] | None = None  # an int8 generator's record (imlectl/planners/int8.py); None: float
 
     def reset(self) -> None:  # noqa: B027 (a default, not abstract: most planners keep no state)
         """Stateless by default: the warm start comes in the context."""

@@ -13,6 +13,9 @@ One name per planner across domains: `imle` and `cfm` plan Maze2D and navigation
 checkpoint (one trained on eth-ucy-windows records its navigation facts). `cfm-nav`, the navigation CFM
 planner's older name, is an alias of `cfm` (`PLANNER_ALIASES`, from the families' specs in imlectl/families.py):
 it builds the same planner, and listings show it as an alias.
+`runtime.dtype` int8 (an `int8` planner: the navigation `imle` and `imle-mppi`) runs the generator's forward on
+its int8 graph (imlectl/planners/int8.py), calibrated on `calibration`, the run's training windows
+(imlectl/planners/nav_int8.py); the locomotion imle planner's int8 networks are imlectl/planners/locomotion.py's.
 """
 
 from __future__ import annotations
@@ -42,8 +45,10 @@ from imlectl.planners.cobl import CoBLMPPIPlanner, CoBLPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, navigation_facts, proposal_mppi
+from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS, Calibration, Int8Network, int8_network
 from imlectl.planners.mppi import MPPIPlanner, gaussian_mppi
 from imlectl.planners.mppi_config import MPPIConfig, mppi_config
+from imlectl.planners.nav_int8 import nav_calibration
 from imlectl.planners.onnx_nav import check_onnx_runtime, load_onnx_planner
 from imlectl.planners.straight import StraightPlanner
 
@@ -57,11 +62,13 @@ def _imle_planner(
     num_candidates: int,
     graph: str = "eager",
     cost: NavCostConfig | None = None,
+    int8: Int8Network | None = None,
 ) -> Planner:
-    """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows."""
+    """The Maze2D IMLE planner, or the navigation one for a checkpoint trained on eth-ucy-windows (with `int8`,
+    its generator's int8 forward)."""
     if info.navigation is not None:
-        return NavIMLEPlanner(model, info, num_candidates, cost, graph=graph)
-    if cost is not None:
+        return NavIMLEPlanner(model, info, num_candidates, cost, graph=graph, int8=int8)
+    if cost is not None or int8 is not None:
         navigation_facts(info)  # ConfigError: not a navigation model
     return IMLEPlanner(model, info, num_candidates, graph=graph)
 
@@ -83,14 +90,15 @@ class PlannerSpec:
 
     name: str
     families: tuple[str, ...]  # checkpoint families it plans with; () for planners that need no checkpoint
-    # factory(model, info, num_candidates[, graph=][, cost=][, mppi=]): graph where compiled_graph, cost for
-    # navigation planners, mppi (an MPPIConfig) where `mppi` is set
+    # factory(model, info, num_candidates[, graph=][, cost=][, mppi=][, int8=]): graph where compiled_graph, cost
+    # for navigation planners, mppi (an MPPIConfig) where `mppi` is set, int8 (an Int8Network) where `int8`
     factory: Callable[..., Planner]
     domains: tuple[str, ...]  # the problems it plans: MAZE2D and / or NAVIGATION
     compiled_graph: bool = False  # its network can run as a compiled graph (graph "compiled"), else eagerly
     device: bool = False  # its network can run on another device (imlectl/devices.py)
     onnx: bool = False  # it also loads an exported .onnx file (float32, channels-first)
     mppi: Callable[[], MPPIConfig] | None = None  # its default MPPI settings, where it refines with MPPI
+    int8: bool = False  # its navigation generator can run on its int8 graph (`runtime.dtype` int8, `calibration`)
 
     @property
     def needs_checkpoint(self) -> bool:
@@ -114,11 +122,20 @@ def _checkpoint_free(factory: Callable[..., Planner]) -> Callable[..., Planner]:
 PLANNERS: dict[str, PlannerSpec] = {
     spec.name: spec
     for spec in (
-        PlannerSpec("imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), compiled_graph=True, device=True),
+        PlannerSpec(
+            "imle", ("imle",), _imle_planner, (MAZE2D, NAVIGATION), compiled_graph=True, device=True, int8=True
+        ),
         PlannerSpec("diffuser", ("diffusion",), DiffuserPlanner, (MAZE2D,)),
         PlannerSpec("cfm", ("cfm",), _cfm_planner, (MAZE2D, NAVIGATION)),
         PlannerSpec(
-            "imle-mppi", ("imle",), IMLEMPPIPlanner, (NAVIGATION,), compiled_graph=True, device=True, mppi=proposal_mppi
+            "imle-mppi",
+            ("imle",),
+            IMLEMPPIPlanner,
+            (NAVIGATION,),
+            compiled_graph=True,
+            device=True,
+            mppi=proposal_mppi,
+            int8=True,
         ),
         PlannerSpec("cobl", ("diffusion",), CoBLPlanner, (NAVIGATION,)),
         PlannerSpec("cobl-mppi", ("diffusion",), CoBLMPPIPlanner, (NAVIGATION,), mppi=proposal_mppi),
@@ -186,6 +203,8 @@ def build_planner(
     *,
     cost: NavCostConfig | None = None,
     mppi: Sequence[str] = (),
+    calibration: Path | None = None,
+    calibration_seed: int = 0,
 ) -> Planner:
     """Load `checkpoint` and wrap it in planner `name`; the checkpoint's family must suit the planner.
 
@@ -197,9 +216,12 @@ def build_planner(
     the network of a `device` planner on the GPU. A `.onnx` checkpoint (from `imlectl export onnx`) goes to an
     ONNX planner as it is, without torch. Planners that need no checkpoint (straight, mppi) take `checkpoint`
     None and ignore a given one. A navigation planner is built complete with `cost` (None: the default weights)
-    and `mppi`, `name=value` changes to its default MPPI settings (PlannerSpec.mppi).
+    and `mppi`, `name=value` changes to its default MPPI settings (PlannerSpec.mppi). Dtype "int8" (an `int8`
+    planner) runs the generator's forward on its int8 graph, calibrated on DEFAULT_CALIBRATION_WINDOWS train
+    windows of the eth-ucy-windows artifact `calibration` drawn with `calibration_seed` (`nav_calibration`).
     """
     spec = planner_spec(name)
+    _check_int8(spec, runtime, calibration is not None)
     if not spec.needs_checkpoint:
         _check_options(spec, num_candidates, runtime)
         return spec.factory(None, None, num_candidates, **_options(spec, runtime, cost, mppi))
@@ -214,7 +236,13 @@ def build_planner(
         threads = torch.get_num_threads()
         return load_onnx_planner(name, Path(checkpoint), num_candidates, threads=threads, cost=cost, mppi=mppi)
     model, info = load_model(checkpoint)
-    return wrap_model(name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi)
+    _check_int8(spec, runtime, calibration is not None, info)
+    inputs = None
+    if calibration is not None:
+        inputs = nav_calibration(calibration, info, model.latent_dim, DEFAULT_CALIBRATION_WINDOWS, calibration_seed)
+    return wrap_model(
+        name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi, calibration=inputs
+    )
 
 
 def wrap_model(
@@ -227,9 +255,12 @@ def wrap_model(
     *,
     cost: NavCostConfig | None = None,
     mppi: Sequence[str] = (),
+    calibration: Calibration | None = None,
 ) -> Planner:
-    """Planner `name` around an already built network (trained, or with random weights for benchmarks)."""
+    """Planner `name` around an already built network (trained, or with random weights for benchmarks); dtype
+    "int8" quantizes its generator on the inputs `calibration` (imlectl/planners/int8.py `int8_network`)."""
     spec = planner_spec(name)
+    _check_int8(spec, runtime, calibration is not None, info)
     _check_options(spec, num_candidates, runtime)
     model = set_precision(model, runtime.dtype, runtime.torch_device)
     set_layout(model, runtime.layout)
@@ -237,6 +268,9 @@ def wrap_model(
         needs = ", ".join(spec.families)
         raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {needs}")
     options = _options(spec, runtime, cost, mppi)
+    if calibration is not None:
+        tensors = {key: torch.from_numpy(x) for key, x in calibration.inputs.items()}
+        options["int8"] = int8_network(model, tensors, calibration.record)
     return spec.factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
@@ -265,15 +299,26 @@ def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
     return mppi_config(spec.mppi(), list(overrides))
 
 
+def _check_int8(spec: PlannerSpec, runtime: Runtime, calibrated: bool, info: CheckpointInfo | None = None) -> None:
+    """ConfigError for int8 where planner `spec` (with a checkpoint `info`: of that run) has no int8 network, int8
+    without calibration inputs, or calibration inputs without int8 (`calibrated`)."""
+    int8 = runtime.dtype == INT8
+    if int8 and (not spec.int8 or (info is not None and info.navigation is None)):
+        raise ConfigError(
+            f"planner {spec.name!r} has no int8 networks here: `runtime.dtype` int8 is for navigation "
+            f"{_names(lambda s: s.int8)}, the locomotion imle planner (`task` hopper, walker2d, halfcheetah; bench "
+            "`task` loco), or an ONNX file's: export it with `quantize` int8 and run it with `planner` imle-onnx "
+            "(docs/deploy.md)"
+        )
+    if int8 and info is not None and not calibrated:
+        raise ConfigError("`runtime.dtype` int8 needs `calibration`, the navigation run's training windows")
+    if calibrated and not int8:
+        raise ConfigError(f"`calibration` calibrates `runtime.dtype` int8; the network runs {runtime.dtype}")
+
+
 def _check_options(spec: PlannerSpec, num_candidates: int | None, runtime: Runtime) -> None:
     """ConfigError for a runtime or candidate count that planner `spec` cannot run with."""
     name, device, layout = spec.name, runtime.device, runtime.layout
-    if runtime.dtype == INT8:
-        raise ConfigError(
-            f"planner {name!r} has no int8 networks here: `runtime.dtype` int8 is the locomotion imle planner's "
-            "(`task` hopper, walker2d, halfcheetah; bench `task` loco), or an ONNX file's: export it with `quantize` "
-            "int8 and run the .onnx file as `checkpoint` with `planner` imle-onnx (docs/deploy.md)"
-        )
     resolve_device(device)  # CUDA asked for and not usable: said before what the planner supports
     if device != "cpu" and not spec.device:
         on_device = _names(lambda s: s.device)

@@ -142,6 +142,20 @@ def test_int8_cases_run_eager_channels_first_and_their_ratio_refers_to_the_defau
         bench_cases(["imle"], [64], ["int8"], ["compiled"], task="loco")
 
 
+def test_navigation_int8_cases_are_the_imle_planners_generators(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fastest, "cpp_compiler", lambda: "g++")
+    cases = bench_cases(["imle-mppi", "imle", "mppi"], [8], ["fp32", "int8"], task="navigation")
+    assert [(c.planner, c.dtype, c.graph, c.layout) for c in cases] == [
+        ("imle-mppi", "fp32", "compiled", "time-major"),  # the default rule's
+        ("imle-mppi", "int8", "eager", "channels-first"),  # the generator's int8 graph (ONNX Runtime)
+        ("imle", "fp32", "compiled", "time-major"),
+        ("imle", "int8", "eager", "channels-first"),
+        ("mppi", "fp32", "eager", "channels-first"),  # no network: no int8 case
+    ]
+    with pytest.raises(ConfigError, match="int8 runs the int8 networks of `planners` imle, imle-mppi on `task` nav"):
+        bench_cases(["cobl"], [8], ["int8"], task="navigation")
+
+
 @pytest.mark.bf16
 def test_bench_cli_writes_an_artifact_with_the_machine(tiny_run: Path, tmp_path: Path) -> None:
     args = ["bench", "--checkpoint", str(tiny_run), "--batch", "2", "--dtype", "fp32,bf16", "--repeats", "3"]
