@@ -135,7 +135,8 @@ def evaluate_ucy(
     check_protocol(protocol, options.closed_loop)
     check_workers(workers, options.closed_loop)
     calibration = options.calibration
-    inputs = [data, *([checkpoint] if checkpoint else []), *([calibration] if calibration else [])]
+    # the calibration windows are often `data` itself: one input record each
+    inputs = list(dict.fromkeys([data, *([checkpoint] if checkpoint else []), *([calibration] if calibration else [])]))
     check_output(common.out, NAVIGATION_EVALUATION_KIND, inputs)
     settings = {"cost": cost_config(list(options.cost)), "mppi": options.mppi}  # every navigation planner's cost
     settings |= {"calibration": calibration, "calibration_seed": seed}

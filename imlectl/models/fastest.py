@@ -14,7 +14,7 @@ time-major). The precision, where `--dtype` is not given, is float32 except on a
 navigation `mixed` (IMLE-MPPI K 64 6.59 against 7.96 ms), locomotion `bf16` (the 512-channel levels' GEMMs),
 Maze2D float32 (at K 1 neither pays). On a CPU without the kernels bf16 runs on reference loops, 10-90x
 slower (docs/benchmarks.md, "A CPU without bfloat16 kernels"). int8 is never chosen (it needs calibration
-windows and moves the output by 4-7 %); given, it runs the channels-first network's int8 graph on ONNX
+windows and moves the output by 4-8 %); given, it runs the channels-first network's int8 graph on ONNX
 Runtime and the torch code around it eagerly (imlectl/models/precision.py), so the rule gives it eager and
 channels-first. The runtime records which settings the rule chose and why (`Runtime.chosen_by`).
 """

@@ -10,7 +10,8 @@
   "bf16"). The products are the time-major layout's (imlectl/models/time_major.py), so "mixed" needs it.
 - "int8": the torch network keeps float32 weights, and its forward runs ONNX Runtime's static QDQ int8 graph of
   its channels-first export instead (imlectl/planners/int8.py): channels-first, eager (the torch code around
-  the network), on the CPU. The locomotion imle planner's networks run so; an `export onnx --quantize int8`
+  the network), on the CPU. The locomotion imle planner's networks and the navigation imle / imle-mppi
+  generator run so; an `export onnx --quantize int8`
   file is the ONNX planner's int8 graph.
 """
 

@@ -9,7 +9,8 @@ owners, so the planners import no export code.
 
 Calibration (MinMax ranges) takes the inputs a plan feeds the generator (`Calibration`): standard-normal latents
 and the conditions of a run's training windows (`windows_calibration`, drawn as `export onnx --quantize int8`
-draws them), or conditions of the caller's (`bench --task loco`: hopper states, imlectl/evaluation/bench_loco.py).
+draws them), or conditions of the caller's (`bench --task loco`: hopper states, imlectl/evaluation/bench_loco.py;
+the navigation generator: imlectl/planners/nav_int8.py).
 """
 
 from __future__ import annotations

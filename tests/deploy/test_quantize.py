@@ -220,15 +220,16 @@ def test_bad_int8_bench_and_eval_options_are_one_error_line(
     refused(capsys, "--dtype int8 runs the int8 networks of --planners imle-onnx on --task maze2d; not of imle", *bench)
     refused(
         capsys,
-        "--dtype int8 quantizes --checkpoint, a trained maze2d run, calibrated on --data",
+        "--dtype int8 quantizes --checkpoint, a trained maze2d or navigation run, calibrated on --data",
         *bench,
         *("--planners", "imle-onnx"),
     )
     ev = ["eval", "--planner", "imle-onnx", "--task", "maze2d-umaze", "--checkpoint", str(tiny_run)]
     refused(
         capsys,
-        "planner 'imle-onnx' has no int8 networks here: --dtype int8 is the locomotion imle planner's (--task "
-        "hopper, walker2d, halfcheetah; bench --task loco), or an ONNX file's: export it with --quantize int8",
+        "planner 'imle-onnx' has no int8 networks here: --dtype int8 is for navigation imle, imle-mppi, the "
+        "locomotion imle planner (--task hopper, walker2d, halfcheetah; bench --task loco), or an ONNX file's: "
+        "export it with --quantize int8",
         *ev,
         "--dtype",
         "int8",
