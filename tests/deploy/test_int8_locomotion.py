@@ -4,7 +4,6 @@ refusals. Needs the deploy extra: run in .venv-deploy (docs/deploy.md), like tes
 
 from __future__ import annotations
 
-import sys
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -182,10 +181,8 @@ def test_bad_int8_options_are_one_error_line(
 
 
 def test_int8_without_onnxruntime_is_one_error_line(
-    capsys: pytest.CaptureFixture, hopper: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    capsys: pytest.CaptureFixture, hopper: dict[str, Path], tmp_path: Path, without_onnxruntime: None
 ) -> None:
-    for module in ("onnxruntime", "onnxruntime.quantization"):
-        monkeypatch.setitem(sys.modules, module, None)  # what `import onnxruntime` meets where it is not installed
     ev = [*_eval_args(hopper, tmp_path / "ev"), "--dtype", "int8", "--calibration", str(hopper["windows"])]
     refused(capsys, "--dtype int8 runs on ONNX Runtime: onnx or onnxruntime is not installed; install the deploy", *ev)
     assert not (tmp_path / "ev").exists()

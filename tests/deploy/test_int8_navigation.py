@@ -5,7 +5,6 @@ straight walks (tests/nav_helpers.py): quantization error does not depend on tra
 
 from __future__ import annotations
 
-import sys
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -127,10 +126,8 @@ def test_bad_navigation_int8_options_are_one_error_line(
 
 
 def test_navigation_int8_without_onnxruntime_is_one_error_line(
-    capsys: pytest.CaptureFixture, nav: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    capsys: pytest.CaptureFixture, nav: dict[str, Path], tmp_path: Path, without_onnxruntime: None
 ) -> None:
-    for module in ("onnxruntime", "onnxruntime.quantization"):
-        monkeypatch.setitem(sys.modules, module, None)  # what `import onnxruntime` meets where it is not installed
     ev = ["eval", "--task", "ucy", "--planner", "imle", "--checkpoint", str(nav["run"]), "--data", str(nav["windows"])]
     ev += ["--dtype", "int8", "--calibration", str(nav["windows"]), "--out", str(tmp_path / "ev")]
     refused(capsys, "--dtype int8 runs on ONNX Runtime: onnx or onnxruntime is not installed; install the deploy", *ev)
