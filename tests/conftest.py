@@ -64,6 +64,13 @@ def _eager_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(fastest, "cpp_compiler", lambda: None)
 
 
+@pytest.fixture
+def without_onnxruntime(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make `import onnxruntime` (and its quantization package) fail as where the deploy extra is missing."""
+    for module in ("onnxruntime", "onnxruntime.quantization"):
+        monkeypatch.setitem(sys.modules, module, None)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _hash_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Keep the sha256 cache of artifact reads (imlectl/artifacts/hash_cache.py) out of the user's cache folder."""
