@@ -10,12 +10,12 @@ exports in memory.
 
 Exporter: torch.onnx's TorchScript exporter (`dynamo=False`), chosen by measurement over the torch.export-based one
 (`dynamo=True`, which exports a navigation plan, imlectl/export/onnx_nav.py): on the umaze-sized generator (H 128,
-random weights, the 2-core AMD EPYC) the two graphs agree to the bit, but the torch.export one ran 4-5 % slower on
-ONNX Runtime (K 1, one thread, interleaved: 4.09 against 4.28 ms in float32, 2.71 against 2.80 ms in int8) and took
-9-12 s to export against 1.4 s, which every in-memory `imle-onnx` planner pays. The TorchScript exporter is
-deprecated upstream; when a torch removes it, this module's `traced_onnx` is the one place to switch. Its tracer
-warns about tensor-to-bool conversions inside `F.group_norm`'s batch check; these bake nothing batch-dependent into
-the graph (the parity tests run batches other than the traced one), so they are silenced here.
+random weights, a 2-core Intel Xeon with AVX-512) the two graphs agree to the bit, but the torch.export one ran 4-5
+% slower on ONNX Runtime (K 1, one thread, interleaved: 4.09 against 4.28 ms in float32, 2.71 against 2.80 ms in
+int8) and took 9-12 s to export against 1.4 s, which every in-memory `imle-onnx` planner pays. The TorchScript
+exporter is deprecated upstream; when a torch removes it, this module's `traced_onnx` is the one place to switch.
+Its tracer warns about tensor-to-bool conversions inside `F.group_norm`'s batch check; these bake nothing batch-
+dependent into the graph (the parity tests run batches other than the traced one), so they are silenced here.
 
 Mish goes into the graph in the network's own closed form (imlectl/models/activations.py: Exp, Add, Mul,
 Div), not as the exporter's Softplus -> Tanh -> Mul: ONNX Runtime's Softplus kernel took 38% of a batch-64
