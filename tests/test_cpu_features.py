@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+import torch
 from conftest import TINY
 
 from imlectl import cpu_features
@@ -22,6 +23,20 @@ def test_auto_precision_resolves_by_the_cpu(monkeypatch: pytest.MonkeyPatch, nat
 def test_this_cpu_resolves_auto_to_its_own_fast_precision() -> None:
     expected = "bf16" if cpu_features.has_bf16_kernels() else "fp32"
     assert resolve_preset("maze2d-umaze", ["train.precision=auto"]).train.precision == expected
+
+
+@pytest.mark.parametrize(
+    ("avx512_bf16", "amx", "onednn", "expected"),
+    [(False, False, True, False), (True, False, True, True), (False, True, True, True), (True, True, False, False)],
+)
+def test_bf16_kernels_need_the_cpus_own_bfloat16_instructions(
+    monkeypatch: pytest.MonkeyPatch, avx512_bf16: bool, amx: bool, onednn: bool, expected: bool
+) -> None:
+    """oneDNN accepts bf16 on any AVX-512 CPU (the first case: an AVX-512 VNNI Xeon), where it is 4x slower."""
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx)
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: onednn)
+    assert cpu_features.has_bf16_kernels() is expected
 
 
 def test_unknown_precision_names_the_choices() -> None:
