@@ -20,6 +20,7 @@ calibrated on the conditions of training windows (imlectl/planners/nav_int8.py);
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -40,6 +41,7 @@ from imlectl.planners.nav_tensors import cost_scene, nav_trajectories
 
 PERTURBATIONS = 32  # MPPI perturbation samples per IMLE proposal (paper appendix)
 MIN_COMPILED_OBSTACLES = 2  # the compiled cost pads scenes to 2 slots: torch specialises counts of 0 and 1
+MIN_COMPILED_STEPS = 3  # fewer steps left run the eager cost: torch specialises 1 and 2 (compiled_nav_cost)
 PROPOSAL_NOISE_MPS = 0.3  # std of those perturbations (ours)
 PROPOSAL_NOISE_KNOTS = 6  # drawn at 6 knots over the horizon, linear in between: smooth proposals stay smooth (ours)
 
@@ -63,18 +65,34 @@ def navigation_facts(info: CheckpointInfo) -> tuple[NavLayout, LimitsNormalizer]
     return info.navigation.layout, info.navigation.condition_normalizer
 
 
+def packed(tensor: torch.Tensor) -> torch.Tensor:
+    """A row-major copy of `tensor`, size-1 dimensions included (`contiguous` keeps a view's strides there)."""
+    return tensor.clone(memory_format=torch.contiguous_format)
+
+
 def compiled_nav_cost() -> Callable[[torch.Tensor, NavScene, NavCostConfig], torch.Tensor]:
-    """nav_cost through torch.compile, its graphs shared by every number of candidates and pedestrians (scenes
-    with fewer than MIN_COMPILED_OBSTACLES get empty slots): four in all, with or without empty slots and with
-    or without a previous plan (imlectl.evaluation.navigation.warm_up plans through each). The steps left of
-    the replan protocol are cut off outside the graph: a shorter horizon is a new input shape."""
+    """nav_cost through torch.compile, its graphs shared by every number of candidates, pedestrians and steps
+    left: four in all, with or without empty slots (scenes with fewer than MIN_COMPILED_OBSTACLES pedestrians get
+    them) and with or without a previous plan (imlectl.evaluation.navigation.warm_up plans through each).
+
+    The steps left of the replan protocol are cut off outside the graph and copied to fresh row-major strides (a
+    cut's strides would otherwise be guarded on), and the step axis is dynamic. Torch specialises 1 and 2 steps
+    (a step difference of size 1), so cuts shorter than MIN_COMPILED_STEPS run the eager cost.
+    """
     compiled = compiled_function(nav_cost)
 
     def cost(controls: torch.Tensor, scene: NavScene, config: NavCostConfig) -> torch.Tensor:
         controls, scene = remaining_steps(controls, scene)
+        if controls.shape[-2] < MIN_COMPILED_STEPS:
+            return nav_cost(controls, scene, config)
+        controls = packed(controls)
         scene = padded_obstacles(scene, MIN_COMPILED_OBSTACLES)
+        if scene.previous is not None:
+            scene = replace(scene, previous=packed(scene.previous))
+            torch._dynamo.maybe_mark_dynamic(scene.previous, 1)  # steps left
         for tensor in (scene.obstacles, scene.obstacle_velocities, scene.obstacle_mask, controls):
-            torch._dynamo.maybe_mark_dynamic(tensor, 1)  # pedestrians M, candidates K; the horizon stays static
+            torch._dynamo.maybe_mark_dynamic(tensor, 1)  # pedestrians M, candidates K
+        torch._dynamo.maybe_mark_dynamic(controls, 2)  # steps left
         return compiled(controls, scene, config)
 
     return cost

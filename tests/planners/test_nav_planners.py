@@ -208,3 +208,38 @@ def test_compiled_cost_is_the_eager_cost() -> None:
         expected = nav_cost(controls, scene, NavCostConfig())
         torch.testing.assert_close(nav_cost(controls, padded_obstacles(scene, 5), NavCostConfig()), expected)
         torch.testing.assert_close(compiled(controls, scene, NavCostConfig()), expected)
+
+
+@pytest.mark.slow
+def test_compiled_cost_serves_every_step_count_from_four_graphs() -> None:
+    """Under replan the steps left shrink from H to 1: after one plan through each of the four graphs (masked or
+    dense, with or without a previous plan) at the full horizon, no step count compiles another, and each gives
+    the eager cost of its first steps (the last two run eager: MIN_COMPILED_STEPS)."""
+    compiled = compiled_nav_cost()
+    gen = torch.Generator().manual_seed(6)
+    config = NavCostConfig()
+
+    def scene(mask: torch.Tensor, previous: bool, steps: int | None) -> NavScene:
+        obstacles, velocities = torch.randn(2, 1, mask.shape[1], 2, generator=gen)
+        return NavScene(
+            obstacles=obstacles, obstacle_velocities=velocities, obstacle_mask=mask,
+            previous=torch.randn(1, H, 2, generator=gen) if previous else None, position=torch.zeros(1, 2),
+            velocity=torch.ones(1, 2), goal=torch.full((1, 2), 4.0), radius_m=0.5, dt_s=DT, steps=steps,
+        )  # fmt: skip
+
+    variants = [
+        (mask, previous)
+        for mask in (torch.tensor([[True, False, True]]), torch.ones(1, 4, dtype=torch.bool))
+        for previous in (False, True)
+    ]
+    for mask, previous in variants:
+        compiled(torch.randn(1, 32, H, 2, generator=gen), scene(mask, previous, None), config)
+    with torch._dynamo.config.patch(error_on_recompile=True):
+        for mask, previous in variants:
+            for steps in range(H, 0, -1):
+                case = scene(mask, previous, steps)
+                controls = torch.randn(1, 48, H, 2, generator=gen)
+                expected = nav_cost(controls[..., :steps, :], dataclasses.replace(
+                    case, steps=None, previous=None if case.previous is None else case.previous[:, :steps]
+                ), config)  # fmt: skip
+                torch.testing.assert_close(compiled(controls, case, config), expected, rtol=1e-5, atol=1e-4)
