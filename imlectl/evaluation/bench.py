@@ -32,7 +32,9 @@ from imlectl.models.precision import INT8, check_precision
 from imlectl.models.registry import build_model, load_model
 from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 from imlectl.planners.base import PlanContext, Planner
+from imlectl.planners.int8 import Int8Network, calibrated_network
 from imlectl.planners.locomotion import INT8_PLANNERS
+from imlectl.planners.nav_int8 import nav_calibration
 from imlectl.planners.registry import MAZE2D, NAVIGATION, build_planner, planner_spec, planners_for, wrap_model
 
 _MAZE2D_DIMS = (4, 2)  # observation, action
@@ -150,7 +152,9 @@ def _bench_planner(
             raise ConfigError("bench `task` loco times random weights (latency needs no training); drop `checkpoint`")
         return loco_planner(case.planner, case.batch, runtime, seed)
     if case.dtype == INT8 and task == NAVIGATION:  # calibrated on the train split of `data`, timed on its test split
-        return build_planner(case.planner, checkpoint, case.batch, runtime, calibration=data, calibration_seed=seed)
+        assert checkpoint is not None and data is not None  # bench_planning checks them
+        model, info, network = nav_int8_network(checkpoint, data, seed)
+        return wrap_model(case.planner, model, info, case.batch, runtime, int8=network)
     if case.dtype == INT8:
         return _int8_planner(case, checkpoint, data, seed)
     spec = planner_spec(case.planner)
@@ -186,20 +190,25 @@ def int8_generator(checkpoint: Path, data: Path, seed: int) -> bytes:
     return quantize_model(content, info, model.latent_dim, quantization)
 
 
+@functools.cache
+def nav_int8_network(checkpoint: Path, data: Path, seed: int) -> tuple[torch.nn.Module, CheckpointInfo, Int8Network]:
+    """The navigation generator of run `checkpoint`, its facts, and its int8 graph calibrated on the train split of
+    `data` (imlectl/planners/nav_int8.py); once per process, shared by the int8 cases of every planner and K."""
+    model, info = load_model(checkpoint)
+    return model, info, calibrated_network(model, nav_calibration(data, info, model.latent_dim, seed=seed))
+
+
 def int8_record(task: str, checkpoint: Path | None, data: Path | None, seed: int) -> dict[str, Any]:
     """The quantization record (imlectl/export/quantize.py) of the int8 cases' networks, calibration included:
     the locomotion imle planner's generator and value function (loco), the navigation generator (navigation), or
     the ONNX planner's generator."""
-    from imlectl.export.quantize import qdq_record
-    from imlectl.planners.nav_int8 import nav_calibration
     from imlectl.planners.onnx_runtime import OnnxIMLEPlanner
 
     if task == "loco":
         return hopper_int8_networks(seed)[3].record()
     assert checkpoint is not None and data is not None  # bench_planning checks them
     if task == NAVIGATION:
-        model, info = load_model(checkpoint)
-        return qdq_record(nav_calibration(data, info, model.latent_dim, seed=seed).record)
+        return nav_int8_network(checkpoint, data, seed)[2].record
     record = OnnxIMLEPlanner(int8_generator(checkpoint, data, seed)).quantization
     assert record is not None  # quantize_model writes it
     return record

@@ -63,6 +63,12 @@ def int8_network(module: nn.Module, inputs: dict[str, torch.Tensor], calibration
     return _QUANTIZERS[INT8](module, inputs, calibration)
 
 
+def calibrated_network(module: nn.Module, calibration: Calibration) -> Int8Network:
+    """`int8_network` of `module` calibrated on the inputs of `calibration`, described by its record."""
+    tensors = {key: torch.from_numpy(x) for key, x in calibration.inputs.items()}
+    return int8_network(module, tensors, calibration.record)
+
+
 @dataclass(frozen=True)
 class Calibration:
     """A generator's calibration inputs, one row per sample, and the record of how they were drawn."""

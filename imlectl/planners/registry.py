@@ -45,7 +45,7 @@ from imlectl.planners.cobl import CoBLMPPIPlanner, CoBLPlanner
 from imlectl.planners.diffuser import DiffuserPlanner
 from imlectl.planners.imle import IMLEPlanner
 from imlectl.planners.imle_nav import IMLEMPPIPlanner, NavIMLEPlanner, navigation_facts, proposal_mppi
-from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS, Calibration, Int8Network, int8_network
+from imlectl.planners.int8 import DEFAULT_CALIBRATION_WINDOWS, Int8Network, calibrated_network
 from imlectl.planners.mppi import MPPIPlanner, gaussian_mppi
 from imlectl.planners.mppi_config import MPPIConfig, mppi_config
 from imlectl.planners.nav_int8 import nav_calibration
@@ -237,11 +237,13 @@ def build_planner(
         return load_onnx_planner(name, Path(checkpoint), num_candidates, threads=threads, cost=cost, mppi=mppi)
     model, info = load_model(checkpoint)
     _check_int8(spec, runtime, calibration is not None, info)
-    inputs = None
+    int8 = None
     if calibration is not None:
+        _check_family(spec, info, str(checkpoint))  # before the quantization, which takes seconds
         inputs = nav_calibration(calibration, info, model.latent_dim, DEFAULT_CALIBRATION_WINDOWS, calibration_seed)
+        int8 = calibrated_network(model, inputs)
     return wrap_model(
-        name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi, calibration=inputs
+        name, model, info, num_candidates, runtime, source=str(checkpoint), cost=cost, mppi=mppi, int8=int8
     )
 
 
@@ -255,22 +257,19 @@ def wrap_model(
     *,
     cost: NavCostConfig | None = None,
     mppi: Sequence[str] = (),
-    calibration: Calibration | None = None,
+    int8: Int8Network | None = None,
 ) -> Planner:
     """Planner `name` around an already built network (trained, or with random weights for benchmarks); dtype
-    "int8" quantizes its generator on the inputs `calibration` (imlectl/planners/int8.py `int8_network`)."""
+    "int8" runs its generator's forward on `int8`, that network's int8 graph (imlectl/planners/int8.py)."""
     spec = planner_spec(name)
-    _check_int8(spec, runtime, calibration is not None, info)
+    _check_int8(spec, runtime, int8 is not None, info)
     _check_options(spec, num_candidates, runtime)
     model = set_precision(model, runtime.dtype, runtime.torch_device)
     set_layout(model, runtime.layout)
-    if info.family not in spec.families:
-        needs = ", ".join(spec.families)
-        raise ConfigError(f"{source}: a {info.family} checkpoint; planner {name!r} needs one of: {needs}")
+    _check_family(spec, info, source)
     options = _options(spec, runtime, cost, mppi)
-    if calibration is not None:
-        tensors = {key: torch.from_numpy(x) for key, x in calibration.inputs.items()}
-        options["int8"] = int8_network(model, tensors, calibration.record)
+    if int8 is not None:
+        options["int8"] = int8
     return spec.factory(model, info, num_candidates or info.run.plan.num_candidates, **options)
 
 
@@ -297,6 +296,13 @@ def _mppi_settings(spec: PlannerSpec, overrides: Sequence[str]) -> MPPIConfig:
         proposing = _names(lambda s: s.refines_proposals)
         raise ConfigError(f"`mppi.proposals`: `planner` {spec.name} refines no proposals ({proposing} do)")
     return mppi_config(spec.mppi(), list(overrides))
+
+
+def _check_family(spec: PlannerSpec, info: CheckpointInfo, source: str) -> None:
+    """ConfigError for a checkpoint (`source`) whose model family planner `spec` cannot wrap."""
+    if info.family not in spec.families:
+        needs = ", ".join(spec.families)
+        raise ConfigError(f"{source}: a {info.family} checkpoint; planner {spec.name!r} needs one of: {needs}")
 
 
 def _check_int8(spec: PlannerSpec, runtime: Runtime, calibrated: bool, info: CheckpointInfo | None = None) -> None:

@@ -90,21 +90,29 @@ def test_eval_ucy_in_int8_records_the_runtime_and_the_quantization(nav: dict[str
 
 
 def test_bench_navigation_times_fp32_and_int8_and_records_the_quantization(
-    nav: dict[str, Path], tmp_path: Path
+    nav: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """Both int8 planners at two K share one int8 generator: the run quantizes once, record included."""
     from imlectl.artifacts import read_manifest, read_table
     from imlectl.cli import main
+    from imlectl.evaluation import bench
 
-    args = ["bench", "--task", "navigation", "--planners", "imle", "--dtype", "fp32,int8", "--batch", "4"]
+    quantized = []
+    calibrated_network = bench.calibrated_network
+    monkeypatch.setattr(bench, "calibrated_network", lambda *a: quantized.append(a) or calibrated_network(*a))
+    bench.nav_int8_network.cache_clear()
+    args = ["bench", "--task", "navigation", "--planners", "imle,imle-mppi", "--dtype", "fp32,int8", "--batch", "4,8"]
     args += ["--graph", "eager", "--layout", "channels-first", "--checkpoint", str(nav["run"])]
     with pytest.raises(SystemExit) as exit_info:
         main([*args, "--data", str(nav["windows"]), "--repeats", "2", "--warmup", "1", "--out", str(tmp_path / "b")])
     assert exit_info.value.code in (0, None)
+    assert len(quantized) == 1
     summary = read_table(tmp_path / "b" / "summary.parquet").to_pydict()
-    assert sorted(summary["dtype"]) == ["fp32", "int8"]
-    int8 = summary["dtype"].index("int8")
-    assert summary["ratio_to_fp32"][int8] > 0
-    assert 0 < summary["rel_error_vs_fp32"][int8] < INT8_REL_TOLERANCE
+    assert sorted(summary["dtype"]) == ["fp32"] * 4 + ["int8"] * 4
+    for row, dtype in enumerate(summary["dtype"]):
+        if dtype == "int8":
+            assert summary["ratio_to_fp32"][row] > 0
+            assert 0 < summary["rel_error_vs_fp32"][row] < INT8_REL_TOLERANCE
     record = read_manifest(tmp_path / "b", "benchmark").config["quantization"]
     assert record["calibration"]["conditions"] == "nav_condition of train windows"
 
