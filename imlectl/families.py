@@ -83,11 +83,11 @@ class Family:
         section = getattr(config, self.section)
         if self.navigation_film and (section.inpaint or not section.film_condition):
             # the trajectory is controls: nothing to inpaint, and the navigation context reaches the network by FiLM
-            own = self.presets.get("nav-h20", "")
+            plain = config.task.name if config.task.name in self.presets else "nav-h20"
             raise ConfigError(
                 f"{source}: {self.name} on navigation windows needs {self.section}.inpaint false and "
-                f"{self.section}.film_condition true (preset nav-h20 of the {self.name} family, {own}); the nav-* "
-                "presets are for the imle family only"
+                f"{self.section}.film_condition true (preset {plain} of the {self.name} family, "
+                f"{self.presets.get(plain, '')}); the nav-* presets are for the imle family only"
             )
 
 
@@ -104,6 +104,8 @@ def _imle_selection_rules(config: RunConfig) -> None:
     if config.imle.select_size < config.train.batch_size:
         raise ConfigError("imle.select_size must be >= train.batch_size")
 
+
+NAV_HORIZONS: Final = (20, 40, 80)  # the navigation presets' horizons (nav-h20 ... and each baseline's own)
 
 FAMILIES: Final[Mapping[str, Family]] = MappingProxyType(
     {
@@ -130,7 +132,7 @@ FAMILIES: Final[Mapping[str, Family]] = MappingProxyType(
                 objective="imlectl.training.diffusion_objective:DiffusionObjective",
                 navigation=True,
                 navigation_film=True,
-                presets={"nav-h20": "cobl-nav-h20"},
+                presets={f"nav-h{h}": f"cobl-nav-h{h}" for h in NAV_HORIZONS},
                 bench_preset="diffuser-maze2d-umaze",
                 locomotion_planner="diffuser",
             ),
@@ -142,7 +144,7 @@ FAMILIES: Final[Mapping[str, Family]] = MappingProxyType(
                 objective="imlectl.training.flow_objective:FlowMatchingObjective",
                 navigation=True,
                 navigation_film=True,
-                presets={"nav-h20": "cfm-nav-h20"},
+                presets={f"nav-h{h}": f"cfm-nav-h{h}" for h in NAV_HORIZONS},
                 bench_preset="cfm-maze2d-umaze",
                 planner_aliases={"cfm-nav": "cfm"},
             ),

@@ -71,23 +71,25 @@ def test_resumable_boundaries_and_split_sizes() -> None:
             assert isinstance(getattr(getattr(config, section), name), int)
 
 
-@pytest.mark.parametrize(("family", "own"), [("diffusion", "cobl-nav-h20"), ("cfm", "cfm-nav-h20")])
-def test_nav_h20_names_the_familys_own_preset(family: str, own: str) -> None:
-    assert family_config(family, "nav-h20") == resolve_preset(own)
-    assert family_config(family, own) == resolve_preset(own)  # the old name still works
-    overridden = family_config(family, "nav-h20", ["train.steps=7"])
-    assert overridden.train.steps == 7 and overridden.task.name == "nav-h20"
-    family_spec(family).check_navigation(family_config(family, "nav-h20"), "windows")  # FiLM, no inpainting
+@pytest.mark.parametrize("horizon", [20, 40, 80])
+@pytest.mark.parametrize(("family", "baseline"), [("diffusion", "cobl"), ("cfm", "cfm")])
+def test_nav_presets_name_the_familys_own_preset(family: str, baseline: str, horizon: int) -> None:
+    plain, own = f"nav-h{horizon}", f"{baseline}-nav-h{horizon}"
+    assert family_config(family, plain) == resolve_preset(own)
+    assert family_config(family, own) == resolve_preset(own)  # the full name works too
+    overridden = family_config(family, plain, ["train.steps=7"])
+    assert overridden.train.steps == 7 and overridden.task.name == plain
+    family_spec(family).check_navigation(family_config(family, plain), "windows")  # FiLM, no inpainting
     with pytest.raises(ConfigError, match=f"inpaint false .*{own}"):
-        family_spec(family).check_navigation(resolve_preset("nav-h20"), "windows")
+        family_spec(family).check_navigation(resolve_preset(plain), "windows")
 
 
 def test_other_preset_names_are_unchanged() -> None:
     assert family_config("imle", "nav-h20") == resolve_preset("nav-h20")
     assert family_config("diffusion", "maze2d-umaze") == resolve_preset("maze2d-umaze")  # trains as before
     assert family_config("value", "diffuser-loco-hopper") == resolve_preset("diffuser-loco-hopper")
-    nav_h40 = family_config("cfm", "nav-h40")  # no cfm preset of that name: the plain one, which nav windows refuse
-    assert nav_h40 == resolve_preset("nav-h40") and nav_h40.flow.inpaint
+    medium = family_config("cfm", "maze2d-medium")  # no cfm preset of that name: the plain one
+    assert medium == resolve_preset("maze2d-medium") and medium.flow.inpaint
 
 
 def test_navigation_families() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ from nav_helpers import TINY_NAV, small_windows
 
 from imlectl.config import resolve_preset
 from imlectl.errors import ConfigError
+from imlectl.families import family_config
 from imlectl.models.checkpoint import read_checkpoint_info
 from imlectl.models.registry import load_model
 from imlectl.training.run import train_model
@@ -38,6 +40,18 @@ def test_baseline_trains_on_nav_windows(tmp_path_factory, project_data: Path, tm
     assert out.shape == (3, 20, 2) and torch.isfinite(out).all()
     assert not torch.allclose(out, other)  # the condition reaches the network (FiLM)
     assert all(torch.isfinite(p).all() for p in model.parameters())
+
+
+@pytest.mark.parametrize("family", ["diffusion", "cfm"])
+@pytest.mark.parametrize("horizon", [40, 80])
+def test_longer_baseline_presets_are_h20_with_the_imle_network_of_their_horizon(family: str, horizon: int) -> None:
+    """`--model diffusion|cfm --preset nav-h40|nav-h80`: the H 20 baseline's sampler and training, on the channel
+    multipliers and horizon of the IMLE preset (the paper's navigation table: "same")."""
+    longer, h20 = family_config(family, f"nav-h{horizon}"), family_config(family, "nav-h20")
+    imle = resolve_preset(f"nav-h{horizon}")
+    assert (longer.task, longer.model.dim_mults) == (imle.task, imle.model.dim_mults)
+    assert dataclasses.replace(longer.model, dim_mults=h20.model.dim_mults) == h20.model
+    assert dataclasses.replace(longer, task=h20.task, model=h20.model) == h20
 
 
 def test_nav_windows_refuse_inpainting_presets(tmp_path_factory, project_data: Path, tmp_path: Path) -> None:
