@@ -14,6 +14,10 @@ in the normalised space the model was trained in, and compared with the window:
   `data generate maze2d`) for held-out ones. Navigation's are the test split (held out).
 - Maze2D: `plan_max_step` / `data_max_step`, the largest per-step displacement (grid units) of any candidate
   and of the window itself: a plan that moves faster than the data's ball cannot be tracked.
+- Navigation: `path_spread_mid_m` / `path_spread_end_m`, the candidates' spread in metres, the norm of the
+  per-axis std over K of the planned position p_t = p_0 + dt sum u at mid-horizon and at the last step. A plan
+  detours round a pedestrian by about a metre; candidates that spread a few centimetres give the selection
+  nothing to choose from.
 - With `--weights` (D4RL): each window's loss weight, and the mean weight of all windows by their first step
   in the episode (`weight_by_episode_offset`).
 
@@ -106,6 +110,14 @@ def candidate_metrics(candidates: np.ndarray, targets: np.ndarray, action_start:
         "first_action_error": error.mean(1),
         "min_of_k_mse": whole.min(1),
     }
+
+
+def path_spread(controls: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates' position spread (m) at mid-horizon and at the last step, of controls (N, K, H, 2) in m/s:
+    the norm of the per-axis std over K of p_t - p_0 = dt sum_{s<t} u_s. Returns two arrays (N,)."""
+    positions = dt_s * np.cumsum(controls, axis=2)
+    spread = np.linalg.norm(positions.std(axis=1), axis=-1)  # (N, H)
+    return spread[:, controls.shape[2] // 2 - 1], spread[:, -1]
 
 
 def largest_step(positions: np.ndarray) -> np.ndarray:
@@ -309,6 +321,11 @@ def _generate_columns(
         targets = probe.trajectories[begin : begin + CHUNK].numpy()
         generated = model.generate(cond, diagnosis.num_candidates, generator).float().numpy()
         metrics = candidate_metrics(generated, targets, action_start, step_stop)
+        if navigation:
+            dt_s = navigation_facts(info)[0].dt_s
+            metrics["path_spread_mid_m"], metrics["path_spread_end_m"] = path_spread(
+                info.normalizer.unnormalize(generated), dt_s
+            )
         if domain == "maze2d":
             raw_plans = info.normalizer.unnormalize(generated)[..., POSITION_COLUMNS]
             raw_windows = info.normalizer.unnormalize(targets)[..., POSITION_COLUMNS]
@@ -320,7 +337,7 @@ def _generate_columns(
         if progress:
             progress(len(cond))
     names = ("first_action_std", "first_step_std", "first_action_error", "min_of_k_mse")
-    names += ("plan_max_step", "data_max_step")
+    names += ("plan_max_step", "data_max_step", "path_spread_mid_m", "path_spread_end_m")
     return {name: np.concatenate(parts[name]) if name in parts else None for name in names}
 
 
@@ -356,6 +373,11 @@ def summarize(
         ),
         row("min-of-K MSE to the windows", mean("min_of_k_mse"), reference),
     ]
+    if navigation:
+        for column, where in (("path_spread_mid_m", "mid-horizon"), ("path_spread_end_m", "last step")):
+            rows.append(row(f"path spread over K, {where}", mean(column), "metres; mean over windows"))
+    else:
+        rows.append(row("path spread over K", na, "n/a: a navigation diagnostic"))
     if navigation:
         rows.append(row("first-action error (squared L2)", mean("first_action_error"), "test windows"))
         rows.append(row("first-action error, episode-start windows", na, "n/a: navigation windows have no episodes"))

@@ -16,14 +16,16 @@ def plot_diagnostics(
 ) -> None:
     """Panels: the candidates' first-action std, the first-action error by window group, the min-of-K MSE, and
     where they apply the mean weight by episode step (`weight_curve`: every window's first step in its episode and
-    its weight) and the Maze2D per-step displacement of plans against the data's."""
+    its weight), the Maze2D per-step displacement of plans against the data's, and the navigation candidates'
+    path spread in metres."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
     maze2d = table["plan_max_step"][0] is not None
-    panels = 3 + (weight_curve is not None) + maze2d
+    navigation = table["path_spread_end_m"][0] is not None
+    panels = 3 + (weight_curve is not None) + maze2d + navigation
     figure = Figure(figsize=(4 * panels, 3.4), dpi=100)
     axes = list(figure.subplots(1, panels))
     groups = np.asarray(table["group"])
@@ -54,6 +56,12 @@ def plot_diagnostics(
             axes[next_axis].hist(table[column], bins=bins, alpha=0.6, label=label)
         axes[next_axis].set(title="largest per-step displacement", xlabel="grid units per step")
         axes[next_axis].legend(fontsize=8)
+    if navigation:
+        bins = np.histogram_bin_edges(table["path_spread_mid_m"] + table["path_spread_end_m"], 30)
+        for column, label in (("path_spread_mid_m", "mid-horizon"), ("path_spread_end_m", "last step")):
+            axes[-1].hist(table[column], bins=bins, alpha=0.6, label=label)
+        axes[-1].set(title=f"path spread over K = {k}", xlabel="m")
+        axes[-1].legend(fontsize=8)
     figure.suptitle(f"{config['env']} · step {config['checkpoint_step']} · {config['reference']}", fontsize=9)
     figure.tight_layout()
     figure.savefig(path, format="png", metadata={"Software": None})

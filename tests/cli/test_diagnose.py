@@ -22,6 +22,7 @@ from imlectl.diagnostics.generator import (
     TABLE_FILE,
     candidate_metrics,
     largest_step,
+    path_spread,
     prepare_diagnosis,
     run_diagnosis,
 )
@@ -58,6 +59,15 @@ def test_candidate_metrics_by_hand() -> None:
     assert same["min_of_k_mse"] == pytest.approx([(4.0 + 9.0) / 9])
 
 
+def test_path_spread_by_hand() -> None:
+    # one window, K = 2 candidates at +-1 m/s sideways for H = 4 steps of 0.5 s: positions +-0.5 t, std 0.5 t
+    controls = np.zeros((1, 2, 4, 2))
+    controls[0, 0, :, 1], controls[0, 1, :, 1] = 1.0, -1.0
+    middle, end = path_spread(controls, dt_s=0.5)
+    assert middle == pytest.approx([1.0]) and end == pytest.approx([2.0])  # after steps 2 and 4
+    assert path_spread(np.repeat(controls[:, :1], 3, axis=1), dt_s=0.5)[1] == pytest.approx([0.0])
+
+
 def test_largest_step_by_hand() -> None:
     positions = np.array([[[0.0, 0.0], [0.3, 0.4], [0.3, 0.5]], [[1.0, 1.0], [1.0, 1.0], [1.0, 0.0]]])
     assert largest_step(positions) == pytest.approx([0.5, 1.0])
@@ -89,7 +99,8 @@ def test_maze2d(capsys, tiny_run: Path, umaze_windows: Path, tmp_path: Path) -> 
     largest = summary["largest per-step displacement, data windows"]["value"]
     assert largest == pytest.approx(max(r["data_max_step"] for r in rows))
     assert summary["first-action error, episode-start windows"]["windows"] == 9
-    assert "first-action std over K" in stdout and "n/a" not in stdout
+    assert summary["path spread over K"]["value"] is None
+    assert "first-action std over K" in stdout and stdout.count("n/a") == 2  # value and note of: path spread
 
 
 def _check_data_steps(rows: list[dict], windows: Path) -> None:
@@ -123,7 +134,7 @@ def test_one_candidate_has_no_spread(capsys, tiny_run: Path, umaze_windows: Path
     code, stdout, stderr = _diagnose(capsys, *args)  # the preset's plan.num_candidates: 1
     assert code == 0
     assert "warning: one candidate per window" in stderr
-    assert "K = 1" in stdout and stdout.count("n/a") == 2  # value and note of the weight by step (no --weights)
+    assert "K = 1" in stdout and stdout.count("n/a") == 4  # value and note of: weight by step, path spread
 
 
 def test_the_same_seed_gives_the_same_table(tiny_run: Path, umaze_windows: Path) -> None:
@@ -164,7 +175,7 @@ def test_locomotion(capsys, hopper: dict[str, Path], tmp_path: Path) -> None:
     assert summary["largest per-step displacement"]["value"] is None
     assert summary["first-action error, episode-start windows"]["windows"] == 4
     assert np.isfinite(summary["first-action error, later windows"]["value"])
-    assert stdout.count("n/a") == 4  # value and note of: weight by step (no --weights), displacement
+    assert stdout.count("n/a") == 6  # value and note of: weight by step (no --weights), displacement, path spread
 
 
 def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, project_data: Path, tmp_path: Path) -> None:
@@ -182,6 +193,9 @@ def test_navigation(capsys, tmp_path_factory: pytest.TempPathFactory, project_da
     for quantity in ("first-planned-step std over K", "first-action error, episode-start windows"):
         assert summary[quantity]["value"] is None
     assert summary["min-of-K MSE to the windows"]["note"] == "held-out windows (the test split)"
+    for where, column in (("mid-horizon", "path_spread_mid_m"), ("last step", "path_spread_end_m")):
+        assert summary[f"path spread over K, {where}"]["value"] == pytest.approx(np.mean([r[column] for r in rows]))
+        assert all(r[column] > 0 for r in rows)  # random-ish weights: the candidates differ
     assert stdout.count("n/a") == 8  # value and note of: first planned step, episode starts, weights, displacement
 
     code, _, stderr = _diagnose(capsys, *args, "--weights", str(tmp_path))
