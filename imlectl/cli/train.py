@@ -18,9 +18,11 @@ from imlectl.errors import ConfigError
 from imlectl.families import FAMILIES
 
 _SHORT_PRESETS = "; ".join(  # the families' own presets by their short names (imlectl/families.py)
-    f"--model {spec.name} --preset {short} trains {own}"
+    f"--model {spec.name} --preset {first} trains {spec.presets[first]}"
+    + (f" (also {', '.join(rest)})" if rest else "")
     for spec in FAMILIES.values()
-    for short, own in spec.presets.items()
+    if spec.presets
+    for first, *rest in [list(spec.presets)]
 )
 
 
