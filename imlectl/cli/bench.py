@@ -223,7 +223,10 @@ def bench(
         graphs, layouts = (_split(value) if value else None for value in (options.graph, options.layout))
         dtypes = _split(dtype) if dtype else [None]  # None: the default rule's for each planner
         batches = _split(options.candidates, int)
-        cases = lib.bench_cases(names, batches, dtypes, graphs, layouts, options.device, options.task)
+        from imlectl.models.fastest import network_has_attention
+
+        attention = network_has_attention(options.checkpoint)
+        cases = lib.bench_cases(names, batches, dtypes, graphs, layouts, options.device, options.task, attention)
         warnings = slow_bf16_warnings(*{case.dtype for case in cases}) if options.device == "cpu" else []
         with progress_bar(f"timing {len(cases)} case(s) on {options.task}", options.repeats, warnings) as advance:
             rows = lib.bench_planning(

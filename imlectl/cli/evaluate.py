@@ -209,7 +209,7 @@ def evaluate(
     from imlectl.evaluation.kinds import task_problem
     from imlectl.evaluation.options import Common, task_options
     from imlectl.evaluation.summaries import Maze2DSummary, NavigationSummary
-    from imlectl.models.fastest import choose_runtime
+    from imlectl.models.fastest import choose_runtime, network_has_attention
     from imlectl.planners.registry import planner_spec
 
     given = {
@@ -224,7 +224,8 @@ def evaluate(
     _share_cores(threads, workers)
     # validated once, for every task; the settings not given are the fastest for this machine's planner
     spec = planner_spec(planner)
-    runtime = choose_runtime(dtype, graph, layout, device, spec.compiled_graph, task_problem(task))
+    attention = spec.compiled_graph and network_has_attention(checkpoint, value)
+    runtime = choose_runtime(dtype, graph, layout, device, spec.compiled_graph, task_problem(task), attention)
     common = Common(task, planner, checkpoint, seed, out, runtime, workers)
     if spec.compiled_graph:  # a compiled graph's first plans wait 20-80 s for it: say why
         console.print(runtime_note(runtime), highlight=False)

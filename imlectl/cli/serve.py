@@ -147,11 +147,13 @@ def serve(
         onnx_runtime = (dtype or "fp32", layout or "channels-first", device)
         built = _onnx_planner(planner, checkpoint, candidates, onnx_runtime, weights, settings, threads)
     else:
-        from imlectl.models.fastest import choose_runtime
+        from imlectl.models.fastest import choose_runtime, network_has_attention
         from imlectl.planners.registry import NAVIGATION, planner_spec
 
         # validated before the planner loads; unset settings by the default rule
-        runtime = choose_runtime(dtype, graph, layout, device, planner_spec(planner).compiled_graph, NAVIGATION)
+        has_graph = planner_spec(planner).compiled_graph
+        attention = has_graph and network_has_attention(checkpoint)
+        runtime = choose_runtime(dtype, graph, layout, device, has_graph, NAVIGATION, attention)
         configure_compute(threads)
         built = _torch_planner(planner, checkpoint, candidates, runtime, weights, settings, seed)
     _serve(built, planner, radius, horizon, dt, config, foxglove_port if foxglove else None, seed)

@@ -61,6 +61,7 @@ def bench_cases(
     layouts: list[str] | None = None,
     device: str = "cpu",
     task: str = "maze2d",
+    attention: bool = False,
 ) -> list[BenchCase]:
     """Every planner x batch x dtype x graph x layout; graphs or layouts None, or a dtype None: the default rule's
     for the planner on `device` and bench `task`'s problem (imlectl/models/fastest.py), each graph given in its
@@ -70,7 +71,8 @@ def bench_cases(
     (straight, mppi, imle-onnx) one layout case, "channels-first". dtype "mixed" runs only in the time-major
     layout: its cases in other layouts are left out (a ConfigError if that leaves none); likewise dtype "int8"
     runs only for the `int8_planners` of `task`, eager and channels-first. A planner alias (`cfm-nav`) gets the
-    cases of the planner it names (`cfm`).
+    cases of the planner it names (`cfm`). `attention`: the checkpoint's network has attention blocks, which
+    the default rule does not run time-major.
     """
     for layout in layouts or ():
         check_layout(layout)
@@ -87,7 +89,9 @@ def bench_cases(
     for planner in planners:
         spec = planner_spec(planner)
         for b, given, g, lay in product(batches, dtypes, graphs or [None], layouts or [None]):
-            d, graph, layout, chosen_by = chosen_settings(given, g, lay, device, spec.compiled_graph, problem)
+            d, graph, layout, chosen_by = chosen_settings(
+                given, g, lay, device, spec.compiled_graph, problem, attention
+            )
             graph = graph if spec.compiled_graph else "eager"
             layout = layout if spec.torch_network else "channels-first"
             runs_int8 = spec.name in int8 and (graph, layout) == ("eager", "channels-first")

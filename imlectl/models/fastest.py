@@ -6,7 +6,10 @@ time-major layout is the fastest setting at every batch measured (Maze2D K 1 to 
 AMX CPUs alike), at 20-80 s of compilation per input signature on first use; without a compiler, the eager
 network in the channels-first layout, the fastest torch-only setting (docs/benchmarks.md, "Without
 TorchScript"). Networks on a GPU, and planners whose network has no graph choice (Diffuser, CFM, CoBL, the
-ONNX planner), run eagerly and channels-first, as those planners always have. A flag given overrides its half
+ONNX planner), run eagerly and channels-first, as those planners always have. A network with attention blocks
+(the halfcheetah presets') has no time-major path, so its compiled graph runs channels-last: the halfcheetah
+plan, K 64, H 4, takes 22 ms there against 97 ms compiled channels-first and 118 ms eager (docs/benchmarks.md,
+"D4RL halfcheetah-medium"). A flag given overrides its half
 of the rule; the other half follows it (`--graph eager` alone runs channels-first, `--graph compiled` alone
 time-major). The precision, where `--dtype` is not given, is float32 except on a CPU with bfloat16 kernels
 (oneDNN's, on AMX) running the compiled graph, where it is what was measured fastest there for the problem
@@ -21,6 +24,7 @@ channels-first. The runtime records which settings the rule chose and why (`Runt
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Final
 
 from imlectl.cpu_features import has_bf16_kernels, instruction_set
@@ -30,6 +34,7 @@ from imlectl.models.precision import INT8
 from imlectl.models.runtime import FLAGS_CHOSE, Runtime
 
 FAST_LAYOUT: Final = {"compiled": "time-major", "eager": "channels-first"}  # each graph's fastest layout
+ATTENTION_LAYOUT: Final = "channels-last"  # the compiled graph's fastest layout with attention (module docstring)
 # problem -> the dtype measured fastest for its compiled network on a CPU with bfloat16 kernels (module docstring)
 BF16_CPU_DTYPE: Final = {"maze2d": "fp32", "navigation": "mixed", "locomotion": "bf16"}
 PROBLEMS: Final = tuple(BF16_CPU_DTYPE)  # what `problem` names: the planning problems of eval, bench and serve
@@ -64,13 +69,20 @@ def fastest_dtype(problem: str, graph: str, layout: str, device: str, has_graph:
 
 
 def chosen_settings(
-    dtype: str | None, graph: str | None, layout: str | None, device: str, has_graph: bool, problem: str
+    dtype: str | None,
+    graph: str | None,
+    layout: str | None,
+    device: str,
+    has_graph: bool,
+    problem: str,
+    attention: bool = False,
 ) -> tuple[str, str, str, str]:
     """(dtype, graph, layout, chosen_by) of the flags given (None: not given), the rest chosen by the rule.
 
     `has_graph`: whether the planner's network can run as a compiled graph (PlannerSpec.compiled_graph);
-    `problem`: one of PROBLEMS, whose measured-fastest dtype the rule picks. dtype "mixed" needs the time-major
-    layout, so the rule gives it that one whatever the graph; "int8" the channels-first one.
+    `problem`: one of PROBLEMS, whose measured-fastest dtype the rule picks; `attention`: whether the network has
+    attention blocks (`network_has_attention`), which the time-major layout lacks. dtype "mixed" needs the
+    time-major layout, so the rule gives it that one whatever the graph; "int8" the channels-first one.
     """
     if graph is not None:
         check_graph(graph)
@@ -83,6 +95,9 @@ def chosen_settings(
             chosen.append(f"graph {best}")
         if layout is None:  # a network without a graph choice runs eagerly, whatever the graph says
             fastest = FAST_LAYOUT[graph if has_graph else "eager"]
+            if attention and fastest == "time-major":
+                fastest = ATTENTION_LAYOUT
+                why += "; attention has no time-major path"
             layout = {"mixed": "time-major", INT8: "channels-first"}.get(dtype or "", fastest)
             chosen.append(f"layout {layout}")
         reasons.append(why)
@@ -96,8 +111,22 @@ def chosen_settings(
 
 
 def choose_runtime(
-    dtype: str | None, graph: str | None, layout: str | None, device: str, has_graph: bool, problem: str
+    dtype: str | None,
+    graph: str | None,
+    layout: str | None,
+    device: str,
+    has_graph: bool,
+    problem: str,
+    attention: bool = False,
 ) -> Runtime:
     """The Runtime of `chosen_settings`; ConfigError as Runtime's for settings that do not go together."""
-    dtype, graph, layout, chosen_by = chosen_settings(dtype, graph, layout, device, has_graph, problem)
+    dtype, graph, layout, chosen_by = chosen_settings(dtype, graph, layout, device, has_graph, problem, attention)
     return Runtime(dtype, graph, layout, device, chosen_by)
+
+
+def network_has_attention(*runs: Path | None) -> bool:
+    """Whether any of the checkpoint directories `runs` (None or an ONNX file: skipped) holds a network with
+    attention blocks (`model.attention`)."""
+    from imlectl.models.checkpoint import read_checkpoint_info
+
+    return any(run is not None and run.is_dir() and read_checkpoint_info(run).run.model.attention for run in runs)

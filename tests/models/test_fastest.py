@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
+from conftest import tiny_config
 
 from imlectl.cpu_features import instruction_set
 from imlectl.errors import ConfigError
 from imlectl.models import fastest
-from imlectl.models.fastest import choose_runtime
+from imlectl.models.fastest import choose_runtime, network_has_attention
 
 
 @pytest.fixture
@@ -93,3 +96,24 @@ def test_a_bad_or_retired_graph_flag_or_an_unknown_problem_is_refused_before_the
         choose_runtime("fp32", "jit", None, "cpu", True, "maze2d")
     with pytest.raises(ConfigError, match="unknown planning `problem` 'loco'"):
         choose_runtime(None, None, None, "cpu", True, "loco")
+
+
+def test_a_network_with_attention_compiles_channels_last_since_time_major_has_no_attention_path(
+    compiler: None,
+) -> None:
+    runtime = choose_runtime(None, None, None, "cpu", True, "locomotion", attention=True)
+    assert (runtime.dtype, runtime.graph, runtime.layout) == ("fp32", "compiled", "channels-last")
+    assert "attention has no time-major path" in runtime.chosen_by
+    assert choose_runtime("fp32", "eager", None, "cpu", True, "locomotion", attention=True).layout == "channels-first"
+    assert choose_runtime("fp32", None, None, "cpu", True, "locomotion").layout == "time-major"
+
+
+def test_the_attention_probe_reads_each_checkpoints_model_config(
+    umaze_windows: Path, tiny_run: Path, tmp_path: Path
+) -> None:
+    from imlectl.training.run import train_model
+
+    with_attention = tmp_path / "attention-run"
+    train_model(umaze_windows, with_attention, tiny_config("model.attention=true", "train.steps=2"), seed=0)
+    assert not network_has_attention(None, tiny_run, tmp_path / "model.onnx")
+    assert network_has_attention(tiny_run, with_attention)
