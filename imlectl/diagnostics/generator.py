@@ -315,6 +315,7 @@ def _generate_columns(
     navigation = domain == "navigation"
     action_start = 0 if navigation else info.observation_dim
     step_stop = None if navigation else info.observation_dim
+    dt_s = navigation_facts(info)[0].dt_s if navigation else 0.0
     parts: dict[str, list[np.ndarray]] = {}
     for begin in range(0, len(probe.window_ids), CHUNK):
         cond = probe.conditions[begin : begin + CHUNK]
@@ -322,7 +323,6 @@ def _generate_columns(
         generated = model.generate(cond, diagnosis.num_candidates, generator).float().numpy()
         metrics = candidate_metrics(generated, targets, action_start, step_stop)
         if navigation:
-            dt_s = navigation_facts(info)[0].dt_s
             metrics["path_spread_mid_m"], metrics["path_spread_end_m"] = path_spread(
                 info.normalizer.unnormalize(generated), dt_s
             )
@@ -376,12 +376,10 @@ def summarize(
     if navigation:
         for column, where in (("path_spread_mid_m", "mid-horizon"), ("path_spread_end_m", "last step")):
             rows.append(row(f"path spread over K, {where}", mean(column), "metres; mean over windows"))
-    else:
-        rows.append(row("path spread over K", na, "n/a: a navigation diagnostic"))
-    if navigation:
         rows.append(row("first-action error (squared L2)", mean("first_action_error"), "test windows"))
         rows.append(row("first-action error, episode-start windows", na, "n/a: navigation windows have no episodes"))
     else:
+        rows.append(row("path spread over K", na, "n/a: a navigation diagnostic"))
         for group, name in ((EPISODE_START, "episode-start windows"), (OTHER, "later windows")):
             stats = mean("first_action_error", groups == group)
             note = "step 0 of an episode" if group == EPISODE_START else "step > 0 of an episode"
